@@ -1,0 +1,92 @@
+# hydroarm: the arm, its cylinders, its hydraulic supply and the redundancy-resolution gains.
+#
+# Tables 1-3 of Cheng, Li, Ding, Xu, "Real-Time Anti-Saturation Flow Optimization Algorithm of the
+# Redundant Hydraulic Manipulator", Actuators 10(1):11, 2021, copied verbatim in the paper's units.
+# Every unit is in the key name; hydroarm_control.model.config converts to SI once, on load.
+#
+# OCR note: the seed text of Table 1 gives joint 7's theta as "97". The column is theta_i and every
+# other row is q_i plus a constant, and Figure 2 shows no 97 degree offset; we read it as q7
+# (theta_offset_deg: 0).
+schema_version: 1
+
+arm:
+  base_frame: base_link
+  tool_frame: tool0
+  # Table 1: standard Denavit-Hartenberg parameters, theta_i = q_i + theta_offset_deg.
+  joints:
+    - {name: joint1, label: shoulder yaw, theta_offset_deg: -90, d_mm: 1015, a_mm: 55, alpha_deg: -90, limits_deg: [-45, 45]}
+    - {name: joint2, label: arm pitch,    theta_offset_deg: -90, d_mm: 0,    a_mm: 225, alpha_deg: 90, limits_deg: [-60, 40]}
+    - {name: joint3, label: arm roll,     theta_offset_deg: 0,   d_mm: 846,  a_mm: 0,   alpha_deg: -90, limits_deg: [-45, 45]}
+    - {name: joint4, label: elbow pitch,  theta_offset_deg: -90, d_mm: 0,    a_mm: 360, alpha_deg: 0,   limits_deg: [0, 120]}
+    - {name: joint5, label: wrist pitch,  theta_offset_deg: 0,   d_mm: 0,    a_mm: 0,   alpha_deg: -90, limits_deg: [-40, 40]}
+    - {name: joint6, label: wrist yaw,    theta_offset_deg: 90,  d_mm: 464,  a_mm: 0,   alpha_deg: 90,  limits_deg: [-40, 40]}
+    - {name: joint7, label: wrist roll,   theta_offset_deg: 0,   d_mm: 277,  a_mm: 0,   alpha_deg: 0,   limits_deg: [-135, 135]}
+  # Not in the paper (assumed): joint speed limits used by the optimal method and the simulator.
+  velocity_limits_deg_s: [60, 60, 60, 60, 90, 90, 120]
+
+# Table 2: driving mechanism of each joint. Linear cylinders sit on the rotating guide-bar
+# mechanism of Figure 3 (eqs 4-7): b = |C_iB_i|, c = |C_iD_i|, beta_i = q_i + phi_i.
+# Swing cylinders (joints 1, 3, 7) drive their joint directly (eqs 8-9) with a displacement per
+# degree; A_i1 = A_i2 for them (Table 2 footnote 1).
+cylinders:
+  - {joint: joint1, kind: swing,  displacement_cm3_per_deg: 5.52}
+  - {joint: joint2, kind: linear, b_cm: 20,   c_cm: 80.126, phi_deg: 102.83, area_rodless_cm2: 31.172, area_rod_cm2: 21.551}
+  - {joint: joint3, kind: swing,  displacement_cm3_per_deg: 1.24}
+  - {joint: joint4, kind: linear, b_cm: 15,   c_cm: 67.319, phi_deg: 21.95,  area_rodless_cm2: 31.172, area_rod_cm2: 21.551}
+  - {joint: joint5, kind: linear, b_cm: 10,   c_cm: 41.445, phi_deg: 80.28,  area_rodless_cm2: 15.904, area_rod_cm2: 8.836}
+  - {joint: joint6, kind: linear, b_cm: 10.2, c_cm: 41.775, phi_deg: 90,     area_rodless_cm2: 15.904, area_rod_cm2: 10.996}
+  - {joint: joint7, kind: swing,  displacement_cm3_per_deg: 1.24}
+
+# Table 3 gives P, I, D for joints 2, 4 and 5 only. The paper's gains act on the joint error in
+# degrees and give a valve signal in percent of full opening is the most plausible reading, and
+# it is the one hydroarm uses: command [-1, 1] = (P e + I int(e) + D de/dt) / 100, e in degrees.
+# Joints 1, 3, 6, 7 (not in Table 3) are assumed, labelled as such.
+pid:
+  units: percent_per_degree
+  gains:
+    - {joint: joint1, p: 20, i: 1.0,  d: 0.0,  source: assumed}
+    - {joint: joint2, p: 42, i: 1.07, d: 0.0,  source: table3}
+    - {joint: joint3, p: 20, i: 1.0,  d: 0.0,  source: assumed}
+    - {joint: joint4, p: 22, i: 2.27, d: 0.06, source: table3}
+    - {joint: joint5, p: 19, i: 0.77, d: 0.2,  source: table3}
+    - {joint: joint6, p: 19, i: 0.77, d: 0.2,  source: assumed}
+    - {joint: joint7, p: 20, i: 1.0,  d: 0.0,  source: assumed}
+
+# Hydraulic supply (Section 4): constant-pressure pump station with a settable maximum flow.
+hydraulics:
+  supply_pressure_mpa: 12.0      # Section 4.2 and 4.3
+  q_max_lpm: 26.5                # Section 4.2 (17 in Section 4.3, set by the experiment files)
+  q_f_lpm: 25.0                  # eq 20 threshold; Section 4.3 uses 15 with Q_max 17 (assumed here)
+  q_leak_lpm: 0.5                # Q_l of eq 17 (assumed; not given in the paper)
+
+# Redundancy resolution gains (eqs 20-34). The paper does not give k or k_m.
+resolution:
+  method: flow_optimization
+  k: -1000.0                     # eq 30 flow-adaptive gain [rad/m^3], k*G_i is dimensionless
+  k_m: 0.002                     # eq 34 joint-limit avoidance gain [rad^2/s]
+  # Damped least squares below this manipulability sqrt(det(J J^T)) [m^3] (Nakamura 1986);
+  # above it the inverse is the paper's plain J+ (eq 14).
+  manipulability_threshold: 0.01
+  max_damping: 0.05              # lambda at zero manipulability [m]
+  # Below this endpoint speed [m/s] the command is "hold": q_dot = 0, so a released teleop stick
+  # does not let the null-space joint-limit term (eq 34) drift the arm.
+  idle_speed: 1.0e-6
+
+# Planner (eqs 36-37), Section 4.2 settings.
+planner:
+  control_period_s: 0.01         # "the experiment sampling time is 10 ms"
+  k_v: 3.0                       # eq 37 gain [1/s] (assumed; not given in the paper)
+  max_speed_m_s: 1.0             # speed limit on the eq 37 output (assumed)
+  circle:
+    center_m: [0.0, 1.4, 1.4]    # (x0, y0, z0)
+    radius_m: 0.4
+    omega_rad_s: 1.27
+  start_joints_deg: [0, -30, 0, 60, 0, 0, 0]
+
+# ASSUMED mass model: the paper gives no masses or inertias. Each link is a uniform rod from its
+# joint to the next joint (radius below), plus a payload at the tool. Plausible for a ~2 m reach
+# hydraulic arm with 63 mm bore cylinders; used by the simulator and written into the URDF.
+dynamics_assumed:
+  link_masses_kg: [30.0, 20.0, 40.0, 25.0, 8.0, 12.0, 6.0]
+  link_radius_m: 0.06
+  payload_kg: 0.0

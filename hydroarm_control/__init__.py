@@ -1,0 +1,1 @@
+"""hydroarm control: model, redundancy resolution, planner, PID/valve control, ROS 2 nodes."""

@@ -1,0 +1,90 @@
+"""Cylinder driving model and flows (Section 2.2 and 3.1, eqs 4-11 and 15-19).
+
+Vectorised over the seven joints. Linear cylinders (joints 2, 4, 5, 6) sit on the rotating
+guide-bar mechanism of Figure 3; swing cylinders (joints 1, 3, 7) drive their joint directly.
+
+Sign convention (checked in the tests over every joint's whole range): beta_i = q_i + phi_i stays
+inside (0, pi) for q_i within its Table 1 limits (joint 2: 42.8..142.8 deg, joint 4: 22.0..142.0,
+joint 5: 40.3..120.3, joint 6: 50..130), so sin(beta_i) > 0 and a positive joint velocity
+*extends* the cylinder (eq 6). Extension fills the rodless chamber, so eq 19 uses A_i1 for
+q_dot_i >= 0 and A_i2 for q_dot_i < 0, exactly as the paper writes it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hydroarm_control.model.config import HydroarmConfig
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CylinderGeometry:
+    """Table 2 as arrays (SI). For swing joints b = c = phi = 0 and the areas are m^3/rad."""
+
+    linear: NDArray[np.bool_]
+    b: FloatArray  # [m]
+    c: FloatArray  # [m]
+    phi: FloatArray  # [rad]
+    area_extend: FloatArray  # A_i1 [m^2] (linear) or displacement [m^3/rad] (swing)
+    area_retract: FloatArray  # A_i2
+
+    @classmethod
+    def from_config(cls, config: HydroarmConfig) -> CylinderGeometry:
+        cyl = config.cylinders
+        arrays = [
+            np.array([c.kind == "linear" for c in cyl]),
+            np.array([c.b for c in cyl]),
+            np.array([c.c for c in cyl]),
+            np.array([c.phi for c in cyl]),
+            np.array([c.area_extend for c in cyl]),
+            np.array([c.area_retract for c in cyl]),
+        ]
+        for a in arrays:
+            a.setflags(write=False)
+        return cls(*arrays)
+
+    def lengths(self, q: FloatArray) -> FloatArray:
+        """Eq 4 for linear joints: l_i = sqrt(b^2 + c^2 - 2 b c cos(q_i + phi_i)) [m].
+
+        Swing joints return their swing angle alpha_i = q_i [rad] (eq 8).
+        """
+        beta = q + self.phi
+        l_lin = np.sqrt(self.b**2 + self.c**2 - 2.0 * self.b * self.c * np.cos(beta))
+        return np.where(self.linear, l_lin, q)
+
+    def velocity_ratios(self, q: FloatArray) -> FloatArray:
+        """f_i(q_i) of eq 11: gamma_i of eq 7 [m/rad] for linear joints, 1 for swing joints."""
+        beta = q + self.phi
+        l2 = self.b**2 + self.c**2 - 2.0 * self.b * self.c * np.cos(beta)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gamma = self.b * self.c * np.sin(beta) / np.sqrt(l2)
+        return np.where(self.linear, gamma, 1.0)
+
+    def joint_angles(self, lengths: FloatArray) -> FloatArray:
+        """Eq 5, the inverse of eq 4: q_i = arccos((b^2 + c^2 - l^2) / (2 b c)) - phi_i."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cos_beta = (self.b**2 + self.c**2 - lengths**2) / (2.0 * self.b * self.c)
+            q_lin = np.arccos(np.clip(cos_beta, -1.0, 1.0)) - self.phi
+        return np.where(self.linear, q_lin, lengths)
+
+    def velocities(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
+        """Eq 10: v_i = f_i(q_i) q_dot_i [m/s linear, rad/s swing]."""
+        return self.velocity_ratios(q) * qdot
+
+    def flow_consumption_rates(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
+        """Eq 16 with the direction-dependent area of eq 19: G_i = f_i(q_i) A_i [m^3/rad].
+
+        A_i = A_i1 when the cylinder extends (q_dot_i >= 0 within the limits), A_i2 otherwise.
+        """
+        f = self.velocity_ratios(q)
+        extend = f * qdot >= 0.0
+        return np.abs(f) * np.where(extend, self.area_extend, self.area_retract)
+
+    def joint_flows(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
+        """Eq 19 (eq 15 by direction): Q_i = G_i |q_dot_i| >= 0 [m^3/s]."""
+        return self.flow_consumption_rates(q, qdot) * np.abs(qdot)

@@ -1,0 +1,62 @@
+"""What every redundancy-resolution method takes and returns.
+
+A method is a small object with a `name` and `solve(model, q, xdot, params) -> Resolution`
+(pink-style composition: methods are built from the reusable pieces in this package, the damped
+pseudo-inverse, the null-space projector, the flow gradient of eq 29, the joint-limit gradient of
+eq 33 and the flow cap of eqs 20-21). The registry maps the names used everywhere (library, node
+parameter, experiments, bags) to methods.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hydroarm_control.model.config import HydroarmConfig
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ResolutionParams:
+    """Gains and limits of eqs 20-34 in SI (defaults come from config/hydroarm.yaml)."""
+
+    k: float  # eq 30 flow-adaptive gain [rad/m^3] (negative: descend the flow)
+    k_m: float  # eq 34 joint-limit avoidance gain [rad^2/s]
+    q_f: float  # eq 20 flow threshold [m^3/s]
+    q_max: float  # maximum supply flow [m^3/s]
+    q_leak: float  # Q_l of eq 17 [m^3/s]
+    manipulability_threshold: float  # damped least squares below this sqrt(det(J J^T)) [m^3]
+    max_damping: float  # damping lambda at zero manipulability [m]
+    idle_speed: float  # |xdot| below this [m/s] commands q_dot = 0
+    dt: float  # control period [s], for joint-limit bounds over one step
+
+    @classmethod
+    def from_config(cls, config: HydroarmConfig) -> ResolutionParams:
+        r, h = config.resolution, config.hydraulics
+        return cls(
+            k=r.k, k_m=r.k_m, q_f=h.q_f, q_max=h.q_max, q_leak=h.q_leak,
+            manipulability_threshold=r.manipulability_threshold, max_damping=r.max_damping,
+            idle_speed=r.idle_speed, dt=config.planner.control_period,
+        )
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """One resolved control step. Flows in m^3/s, velocities in rad/s, times in s."""
+
+    method: str
+    qdot: FloatArray  # joint velocities to command (7,)
+    joint_flows: FloatArray  # eq 19 flows of `qdot` (7,)
+    demand_flow_before: float  # Q_d (eq 17) of the method's velocities before eqs 20-21
+    demand_flow_after: float  # Q_kn (eq 22) of `qdot`
+    k_n: float  # eq 20 correction applied (1.0 when none)
+    scale: float  # endpoint velocity actually achieved / commanded, J qdot = scale * xdot
+    saturated: bool  # demand before correction exceeded Q_max
+    manipulability: float  # sqrt(det(J J^T)) [m^3]
+    damped: bool  # damped least squares was used (near a singularity)
+    near_limit: bool  # some joint is within the joint-limit term's active zone
+    compute_time: float  # wall time of the step [s]
+    fallback: bool = False  # the method fell back to another for this step (optimal method)

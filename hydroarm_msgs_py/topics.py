@@ -1,0 +1,88 @@
+"""The topic contract: every topic's name, standard message type, QoS class, frame and units.
+
+Only standard common_interfaces types are used, so bags open in `ros2 bag`, Foxglove and the
+`mcap` readers without custom message packages. Names are relative to a configurable prefix
+(default `/hydroarm`); `/clock` and `/diagnostics` are global, as ROS tools expect.
+
+Time-series topics carry a header stamp: the sim plant runs in lock-step with the control chain,
+and each message of a step is stamped with that step's sim time (see docs/lockstep.md).
+
+This module imports no ROS package; `hydroarm_msgs_py.qos` turns the QoS classes into rclpy
+profiles and `hydroarm_msgs_py.convert` holds the typed message converters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+DEFAULT_PREFIX = "/hydroarm"
+BASE_FRAME = "base_link"
+TOOL_FRAME = "tool0"
+
+QosClass = Literal["reliable", "sensor", "latched"]
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One entry of the contract. `name` is relative to the prefix unless it starts with '/'."""
+
+    name: str
+    msg_type: str  # ROS 2 type name, e.g. "sensor_msgs/msg/JointState"
+    qos: QosClass
+    units: str
+    description: str
+
+    def resolve(self, prefix: str = DEFAULT_PREFIX) -> str:
+        """Full topic name under `prefix` (global names are returned unchanged)."""
+        if self.name.startswith("/"):
+            return self.name
+        return f"{prefix.rstrip('/')}/{self.name}" if prefix.strip("/") else f"/{self.name}"
+
+
+TARGET_POINT = Topic(
+    "target_point", "geometry_msgs/msg/PointStamped", "reliable", "m, frame base_link",
+    "Target point x_t of eq 36, from target_generator.")
+CMD_TWIST = Topic(
+    "cmd_twist", "geometry_msgs/msg/TwistStamped", "reliable", "m/s, frame base_link",
+    "Teleop endpoint velocity (MoveIt Servo convention); linear part used, angular ignored.")
+CMD_VEL = Topic(
+    "cmd_vel", "geometry_msgs/msg/Twist", "reliable", "m/s, base frame",
+    "Teleop endpoint velocity as teleop_twist_keyboard sends it (unstamped).")
+EE_VELOCITY_CMD = Topic(
+    "ee_velocity_cmd", "geometry_msgs/msg/TwistStamped", "reliable", "m/s, frame base_link",
+    "Desired endpoint velocity xdot (eq 37 or teleop), from planner.")
+JOINT_STATES = Topic(
+    "joint_states", "sensor_msgs/msg/JointState", "reliable", "rad, rad/s, N*m",
+    "Measured joint positions, velocities and joint torques, from sim_plant or hardware_bridge.")
+JOINT_SETPOINT = Topic(
+    "joint_setpoint", "sensor_msgs/msg/JointState", "reliable", "rad, rad/s",
+    "Joint position setpoints (integrated over one step) and velocities, from flow_optimizer.")
+FLOW_ESTIMATE = Topic(
+    "flow_estimate", "diagnostic_msgs/msg/DiagnosticArray", "reliable", "m^3/s, s (keys say)",
+    "Per-joint flows, demand flow before/after correction, Q_f, Q_max, k_n, saturated, method, "
+    "compute time, from flow_optimizer.")
+STATUS = Topic(
+    "status", "std_msgs/msg/Int8", "reliable", "status code (hydroarm_msgs_py.status)",
+    "Compact flow_optimizer status a client can act on (MoveIt Servo style).")
+VALVE_COMMAND = Topic(
+    "valve_command", "sensor_msgs/msg/JointState", "reliable", "effort = valve opening in [-1, 1]",
+    "Servo valve commands per joint in `effort`, from valve_controller (or a hardware PID).")
+HPS_STATE = Topic(
+    "hps_state", "diagnostic_msgs/msg/DiagnosticArray", "reliable", "Pa, m^3/s, J (keys say)",
+    "Pump station: supply pressure, pump flow, relief flow, energy (eq 38), Q_max setting.")
+CHAMBER_PRESSURES = Topic(
+    "chamber_pressures", "sensor_msgs/msg/JointState", "reliable", "effort = Pa",
+    "Cylinder chamber pressures: names <joint>/a (rodless) and <joint>/b (rod side), in effort.")
+CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", "reliable", "s",
+              "Sim time, from sim_plant (use_sim_time).")
+DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "reliable", "-",
+                    "Node health (every node).")
+
+ALL_TOPICS: tuple[Topic, ...] = (
+    TARGET_POINT, CMD_TWIST, CMD_VEL, EE_VELOCITY_CMD, JOINT_STATES, JOINT_SETPOINT,
+    FLOW_ESTIMATE, STATUS, VALVE_COMMAND, HPS_STATE, CHAMBER_PRESSURES, CLOCK, DIAGNOSTICS,
+)
+
+# Services (relative to the prefix).
+PAUSE_SERVICE = "pause"  # std_srvs/srv/SetBool on flow_optimizer: true holds the arm still

@@ -1,0 +1,30 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>hydroarm</name>
+  <version>0.1.0</version>
+  <description>
+    Anti-saturation flow optimisation for a redundant 7-DOF hydraulic manipulator fed by one pump
+    (Cheng, Li, Ding, Xu, Actuators 2021): model, redundancy resolution, planner, PID/valve control,
+    a simulated pump-and-cylinder plant, a UDP hardware bridge and MCAP bag tools.
+  </description>
+  <maintainer email="hydroarm@example.com">hydroarm developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

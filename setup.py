@@ -1,0 +1,46 @@
+"""ament_python build of hydroarm: `colcon build` puts executables in lib/hydroarm (setup.cfg)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "hydroarm"
+
+# Every executable `ros2 run hydroarm <name>` finds; the same names land in the venv's bin/ when
+# the package is pip-installed, so the nodes also run without the ROS command line.
+EXECUTABLES = {
+    "target_generator": "hydroarm_control.nodes.target_generator:main",
+    "planner": "hydroarm_control.nodes.planner:main",
+    "flow_optimizer": "hydroarm_control.nodes.flow_optimizer:main",
+    "valve_controller": "hydroarm_control.nodes.valve_controller:main",
+    "sim_plant": "hydroarm_sim.node:main",
+    "bag_recorder": "hydroarm_control.nodes.bag_recorder:main",
+    "hardware_bridge": "hydroarm_control.nodes.hardware_bridge:main",
+    "fake_target": "hydroarm_sim.fake_target:main",
+    "hydroarm-bag": "hydroarm_control.bags.cli:main",
+    "hydroarm-experiments": "hydroarm_control.experiments.cli:main",
+    "hydroarm-circle": "hydroarm_control.kinematic_loop:main",
+    "hydroarm-urdf": "hydroarm_control.model.urdf:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["hydroarm_control*", "hydroarm_sim*", "hydroarm_msgs_py*"]),
+    package_data={"": ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/experiments", glob("config/experiments/*.yaml")),
+        (f"share/{PACKAGE}/config/urdf", glob("config/urdf/*.urdf")),
+    ],
+    install_requires=["setuptools", "numpy", "pyyaml"],
+    zip_safe=True,
+    maintainer="hydroarm developers",
+    maintainer_email="hydroarm@example.com",
+    description="Anti-saturation flow optimisation for a redundant hydraulic manipulator (ROS 2).",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
+)
