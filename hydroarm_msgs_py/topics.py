@@ -84,5 +84,28 @@ ALL_TOPICS: tuple[Topic, ...] = (
     FLOW_ESTIMATE, STATUS, VALVE_COMMAND, HPS_STATE, CHAMBER_PRESSURES, CLOCK, DIAGNOSTICS,
 )
 
+# Keys of the DiagnosticArray-based topics (one DiagnosticStatus each; values are repr(float)
+# strings, booleans "true"/"false"). SI units unless the key says otherwise.
+FLOW_ESTIMATE_KEYS = (
+    "method",  # resolution method name
+    "demand_flow_before",  # Q_d of eq 17 before eqs 20-21 [m^3/s]
+    "demand_flow_after",  # Q_kn of eq 22 [m^3/s]
+    "q_f", "q_max", "q_leak",  # eq 20 threshold, pump maximum, leakage [m^3/s]
+    "k_n",  # eq 20 correction applied (1 when none)
+    "scale",  # achieved / commanded endpoint velocity
+    "saturated",  # "true" when the demand before correction exceeded Q_max
+    "compute_time",  # wall time of the resolution step [s]
+    "manipulability",  # sqrt(det(J J^T)) [m^3]
+    "fallback",  # "true" when the method fell back for this step
+)  # followed by one "joint_flow/<joint name>" key per joint [m^3/s]
+HPS_STATE_KEYS = (
+    "supply_pressure",  # pump outlet pressure [Pa]
+    "pressure_setpoint",  # [Pa]
+    "pump_flow",  # pump outlet flow (flow meter) [m^3/s]
+    "relief_flow",  # flow through the relief valve [m^3/s]
+    "energy",  # E_c = integral of p Q dt at the pump outlet (eq 38) [J]
+    "q_max",  # current maximum pump flow setting [m^3/s]
+)
+
 # Services (relative to the prefix).
 PAUSE_SERVICE = "pause"  # std_srvs/srv/SetBool on flow_optimizer: true holds the arm still

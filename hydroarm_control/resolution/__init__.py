@@ -1,1 +1,24 @@
-"""Redundancy resolution (eqs 14-34) and the optimal method; see base.py and registry."""
+"""Redundancy resolution (eqs 14-34) behind one name-keyed registry.
+
+    from hydroarm_control.resolution import resolve
+    result = resolve(model, q, xdot, "flow_optimization")
+"""
+
+from hydroarm_control.resolution.base import Resolution, ResolutionParams
+from hydroarm_control.resolution.registry import (
+    Method,
+    Resolver,
+    UnknownMethodError,
+    get_method,
+    methods,
+    register,
+    resolve,
+)
+
+# Method modules register themselves on import; keep this list in sync with the method files.
+from hydroarm_control.resolution import methods as _paper_methods  # noqa: E402,F401
+
+__all__ = [
+    "Method", "Resolution", "ResolutionParams", "Resolver", "UnknownMethodError", "get_method",
+    "methods", "register", "resolve",
+]

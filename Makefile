@@ -1,0 +1,17 @@
+# The two commands of the README are `make run` and `make test`; both set everything up first.
+.PHONY: setup run test bench circle lint
+
+setup:
+	@bash scripts/setup.sh
+
+run: setup
+	@.venv/bin/hydroarm-experiments
+
+circle: setup
+	@.venv/bin/hydroarm-circle
+
+test: setup
+	@ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python -m pytest -q test
+
+bench: setup
+	@.venv/bin/python -m bench

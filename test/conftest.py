@@ -1,0 +1,20 @@
+"""Shared test setup: ROS traffic stays on loopback, each test process on its own domain."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from test.ros_env import ros_environment
+
+# Set before anything imports rclpy: loopback only, and a domain of this process's own.
+os.environ.update(ros_environment())
+
+
+@pytest.fixture(scope="session")
+def arm():
+    """The arm built from the shipped config (one per test session; do not share across threads)."""
+    from hydroarm_control.model import ArmModel
+
+    return ArmModel.from_config()
