@@ -16,7 +16,7 @@ from hydroarm_control.resolution.registry import (
 )
 
 # Method modules register themselves on import; keep this list in sync with the method files.
-from hydroarm_control.resolution import methods as _paper_methods  # noqa: E402,F401
+import hydroarm_control.resolution.paper  # noqa: E402,F401  (the paper's four methods)
 
 __all__ = [
     "Method", "Resolution", "ResolutionParams", "Resolver", "UnknownMethodError", "get_method",
