@@ -90,3 +90,15 @@ dynamics_assumed:
   link_masses_kg: [30.0, 20.0, 40.0, 25.0, 8.0, 12.0, 6.0]
   link_radius_m: 0.06
   payload_kg: 0.0
+
+# The `optimal` method (issue 7, docs/optimal.md): per step the convex QP
+#   min -W s + sum_i (G+_i u+_i + G-_i u-_i) / Q_ref + (rho/2) ||q_dot - q_dot_prev||^2
+#   s.t. J q_dot = s xdot, 0 <= s <= 1, sum flows + Q_l <= Q_f, joint position and speed boxes.
+optimal:
+  scale_weight: 100.0              # W: dominant, so s is maximised before flow is minimised
+  smoothness_weight_s2_rad2: 2.0   # rho [s^2/rad^2]: keeps valve commands from jumping
+  flow_reference_lpm: 25.0         # Q_ref: flow that costs 1 per second in the objective
+  joint_limit_margin_deg: 1.0      # joint position limits are kept this far inside Table 1's
+  time_budget_ms: 3.0              # slower solves fall back to anti_saturation_flow_optimization
+  solver: proxsuite                # QP backend, chosen by bench/bench_optimal.py (docs/optimal.md)
+  max_iterations: 200              # solver iteration cap; hitting it also falls back

@@ -286,6 +286,19 @@ class DynamicsConfig:
 
 
 @dataclass(frozen=True)
+class OptimalConfig:
+    """The `optimal` method's QP (issue 7, docs/optimal.md) in SI."""
+
+    scale_weight: float  # W: weight of -s, dominant so the task scale is maximised first [1]
+    smoothness_weight: float  # rho of (rho/2)||q_dot - q_dot_prev||^2 [s^2/rad^2]
+    flow_reference: float  # Q_ref dividing the eq 19 flow in the objective [m^3/s]
+    joint_limit_margin: float  # joint position limits shrunk by this on each side [rad]
+    time_budget: float  # a solve slower than this falls back to the paper's method [s]
+    solver: str  # QP backend name (see hydroarm_control.resolution.optimal.SOLVERS)
+    max_iterations: int  # solver iteration cap (a cap hit counts as a failure -> fallback)
+
+
+@dataclass(frozen=True)
 class HydroarmConfig:
     """Everything in `config/hydroarm.yaml`, validated and in SI."""
 
@@ -298,6 +311,7 @@ class HydroarmConfig:
     resolution: ResolutionConfig
     planner: PlannerConfig
     dynamics: DynamicsConfig
+    optimal: OptimalConfig
     source: str = field(default="", compare=False)
 
     @property
@@ -348,6 +362,7 @@ def parse_config(root: Section) -> HydroarmConfig:
         resolution=_parse_resolution(root.section("resolution")),
         planner=_parse_planner(root.section("planner")),
         dynamics=_parse_dynamics(root.section("dynamics_assumed")),
+        optimal=_parse_optimal(root.section("optimal")),
         source=root.source,
     )
 
@@ -461,6 +476,18 @@ def _parse_planner(sec: Section) -> PlannerConfig:
             omega=circle.number("omega_rad_s"),
         ),
         start_joints=tuple(math.radians(v) for v in start),
+    )
+
+
+def _parse_optimal(sec: Section) -> OptimalConfig:
+    return OptimalConfig(
+        scale_weight=sec.number("scale_weight", lo=0.0, lo_open=True),
+        smoothness_weight=sec.number("smoothness_weight_s2_rad2", lo=0.0),
+        flow_reference=sec.number("flow_reference_lpm", lo=0.0, lo_open=True) * LPM,
+        joint_limit_margin=math.radians(sec.number("joint_limit_margin_deg", lo=0.0, hi=10.0)),
+        time_budget=sec.number("time_budget_ms", lo=0.0, lo_open=True, hi=1000.0) * 1e-3,
+        solver=sec.string("solver"),
+        max_iterations=sec.integer("max_iterations", lo=1),
     )
 
 

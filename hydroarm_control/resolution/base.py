@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from hydroarm_control.model.config import HydroarmConfig
+from hydroarm_control.model.config import HydroarmConfig, OptimalConfig
 
 FloatArray = NDArray[np.float64]
 
@@ -32,6 +32,7 @@ class ResolutionParams:
     max_damping: float  # damping lambda at zero manipulability [m]
     idle_speed: float  # |xdot| below this [m/s] commands q_dot = 0
     dt: float  # control period [s], for joint-limit bounds over one step
+    optimal: OptimalConfig | None = None  # the optimal method's QP settings (None: the model's)
 
     @classmethod
     def from_config(cls, config: HydroarmConfig) -> ResolutionParams:
@@ -39,7 +40,7 @@ class ResolutionParams:
         return cls(
             k=r.k, k_m=r.k_m, q_f=h.q_f, q_max=h.q_max, q_leak=h.q_leak,
             manipulability_threshold=r.manipulability_threshold, max_damping=r.max_damping,
-            idle_speed=r.idle_speed, dt=config.planner.control_period,
+            idle_speed=r.idle_speed, dt=config.planner.control_period, optimal=config.optimal,
         )
 
 
