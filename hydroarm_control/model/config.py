@@ -258,6 +258,7 @@ class ResolutionConfig:
     manipulability_threshold: float  # [m^3]
     max_damping: float  # [m]
     idle_speed: float  # [m/s]
+    near_limit_fraction: float = 0.1  # Resolution.near_limit band, fraction of each joint's range
 
 
 @dataclass(frozen=True)
@@ -459,6 +460,7 @@ def _parse_resolution(sec: Section) -> ResolutionConfig:
         manipulability_threshold=sec.number("manipulability_threshold", lo=0.0),
         max_damping=sec.number("max_damping", lo=0.0),
         idle_speed=sec.number("idle_speed", lo=0.0),
+        near_limit_fraction=sec.number("near_limit_fraction", 0.1, lo=0.0, hi=0.5),
     )
 
 

@@ -33,6 +33,7 @@ class ResolutionParams:
     idle_speed: float  # |xdot| below this [m/s] commands q_dot = 0
     dt: float  # control period [s], for joint-limit bounds over one step
     optimal: OptimalConfig | None = None  # the optimal method's QP settings (None: the model's)
+    near_limit_fraction: float = 0.1  # `near_limit`: a joint within this fraction of its range
 
     @classmethod
     def from_config(cls, config: HydroarmConfig) -> ResolutionParams:
@@ -41,6 +42,7 @@ class ResolutionParams:
             k=r.k, k_m=r.k_m, q_f=h.q_f, q_max=h.q_max, q_leak=h.q_leak,
             manipulability_threshold=r.manipulability_threshold, max_damping=r.max_damping,
             idle_speed=r.idle_speed, dt=config.planner.control_period, optimal=config.optimal,
+            near_limit_fraction=r.near_limit_fraction,
         )
 
 
