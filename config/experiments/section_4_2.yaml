@@ -1,0 +1,37 @@
+# Section 4.2 of Cheng, Li, Ding, Xu (Actuators 2021): flow optimisation without saturation.
+# Read by hydroarm_control.experiments.protocol; run by `hydroarm-experiments`.
+# Units are in the key names (the paper's units); the loader converts to SI.
+schema_version: 1
+protocol:
+  name: section_4_2
+  title: "Section 4.2: flow optimisation without saturation"
+  source: "Section 4.2, Figures 7-11"
+  supply_pressure_mpa: 12.0        # "the system pressure was set to 12 MPa"
+  q_max_lpm: 26.5                  # "the maximum supply flow of the HPS was set to 26.5 L/min"
+  # Not given in Section 4.2 (no saturation, the flow cap never acts): the config's eq 20 threshold.
+  q_f_lpm: 25.0
+  control_period_s: 0.01           # "the experiment sampling time is 10 ms"
+  start_joints_deg: [0, -30, 0, 60, 0, 0, 0]
+  circle:                          # eq 36
+    center_m: [0.0, 1.4, 1.4]
+    radius_m: 0.4
+    omega_rad_s: 1.27
+  algorithm_start_s: 10.0          # "the experimental algorithm started from t = 10 s"
+  algorithm_end_s: 40.0            # "... and the manipulator stopped moving after 30 s"
+  sim_end_s: 40.5                  # the plant runs a little past the stop, then exits
+  # Metrics are taken over this window [s] (the paper's "from 10 s to 40 s").
+  analysis_window_s: [10.0, 40.0]
+  # The endpoint path every position/direction error is measured against ("normal trajectory").
+  reference: {protocol: section_4_2, run: pseudo_inverse}
+  runs:
+    - {name: pseudo_inverse, method: pseudo_inverse}            # eq 14
+    - {name: flow_optimization, method: flow_optimization}      # eq 34
+    - {name: optimal, method: optimal, beyond_paper: true}      # issue 7
+  # A shortened variant (`hydroarm-experiments --quick`, used by CI): the algorithm starts at 1 s
+  # and runs 6 s, long enough for the arm to reach the circle and go most of the way round it
+  # (omega 1.27 rad/s: one lap is 4.9 s).
+  quick:
+    algorithm_start_s: 1.0
+    algorithm_end_s: 7.0
+    sim_end_s: 7.2
+    analysis_window_s: [2.5, 7.0]

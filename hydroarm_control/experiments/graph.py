@@ -1,0 +1,67 @@
+"""The node graph of one experiment run: which executables, with which parameters.
+
+Parameter names are the nodes' own (docs/nodes.md); this is the one place that maps a protocol
+(SI) onto them. Everything not set here comes from the nodes' defaults, which are the shipped
+config: gains, k_v, the mass model, valve sizes and Q_l are the same for every method and run.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from hydroarm_control.experiments.launch import LaunchPlan, NodeSpec, ParamValue
+from hydroarm_control.experiments.protocol import Protocol, RunSpec
+from hydroarm_control.model.config import LPM, MPA
+
+RECORDER = "bag_recorder"
+PLANT = "sim_plant"
+CHAIN = ("target_generator", "planner", "flow_optimizer", "valve_controller")
+ALL_NODES = (RECORDER, *CHAIN, PLANT)
+
+
+def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
+                    ) -> dict[str, dict[str, ParamValue]]:
+    """Parameters of every node of `run` (before the protocol's verbatim `node_parameters`)."""
+    q_max_lpm = protocol.run_q_max(run) / LPM
+    q_f_lpm = protocol.q_f / LPM
+    common: dict[str, ParamValue] = {"use_sim_time": True}
+    params: dict[str, dict[str, ParamValue]] = {
+        RECORDER: {**common, "output": str(bag_dir), "method": run.method,
+                   "protocol": protocol.name, "run": run.name},
+        "target_generator": {
+            **common,
+            "start_time_s": protocol.algorithm_start,
+            "duration_s": protocol.algorithm_duration,
+            "center_m": [float(c) for c in protocol.center],
+            "radius_m": protocol.radius,
+            "omega_rad_s": protocol.omega,
+        },
+        "planner": {**common, "control_period_s": protocol.control_period},
+        "flow_optimizer": {**common, "method": run.method, "q_f_lpm": q_f_lpm,
+                           "q_max_lpm": q_max_lpm},
+        "valve_controller": {**common},
+        PLANT: {
+            **common,
+            "duration_s": protocol.sim_end,
+            "wait_for_subscribers": True,
+            "q_max_lpm": q_max_lpm,
+            "supply_pressure_mpa": protocol.supply_pressure / MPA,
+            "start_joints_deg": [math.degrees(v) for v in protocol.start_joints],
+            "control_period_s": protocol.control_period,
+        },
+    }
+    for node, extra in protocol.node_parameters.items():
+        params.setdefault(node, dict(common)).update(extra)
+    return params
+
+
+def launch_plan(protocol: Protocol, run: RunSpec, bag_dir: Path, log_dir: Path,
+                *, timeout: float | None = None) -> LaunchPlan:
+    """The processes of one run, recorder first and plant last (the plant waits for the rest)."""
+    params = node_parameters(protocol, run, bag_dir)
+    nodes = tuple(NodeSpec(name, params[name]) for name in ALL_NODES)
+    # Generous wall limit: start-up plus the sim time at no worse than 1/4 real time.
+    limit = timeout if timeout is not None else 60.0 + 4.0 * protocol.sim_end
+    return LaunchPlan(label=f"{protocol.name}/{run.name}", nodes=nodes, plant=PLANT,
+                      recorder=RECORDER, log_dir=log_dir, timeout=limit)

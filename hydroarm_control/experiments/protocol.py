@@ -1,0 +1,285 @@
+"""Experiment protocols of Section 4, loaded from `config/experiments/*.yaml`.
+
+A protocol is the paper's experimental setting (supply pressure and Q_max, the eq 36 circle, the
+10 ms step, the start pose, the algorithm window t = 10 s .. 40 s) plus the runs to make, one per
+resolution method. Everything is validated on load through the shared `Section` reader, so a bad
+value fails with the file, the dotted key, the value and what was expected. Units: SI here; the
+YAML keeps the paper's units in its key names (L/min, MPa, deg).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Literal
+
+from hydroarm_control.model.config import LPM, MPA, N_JOINTS, Section, config_dir, read_yaml
+from hydroarm_control.model.errors import ConfigError
+
+RunRole = Literal["method", "unsaturated"]
+ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
+
+QUICK_SUFFIX = "_quick"
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a protocol: a resolution method under the protocol's (or its own) supply."""
+
+    name: str  # unique in the protocol; the bag directory name
+    method: str  # resolution method (registry name)
+    q_max: float | None = None  # [m^3/s] overrides the protocol's Q_max (unlimited-pump run)
+    role: RunRole = "method"  # "unsaturated": the unlimited-pump run of issue 7
+    beyond_paper: bool = False  # not one of the paper's runs
+
+
+@dataclass(frozen=True)
+class RunRef:
+    """A run of some protocol (the reference path of position/direction errors)."""
+
+    protocol: str
+    run: str
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """One Section 4 experiment, in SI."""
+
+    name: str
+    title: str
+    source: str
+    supply_pressure: float  # [Pa]
+    q_max: float  # [m^3/s]
+    q_f: float  # [m^3/s] eq 20 threshold
+    control_period: float  # [s]
+    start_joints: tuple[float, ...]  # [rad]
+    center: tuple[float, float, float]  # eq 36 circle centre [m]
+    radius: float  # [m]
+    omega: float  # [rad/s]
+    algorithm_start: float  # [s] sim time the target starts moving (eq 36 t = 0)
+    algorithm_end: float  # [s]
+    sim_end: float  # [s] the plant stops here
+    analysis_window: tuple[float, float]  # [s]
+    reference: RunRef
+    runs: tuple[RunSpec, ...]
+    quick_overrides: Mapping[str, object] = field(default_factory=dict, compare=False)
+    node_parameters: Mapping[str, Mapping[str, ParamValue]] = field(default_factory=dict,
+                                                                     compare=False)
+    source_file: str = field(default="", compare=False)
+    is_quick: bool = False
+
+    @property
+    def base_name(self) -> str:
+        """The paper's protocol name (without the quick suffix)."""
+        return self.name[: -len(QUICK_SUFFIX)] if self.is_quick else self.name
+
+    def run(self, name: str) -> RunSpec:
+        for r in self.runs:
+            if r.name == name:
+                return r
+        raise KeyError(f"protocol {self.name} has no run {name!r}; runs: "
+                       f"{', '.join(r.name for r in self.runs)}")
+
+    def run_q_max(self, run: RunSpec) -> float:
+        """Q_max of one run [m^3/s]."""
+        return run.q_max if run.q_max is not None else self.q_max
+
+    @property
+    def algorithm_duration(self) -> float:
+        return self.algorithm_end - self.algorithm_start
+
+    def quick(self) -> Protocol:
+        """The shortened variant (CI, `--quick`): same settings, the `quick:` times."""
+        if self.is_quick:
+            return self
+        q = self.quick_overrides
+        window = q.get("analysis_window", self.analysis_window)
+        out = replace(
+            self,
+            name=self.name + QUICK_SUFFIX,
+            algorithm_start=float(q.get("algorithm_start", self.algorithm_start)),  # type: ignore[arg-type]
+            algorithm_end=float(q.get("algorithm_end", self.algorithm_end)),  # type: ignore[arg-type]
+            sim_end=float(q.get("sim_end", self.sim_end)),  # type: ignore[arg-type]
+            analysis_window=window,  # type: ignore[arg-type]
+            reference=RunRef(self.reference.protocol + QUICK_SUFFIX, self.reference.run),
+            is_quick=True,
+        )
+        _check_times(out, Section({}, "protocol.quick", self.source_file))
+        return out
+
+
+def protocol_dir() -> Path:
+    """`config/experiments` next to the shipped hydroarm.yaml."""
+    return config_dir() / "experiments"
+
+
+def shipped_protocol_paths() -> list[Path]:
+    """The shipped protocol files, in name order (section_4_2 before section_4_3)."""
+    return sorted(protocol_dir().glob("*.yaml"))
+
+
+def load_protocol(path_or_name: str | os.PathLike[str]) -> Protocol:
+    """Load one protocol from a file path, or by name from `config/experiments/<name>.yaml`."""
+    p = Path(path_or_name)
+    if not p.suffix and not p.exists():
+        p = protocol_dir() / f"{p.name}.yaml"
+    return parse_protocol(read_yaml(p))
+
+
+def load_protocols(names: list[str] | None = None, *, quick: bool = False) -> list[Protocol]:
+    """The named protocols (default: every shipped one), full or quick, ordered so references
+    come first. A protocol whose reference run belongs to a protocol not named brings that one
+    along with only the reference run."""
+    sources: list[str | Path] = list(names) if names else list(shipped_protocol_paths())
+    if not sources:
+        raise ConfigError("<file>", str(protocol_dir()), "at least one protocol file")
+    protocols = [load_protocol(s) for s in sources]
+    # A reference run of a protocol not asked for is made too (only that run).
+    present = {p.name for p in protocols}
+    for p in list(protocols):
+        if p.reference.protocol not in present:
+            ref = load_protocol(p.reference.protocol)
+            protocols.append(replace(ref, runs=(ref.run(p.reference.run),)))
+            present.add(ref.name)
+    if quick:
+        protocols = [p.quick() for p in protocols]
+    return order_for_references(protocols)
+
+
+def order_for_references(protocols: list[Protocol]) -> list[Protocol]:
+    """Protocols ordered so that each one's reference run is made before it is needed."""
+    by_name = {p.name: p for p in protocols}
+    if len(by_name) != len(protocols):
+        raise ConfigError("protocol.name", [p.name for p in protocols], "unique protocol names")
+    for p in protocols:
+        ref = by_name.get(p.reference.protocol)
+        if ref is None:
+            raise ConfigError("protocol.reference.protocol", p.reference.protocol,
+                              f"one of the protocols being run ({', '.join(by_name)})",
+                              p.source_file)
+        if all(r.name != p.reference.run for r in ref.runs):
+            raise ConfigError("protocol.reference.run", p.reference.run,
+                              f"a run of {ref.name} ({', '.join(r.name for r in ref.runs)})",
+                              p.source_file)
+    # References point at a protocol by name; put referenced protocols first (stable otherwise).
+    referenced = {p.reference.protocol for p in protocols if p.reference.protocol != p.name}
+    return sorted(protocols, key=lambda p: (p.name not in referenced, p.name))
+
+
+def parse_protocol(root: Section) -> Protocol:
+    version = root.integer("schema_version")
+    if version != 1:
+        raise root.error("schema_version", version, "1")
+    sec = root.section("protocol")
+    name = sec.string("name")
+    if name.endswith(QUICK_SUFFIX):
+        raise sec.error("name", name, f"a name not ending in {QUICK_SUFFIX!r}")
+    q_max = sec.number("q_max_lpm", lo=0.0, lo_open=True) * LPM
+    q_f = sec.number("q_f_lpm", lo=0.0, lo_open=True) * LPM
+    if q_f > q_max:
+        raise sec.error("q_f_lpm", q_f / LPM, f"at most q_max_lpm ({q_max / LPM})")
+    circle = sec.section("circle")
+    center = circle.numbers("center_m", 3)
+    ref = sec.section("reference")
+    runs = tuple(_parse_run(r) for r in sec.sections("runs"))
+    if not runs:
+        raise sec.error("runs", [], "at least one run")
+    names = [r.name for r in runs]
+    if len(set(names)) != len(names):
+        raise sec.error("runs", names, "unique run names")
+    protocol = Protocol(
+        name=name,
+        title=sec.string("title"),
+        source=sec.string("source"),
+        supply_pressure=sec.number("supply_pressure_mpa", lo=0.0, lo_open=True, hi=35.0) * MPA,
+        q_max=q_max,
+        q_f=q_f,
+        control_period=sec.number("control_period_s", lo=1e-4, hi=1.0),
+        start_joints=tuple(math.radians(v) for v in sec.numbers("start_joints_deg", N_JOINTS)),
+        center=(center[0], center[1], center[2]),
+        radius=circle.number("radius_m", lo=0.0, lo_open=True),
+        omega=circle.number("omega_rad_s"),
+        algorithm_start=sec.number("algorithm_start_s", lo=0.0),
+        algorithm_end=sec.number("algorithm_end_s", lo=0.0),
+        sim_end=sec.number("sim_end_s", lo=0.0, lo_open=True),
+        analysis_window=_window(sec, "analysis_window_s"),
+        reference=RunRef(ref.string("protocol"), ref.string("run")),
+        runs=runs,
+        quick_overrides=_parse_quick(sec),
+        node_parameters=_parse_node_parameters(sec),
+        source_file=root.source,
+    )
+    _check_times(protocol, sec)
+    if protocol.reference.protocol == name and protocol.reference.run not in names:
+        raise ref.error("run", protocol.reference.run, f"one of {', '.join(names)}")
+    return protocol
+
+
+def _parse_run(row: Section) -> RunSpec:
+    name = row.string("name")
+    if not name.replace("_", "").isalnum():
+        raise row.error("name", name, "letters, digits and underscores (a directory name)")
+    q_max = row.number("q_max_lpm", None, lo=0.0, lo_open=True) if row.has("q_max_lpm") else None
+    role = row.string("role", "method", choices=("method", "unsaturated"))
+    return RunSpec(
+        name=name,
+        method=row.string("method"),
+        q_max=None if q_max is None else q_max * LPM,
+        role=role,  # type: ignore[arg-type]
+        beyond_paper=row.boolean("beyond_paper", False),
+    )
+
+
+def _window(sec: Section, key: str) -> tuple[float, float]:
+    lo, hi = sec.numbers(key, 2, lo=0.0)
+    if not lo < hi:
+        raise sec.error(key, [lo, hi], "[start, end] with start < end")
+    return (lo, hi)
+
+
+def _parse_quick(sec: Section) -> dict[str, object]:
+    if not sec.has("quick"):
+        return {}
+    q = sec.section("quick")
+    out: dict[str, object] = {}
+    for key in ("algorithm_start_s", "algorithm_end_s", "sim_end_s"):
+        if q.has(key):
+            out[key[:-2]] = q.number(key, lo=0.0)
+    if q.has("analysis_window_s"):
+        out["analysis_window"] = _window(q, "analysis_window_s")
+    unknown = set(q.data) - {"algorithm_start_s", "algorithm_end_s", "sim_end_s",
+                             "analysis_window_s"}
+    if unknown:
+        raise q.error(sorted(unknown)[0], q.data[sorted(unknown)[0]],
+                      "one of algorithm_start_s, algorithm_end_s, sim_end_s, analysis_window_s")
+    return out
+
+
+def _parse_node_parameters(sec: Section) -> dict[str, dict[str, ParamValue]]:
+    """Optional `node_parameters: {node: {param: value}}`, passed verbatim to that node."""
+    if not sec.has("node_parameters"):
+        return {}
+    nodes = sec.section("node_parameters")
+    out: dict[str, dict[str, ParamValue]] = {}
+    for node in nodes.data:
+        params = nodes.section(str(node))
+        for key, value in params.data.items():
+            if not isinstance(value, (bool, int, float, str, list)):
+                raise params.error(str(key), value, "a scalar or a list of scalars")
+        out[str(node)] = dict(params.data)
+    return out
+
+
+def _check_times(p: Protocol, sec: Section) -> None:
+    if not p.algorithm_start < p.algorithm_end:
+        raise sec.error("algorithm_end_s", p.algorithm_end,
+                        f"a time after algorithm_start_s ({p.algorithm_start})")
+    if p.sim_end < p.algorithm_end:
+        raise sec.error("sim_end_s", p.sim_end, f"at least algorithm_end_s ({p.algorithm_end})")
+    lo, hi = p.analysis_window
+    if lo < p.algorithm_start or hi > p.sim_end:
+        raise sec.error("analysis_window_s", list(p.analysis_window),
+                        f"a window inside [{p.algorithm_start}, {p.sim_end}]")
