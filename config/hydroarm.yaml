@@ -59,23 +59,39 @@ hydraulics:
   q_f_lpm: 25.0                  # eq 20 threshold; Section 4.3 uses 15 with Q_max 17 (assumed here)
   q_leak_lpm: 0.5                # Q_l of eq 17 (assumed; not given in the paper)
 
-# Redundancy resolution gains (eqs 20-34). The paper does not give k or k_m.
+# Redundancy resolution gains (eqs 20-34). The paper gives neither k nor k_m; both were chosen
+# once on the kinematic circle loop (`hydroarm-circle`, Section 4.2 settings, k_v below), the same
+# values for every method (docs/resolution.md has the sweeps).
 resolution:
   method: flow_optimization
-  k: -1000.0                     # eq 30 flow-adaptive gain [rad/m^3], k*G_i is dimensionless
-  k_m: 0.002                     # eq 34 joint-limit avoidance gain [rad^2/s]
+  # eq 30 flow-adaptive gain [rad/m^3] (<= 0: descend the flow). K grad H = k diag(G) q_s is a
+  # gradient step of length |k| on q_dot^T diag(G) q_dot; one projected step lands on the least-flow
+  # (G-weighted) solution when |k| = 1 / lambda_max(N diag(G) N), which is 3180..5710 rad/m^3 over
+  # the circle. |k| = 3000 stays below that at every step (never overshoots) and gives most of the
+  # reduction (average demand -20 % vs pseudo_inverse); |k| >= 8000 overshoots and flow rises again.
+  k: -3000.0
+  # eq 34 joint-limit avoidance gain [rad^2/s]. k_m dM/dq is < 1 deg/s beyond a quarter of a range
+  # from a limit and ~100 deg/s 2 deg from it. Without it (k_m = 0) the flow term drives joint 5
+  # 16 deg past its limit; 0.01 keeps every joint >= 2 deg inside at ~1 % of the flow saving.
+  k_m: 0.01
   # Damped least squares below this manipulability sqrt(det(J J^T)) [m^3] (Nakamura 1986);
-  # above it the inverse is the paper's plain J+ (eq 14).
+  # above it the inverse is the paper's plain J+ (eq 14). Inside the joint limits w >= 0.05.
   manipulability_threshold: 0.01
   max_damping: 0.05              # lambda at zero manipulability [m]
   # Below this endpoint speed [m/s] the command is "hold": q_dot = 0, so a released teleop stick
   # does not let the null-space joint-limit term (eq 34) drift the arm.
   idle_speed: 1.0e-6
+  near_limit_fraction: 0.1       # Resolution.near_limit: a joint within 10 % of its range of a limit
 
 # Planner (eqs 36-37), Section 4.2 settings.
 planner:
   control_period_s: 0.01         # "the experiment sampling time is 10 ms"
-  k_v: 3.0                       # eq 37 gain [1/s] (assumed; not given in the paper)
+  # eq 37 gain [1/s] (not given in the paper). The endpoint settles on a circle of radius
+  # R k_v / sqrt(k_v^2 + w^2), speed w R k_v / sqrt(k_v^2 + w^2): k_v = 1 gives 314 mm/s, the
+  # paper's measured normal average endpoint speed (308 mm/s, Section 4.3), and a pseudo-inverse
+  # peak demand of 26.6 L/min at the Section 4.2 supply of 26.5. (k_v = 3 asks 529 mm/s and drives
+  # the pseudo-inverse arm through near-singular poses, peak demand > 2000 L/min.)
+  k_v: 1.0
   max_speed_m_s: 1.0             # speed limit on the eq 37 output (assumed)
   circle:
     center_m: [0.0, 1.4, 1.4]    # (x0, y0, z0)

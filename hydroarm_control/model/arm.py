@@ -31,7 +31,7 @@ def as_vector(value: object, n: int, name: str) -> FloatArray:
         raise InputError(f"{name} must be {n} numbers, got {value!r}") from err
     if arr.shape != (n,):
         raise InputError(f"{name} must have shape ({n},), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():  # (the method form is several times faster per call)
         raise InputError(f"{name} must be finite, got {arr.tolist()}")
     return arr
 

@@ -12,7 +12,7 @@ q_dot_i >= 0 and A_i2 for q_dot_i < 0, exactly as the paper writes it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +32,22 @@ class CylinderGeometry:
     phi: FloatArray  # [rad]
     area_extend: FloatArray  # A_i1 [m^2] (linear) or displacement [m^3/rad] (swing)
     area_retract: FloatArray  # A_i2
+    # Constants of eq 7 precomputed once (the control loop evaluates f_i every step):
+    # f_i = bc_i sin(beta_i) / sqrt(b2c2_i - 2bc_i cos(beta_i)) + swing_i.
+    _bc: FloatArray = field(init=False, repr=False, compare=False)
+    _two_bc: FloatArray = field(init=False, repr=False, compare=False)
+    _b2c2: FloatArray = field(init=False, repr=False, compare=False)
+    _swing: FloatArray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        lin = self.linear
+        bc = np.where(lin, self.b * self.c, 0.0)
+        consts = {"_bc": bc, "_two_bc": 2.0 * bc,
+                  "_b2c2": np.where(lin, self.b**2 + self.c**2, 1.0),
+                  "_swing": np.where(lin, 0.0, 1.0)}
+        for name, value in consts.items():
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
 
     @classmethod
     def from_config(cls, config: HydroarmConfig) -> CylinderGeometry:
@@ -60,10 +76,8 @@ class CylinderGeometry:
     def velocity_ratios(self, q: FloatArray) -> FloatArray:
         """f_i(q_i) of eq 11: gamma_i of eq 7 [m/rad] for linear joints, 1 for swing joints."""
         beta = q + self.phi
-        l2 = self.b**2 + self.c**2 - 2.0 * self.b * self.c * np.cos(beta)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gamma = self.b * self.c * np.sin(beta) / np.sqrt(l2)
-        return np.where(self.linear, gamma, 1.0)
+        length = np.sqrt(self._b2c2 - self._two_bc * np.cos(beta))
+        return self._bc * np.sin(beta) / length + self._swing
 
     def joint_angles(self, lengths: FloatArray) -> FloatArray:
         """Eq 5, the inverse of eq 4: q_i = arccos((b^2 + c^2 - l^2) / (2 b c)) - phi_i."""

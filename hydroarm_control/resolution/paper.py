@@ -1,0 +1,120 @@
+"""The paper's four redundancy-resolution methods (Section 3), registered by name.
+
+    pseudo_inverse                      q_dot = J+ xdot                                    eq 14
+    anti_saturation                     eq 14, then q_k = k_n q_dot                        eqs 20-24
+    flow_optimization                   q_e = J+ xdot + N (K grad H - k_m grad M)          eq 34
+    anti_saturation_flow_optimization   eq 34, then eqs 20-21                              Figure 5
+
+with N = I - J+ J (eq 25), K = k diag(q_s) and q_s = J+ xdot (eq 30; k <= 0 descends the flow),
+grad H_i = f_i(q_i) A_i with the area of q_s_i's direction (eq 29, `flow_gradient`), grad M the
+exact gradient of the joint-limit index of eq 32 (`joint_limits`), and k_n = min(1, Q_f / (Q_d -
+Q_l)) (eq 20, `flow_cap`; applied whenever it is < 1 so the velocity never jumps).
+
+Decisions shared by all four (docs/resolution.md):
+- J+ is the damped pseudo-inverse of `pinv`: exactly eq 14 while sqrt(det(J J^T)) is at or above
+  `manipulability_threshold`, damped least squares below it (`damped` flag).
+- |xdot| < `idle_speed` commands q_dot = 0 ("hold"): no null-space drift when a stick is released.
+- `saturated` means the demand flow before correction, Q_d (eq 17), exceeds Q_max.
+- `demand_flow_before` is Q_d of the method's velocity before eqs 20-21, `demand_flow_after` is
+  eq 22 of the velocity commanded; `scale` = k_n, so J q_dot = scale xdot (eq 24) above the
+  damping threshold.
+
+Inputs arrive validated (`registry.resolve`, `Resolver.step`); the hot path avoids re-checking.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.model.errors import InputError
+from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionParams
+from hydroarm_control.resolution.flow_cap import cap_flow
+from hydroarm_control.resolution.flow_gradient import FlowRates
+from hydroarm_control.resolution.joint_limits import limit_gradient, near_limit
+from hydroarm_control.resolution.pinv import damped_pseudo_inverse, project_null
+from hydroarm_control.resolution.registry import register
+
+
+def task_jacobian(model: ArmModel, q: FloatArray) -> FloatArray:
+    """The first three rows of eq 13's Jacobian (Section 4.1), base frame [m/rad].
+
+    Same as `ArmModel.position_jacobian` without re-validating `q` (hot path).
+    """
+    jac = pin.computeFrameJacobian(model.pin_model, model.pin_data, q, model.tool_frame_id,
+                                   pin.LOCAL_WORLD_ALIGNED)
+    return jac[:3]
+
+
+def flow_optimized_velocity(jacobian: FloatArray, inverse: FloatArray, qs: FloatArray,
+                            grad_h: FloatArray, grad_m: FloatArray, k: float, k_m: float
+                            ) -> FloatArray:
+    """Eq 34: q_e = q_s + N (K grad H - k_m grad M) with K = k diag(q_s) (eq 30) [rad/s]."""
+    return qs + project_null(jacobian, inverse, k * qs * grad_h - k_m * grad_m)
+
+
+@dataclass(frozen=True)
+class PaperMethod:
+    """One of the paper's methods: eq 14 or eq 34, optionally followed by eqs 20-21."""
+
+    name: str
+    flow_optimization: bool  # eq 34 instead of eq 14
+    anti_saturation: bool  # eqs 20-21 after it
+
+    def solve(self, model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
+              previous: FloatArray | None = None) -> Resolution:
+        start = time.perf_counter()
+        jac = task_jacobian(model, q)
+        inv = damped_pseudo_inverse(jac, params.manipulability_threshold, params.max_damping)
+        rates = FlowRates.at(model.cylinders, q)
+        x0, x1, x2 = xdot.tolist()
+        if math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) < params.idle_speed:
+            qdot = np.zeros(model.n)
+        else:
+            qdot = inv.matrix @ xdot  # q_s, eq 14
+            if self.flow_optimization:
+                qdot = flow_optimized_velocity(
+                    jac, inv.matrix, qdot, rates.gradient(qdot),
+                    limit_gradient(q, model.lower, model.upper), params.k, params.k_m)
+        flows = rates.joint_flows(qdot)
+        if self.anti_saturation:
+            cap = cap_flow(qdot, flows, params.q_f, params.q_leak)
+            qdot, flows, k_n = cap.qdot, cap.joint_flows, cap.k_n
+            before, after = cap.demand_before, cap.demand_after
+        else:
+            k_n = 1.0
+            before = after = float(flows.sum()) + params.q_leak
+        if not (math.isfinite(before) and np.isfinite(qdot).all()):
+            raise InputError(f"{self.name}: non-finite joint velocity for q={q.tolist()}, "
+                             f"xdot={xdot.tolist()} (is xdot absurdly large?)")
+        return Resolution(
+            method=self.name,
+            qdot=qdot,
+            joint_flows=flows,
+            demand_flow_before=before,
+            demand_flow_after=after,
+            k_n=k_n,
+            scale=k_n,
+            saturated=before > params.q_max,
+            manipulability=inv.manipulability,
+            damped=inv.damped,
+            near_limit=near_limit(q, model.lower, model.upper, params.near_limit_fraction),
+            compute_time=time.perf_counter() - start,
+        )
+
+
+PSEUDO_INVERSE = register(PaperMethod("pseudo_inverse", False, False))
+ANTI_SATURATION = register(PaperMethod("anti_saturation", False, True))
+FLOW_OPTIMIZATION = register(PaperMethod("flow_optimization", True, False))
+ANTI_SATURATION_FLOW_OPTIMIZATION = register(
+    PaperMethod("anti_saturation_flow_optimization", True, True))
+
+PAPER_METHODS: tuple[str, ...] = (
+    PSEUDO_INVERSE.name, ANTI_SATURATION.name, FLOW_OPTIMIZATION.name,
+    ANTI_SATURATION_FLOW_OPTIMIZATION.name,
+)
