@@ -1,0 +1,23 @@
+"""Errors of the bridge layer (one root under HydroarmError)."""
+
+from __future__ import annotations
+
+from hydroarm_control.model.errors import HydroarmError
+
+COMMAND_REJECT_REASONS: tuple[str, ...] = ("non_finite", "out_of_range", "length", "names",
+                                           "mode", "malformed")
+
+
+class BridgeError(HydroarmError):
+    """The link cannot be set up or used (bind failure, closed socket, ...)."""
+
+
+class CommandRejected(BridgeError, ValueError):
+    """A command from ROS that must not reach the target; `reason` in COMMAND_REJECT_REASONS."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        if reason not in COMMAND_REJECT_REASONS:
+            raise ValueError(f"unknown reject reason {reason!r}")
+        self.reason = reason
+        self.detail = detail
+        super().__init__(f"command rejected ({reason}): {detail}")
