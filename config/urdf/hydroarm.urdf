@@ -5,133 +5,133 @@
   <joint name="joint1" type="revolute">
     <parent link="base_link"/>
     <child link="link1"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.785398163" upper="0.785398163" velocity="1.04719755" effort="1e5"/>
+    <limit lower="-0.7853981633974483" upper="0.7853981633974483" velocity="1.0471975511965976" effort="1e5"/>
   </joint>
   <link name="link1">
     <inertial>
-      <origin xyz="0 -0.0275 0.5075" rpy="0 0 0"/>
-      <mass value="30"/>
-      <inertia ixx="2.610125" ixy="0" ixz="0" iyy="2.60264155" iyz="0.138103729" izz="0.0614834533"/>
+      <origin xyz="0.0 -0.0275 0.5075000000000001" rpy="0 0 0"/>
+      <mass value="30.0"/>
+      <inertia ixx="2.6101249999999996" ixy="0.0" ixz="0.0" iyy="2.602641546697314" iyz="0.13810372913138155" izz="0.061483453302685204"/>
     </inertial>
     <visual>
-      <origin xyz="0 -0.0275 0.5075" rpy="0 0 0"/>
+      <origin xyz="0.0 -0.0275 0.5075000000000001" rpy="0 0 0"/>
       <geometry><sphere radius="0.06"/></geometry>
     </visual>
   </link>
   <joint name="joint2" type="revolute">
     <parent link="link1"/>
     <child link="link2"/>
-    <origin xyz="0 -0.055 1.015" rpy="-1.57079633 0 -1.57079633"/>
+    <origin xyz="0.0 -0.055 1.0150000000000001" rpy="-1.5707963267948966 0.0 -1.5707963267948966"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.04719755" upper="0.698131701" velocity="1.04719755" effort="1e5"/>
+    <limit lower="-1.0471975511965976" upper="0.6981317007977318" velocity="1.0471975511965976" effort="1e5"/>
   </joint>
   <link name="link2">
     <inertial>
-      <origin xyz="0 -0.1125 0" rpy="0 0 0"/>
-      <mass value="20"/>
-      <inertia ixx="0.102375" ixy="0" ixz="0" iyy="0.036" iyz="0" izz="0.102375"/>
+      <origin xyz="0.0 -0.1125 0.0" rpy="0 0 0"/>
+      <mass value="20.0"/>
+      <inertia ixx="0.10237500000000001" ixy="0.0" ixz="0.0" iyy="0.036" iyz="0.0" izz="0.10237500000000001"/>
     </inertial>
     <visual>
-      <origin xyz="0 -0.1125 0" rpy="0 0 0"/>
+      <origin xyz="0.0 -0.1125 0.0" rpy="0 0 0"/>
       <geometry><sphere radius="0.06"/></geometry>
     </visual>
   </link>
   <joint name="joint3" type="revolute">
     <parent link="link2"/>
     <child link="link3"/>
-    <origin xyz="0 -0.225 0" rpy="1.57079633 0 -1.57079633"/>
+    <origin xyz="0.0 -0.225 0.0" rpy="1.5707963267948966 0.0 -1.5707963267948966"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.785398163" upper="0.785398163" velocity="1.04719755" effort="1e5"/>
+    <limit lower="-0.7853981633974483" upper="0.7853981633974483" velocity="1.0471975511965976" effort="1e5"/>
   </joint>
   <link name="link3">
     <inertial>
-      <origin xyz="0 0 0.423" rpy="0 0 0"/>
-      <mass value="40"/>
-      <inertia ixx="2.42172" ixy="0" ixz="0" iyy="2.42172" iyz="0" izz="0.072"/>
+      <origin xyz="0.0 0.0 0.423" rpy="0 0 0"/>
+      <mass value="40.0"/>
+      <inertia ixx="2.42172" ixy="0.0" ixz="0.0" iyy="2.42172" iyz="0.0" izz="0.072"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.423" rpy="0 0 0"/>
+      <origin xyz="0.0 0.0 0.423" rpy="0 0 0"/>
       <geometry><sphere radius="0.06"/></geometry>
     </visual>
   </link>
   <joint name="joint4" type="revolute">
     <parent link="link3"/>
     <child link="link4"/>
-    <origin xyz="0 0 0.846" rpy="-1.57079633 0 0"/>
+    <origin xyz="0.0 0.0 0.846" rpy="-1.5707963267948966 0.0 0.0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="0" upper="2.0943951" velocity="1.04719755" effort="1e5"/>
+    <limit lower="0.0" upper="2.0943951023931953" velocity="1.0471975511965976" effort="1e5"/>
   </joint>
   <link name="link4">
     <inertial>
-      <origin xyz="0 -0.18 0" rpy="0 0 0"/>
-      <mass value="25"/>
-      <inertia ixx="0.2925" ixy="0" ixz="0" iyy="0.045" iyz="0" izz="0.2925"/>
+      <origin xyz="0.0 -0.18 0.0" rpy="0 0 0"/>
+      <mass value="25.0"/>
+      <inertia ixx="0.2925" ixy="0.0" ixz="0.0" iyy="0.045" iyz="0.0" izz="0.2925"/>
     </inertial>
     <visual>
-      <origin xyz="0 -0.18 0" rpy="0 0 0"/>
+      <origin xyz="0.0 -0.18 0.0" rpy="0 0 0"/>
       <geometry><sphere radius="0.06"/></geometry>
     </visual>
   </link>
   <joint name="joint5" type="revolute">
     <parent link="link4"/>
     <child link="link5"/>
-    <origin xyz="0 -0.36 0" rpy="0 0 -1.57079633"/>
+    <origin xyz="0.0 -0.36 0.0" rpy="0.0 0.0 -1.5707963267948966"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.698131701" upper="0.698131701" velocity="1.57079633" effort="1e5"/>
+    <limit lower="-0.6981317007977318" upper="0.6981317007977318" velocity="1.5707963267948966" effort="1e5"/>
   </joint>
   <link name="link5">
     <inertial>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="8"/>
-      <inertia ixx="0.01152" ixy="0" ixz="0" iyy="0.01152" iyz="0" izz="0.01152"/>
+      <origin xyz="0.0 0.0 0.0" rpy="0 0 0"/>
+      <mass value="8.0"/>
+      <inertia ixx="0.01152" ixy="0.0" ixz="0.0" iyy="0.01152" iyz="0.0" izz="0.01152"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <origin xyz="0.0 0.0 0.0" rpy="0 0 0"/>
       <geometry><sphere radius="0.06"/></geometry>
     </visual>
   </link>
   <joint name="joint6" type="revolute">
     <parent link="link5"/>
     <child link="link6"/>
-    <origin xyz="0 0 0" rpy="-1.57079633 0 0"/>
+    <origin xyz="0.0 0.0 0.0" rpy="-1.5707963267948966 0.0 0.0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.698131701" upper="0.698131701" velocity="1.57079633" effort="1e5"/>
+    <limit lower="-0.6981317007977318" upper="0.6981317007977318" velocity="1.5707963267948966" effort="1e5"/>
   </joint>
   <link name="link6">
     <inertial>
-      <origin xyz="0 0 0.232" rpy="0 0 0"/>
-      <mass value="12"/>
-      <inertia ixx="0.226096" ixy="0" ixz="0" iyy="0.226096" iyz="0" izz="0.0216"/>
+      <origin xyz="0.0 0.0 0.232" rpy="0 0 0"/>
+      <mass value="12.0"/>
+      <inertia ixx="0.226096" ixy="0.0" ixz="0.0" iyy="0.226096" iyz="0.0" izz="0.0216"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.232" rpy="0 0 0"/>
+      <origin xyz="0.0 0.0 0.232" rpy="0 0 0"/>
       <geometry><sphere radius="0.06"/></geometry>
     </visual>
   </link>
   <joint name="joint7" type="revolute">
     <parent link="link6"/>
     <child link="link7"/>
-    <origin xyz="0 0 0.464" rpy="1.57079633 0 1.57079633"/>
+    <origin xyz="0.0 0.0 0.464" rpy="1.5707963267948966 0.0 1.5707963267948966"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.35619449" upper="2.35619449" velocity="2.0943951" effort="1e5"/>
+    <limit lower="-2.356194490192345" upper="2.356194490192345" velocity="2.0943951023931953" effort="1e5"/>
   </joint>
   <link name="link7">
     <inertial>
-      <origin xyz="0 0 0.1385" rpy="0 0 0"/>
-      <mass value="6"/>
-      <inertia ixx="0.0437645" ixy="0" ixz="0" iyy="0.0437645" iyz="0" izz="0.0108"/>
+      <origin xyz="0.0 0.0 0.1385" rpy="0 0 0"/>
+      <mass value="6.0"/>
+      <inertia ixx="0.04376450000000001" ixy="0.0" ixz="0.0" iyy="0.04376450000000001" iyz="0.0" izz="0.0108"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.1385" rpy="0 0 0"/>
+      <origin xyz="0.0 0.0 0.1385" rpy="0 0 0"/>
       <geometry><sphere radius="0.06"/></geometry>
     </visual>
   </link>
   <joint name="tool0_joint" type="fixed">
     <parent link="link7"/>
     <child link="tool0"/>
-    <origin xyz="0 0 0.277" rpy="0 0 0"/>
+    <origin xyz="0.0 0.0 0.277" rpy="0.0 0.0 0.0"/>
   </joint>
   <link name="tool0"/>
 </robot>

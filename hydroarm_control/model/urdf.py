@@ -26,8 +26,9 @@ from hydroarm_control.model.config import HydroarmConfig, config_dir, load_confi
 
 
 def _fmt(x: float) -> str:
-    v = 0.0 if abs(x) < 1e-15 else x
-    return f"{v:.9g}"
+    """Shortest text that reads back as the same double (lossless: FK equals eq 3 to 1e-15)."""
+    v = 0.0 if abs(x) < 1e-15 else float(x)
+    return repr(v)
 
 
 def dh_constant(off: float, d: float, a: float, alpha: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
