@@ -82,6 +82,11 @@ def speed_won_back(method: RunMetrics, anti_saturation: RunMetrics,
     return (method.mean_endpoint_speed - anti_saturation.mean_endpoint_speed) / lost
 
 
+def unsaturated_run(runs: Mapping[str, RunMetrics]) -> RunMetrics | None:
+    """The unlimited-pump run of a protocol (role "unsaturated"), if it has one."""
+    return next((m for m in runs.values() if m.role == "unsaturated"), None)
+
+
 def _check(out: list[Check], protocol: str, claim: str, passed: bool, detail: str, source: str,
            group: str = "paper") -> None:
     out.append(Check(protocol, claim, bool(passed), detail, source, group))
@@ -131,7 +136,7 @@ def section_4_3_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> list[Ch
     pi = runs.get("pseudo_inverse")
     aso = runs.get("anti_saturation")
     asfo = runs.get("anti_saturation_flow_optimization")
-    unl = next((m for m in runs.values() if m.run.endswith("_unlimited")), None)
+    unl = unsaturated_run(runs)
     if pi is not None:
         pinned = pi.peak_system_flow >= PINNED_SHARE * pi.q_max and pi.saturated_fraction > 0.0
         _check(out, protocol, "pseudo_inverse: the pump flow is pinned at Q_max",

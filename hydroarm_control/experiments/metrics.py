@@ -42,6 +42,7 @@ class RunMetrics:
     max_velocity_step: float  # largest |q_dot_cmd(k+1) - q_dot_cmd(k)| over joints [rad/s]
     limit_violation: float  # largest excursion of measured q past a joint limit [rad], 0 = none
     min_limit_margin: float  # smallest distance of measured q to a limit [rad]
+    role: str = "method"  # "unsaturated" for the unlimited-pump run (issue 7's v_unsaturated)
     fallback_steps: int = 0  # steps where the method fell back (optimal)
     steps: int = 0  # control steps in the window
     bag: str = field(default="", compare=False)

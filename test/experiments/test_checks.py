@@ -60,7 +60,7 @@ def runs_4_3() -> dict[str, RunMetrics]:
             max_direction_error=math.radians(8), mean_position_error=0.025, energy=76e3),
         "optimal": metrics("optimal", mean_endpoint_speed=0.300, mean_position_error=0.02,
                            max_velocity_step=0.04),
-        "pseudo_inverse_unlimited": metrics("pseudo_inverse_unlimited", "pseudo_inverse",
+        "pseudo_inverse_unlimited": metrics("pseudo_inverse_unlimited", "pseudo_inverse", role="unsaturated",
                                             q_max=62 * LPM, mean_endpoint_speed=0.308,
                                             peak_system_flow=23.5 * LPM),
     }

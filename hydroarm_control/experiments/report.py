@@ -1,0 +1,418 @@
+"""report.md: the Section 4 experiments, ours beside the paper's, with every direction checked.
+
+The report is generated from data only: the runs' metrics (`RunMetrics`), the checks
+(`checks.py`), the paper's figures (`reference.py`), the parameters the paper does not give
+(`assumptions.py`, read from config) and the tables/figures of `hydroarm-bag compare` / `plot`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hydroarm_control.experiments.assumptions import Assumption
+from hydroarm_control.experiments.checks import (
+    Check,
+    flow_reduction_share,
+    speed_won_back,
+    unsaturated_run,
+)
+from hydroarm_control.experiments.metrics import RunMetrics
+from hydroarm_control.experiments.protocol import Protocol
+from hydroarm_control.experiments.reference import PAPER_CHANGES, PaperFigure, figures_for
+
+LPM = 1e-3 / 60.0
+
+
+@dataclass(frozen=True)
+class Display:
+    """How one metric is shown: label, unit, factor from SI, decimals, cause family."""
+
+    label: str
+    unit: str
+    factor: float
+    decimals: int
+    family: str
+
+
+DISPLAY: Mapping[str, Display] = {
+    "mean_system_flow": Display("average system flow", "L/min", 1 / LPM, 3, "flow"),
+    "peak_system_flow": Display("peak system flow", "L/min", 1 / LPM, 3, "flow"),
+    "mean_demand_flow": Display("average demand flow Q_kn (eq 22)", "L/min", 1 / LPM, 3, "flow"),
+    "peak_demand_before": Display("peak demand Q_d before eqs 20-21", "L/min", 1 / LPM, 3, "flow"),
+    "mean_theoretical_flow": Display("theoretical joint flow (eq 18)", "L/min", 1 / LPM, 3,
+                                     "flow"),
+    "unsaturated_peak_flow": Display("unsaturated peak flow", "L/min", 1 / LPM, 3, "flow"),
+    "max_flow_reduction": Display("largest instantaneous flow reduction", "L/min", 1 / LPM, 3,
+                                  "flow"),
+    "energy": Display("energy E_c (eq 38)", "kJ", 1e-3, 3, "flow"),
+    "mean_power": Display("average power", "W", 1.0, 1, "flow"),
+    "mean_power_change": Display("average power change", "W", 1.0, 1, "flow"),
+    "cumulative_flow": Display("cumulative flow", "mL", 1e6, 1, "flow"),
+    "mean_endpoint_speed": Display("average endpoint speed", "mm/s", 1e3, 2, "speed"),
+    "max_position_error": Display("max position error", "mm", 1e3, 2, "path"),
+    "mean_position_error": Display("average position error", "mm", 1e3, 2, "path"),
+    "max_direction_error": Display("max direction error", "deg", 180 / math.pi, 2, "path"),
+    "saturated_fraction": Display("time saturated", "%", 100.0, 1, "flow"),
+    "mean_compute_time": Display("average compute time per step", "ms", 1e3, 3, "compute"),
+    "p99_compute_time": Display("p99 compute time per step", "ms", 1e3, 3, "compute"),
+    "mean_joint4_speed": Display("average joint 4 speed", "deg/s", 180 / math.pi, 2, "joints"),
+    "mean_joint5_speed": Display("average joint 5 speed", "deg/s", 180 / math.pi, 2, "joints"),
+    "lower_bound_flow": Display("instantaneous lower bound of demand", "L/min", 1 / LPM, 3,
+                                "flow"),
+    "max_velocity_step": Display("largest joint velocity step", "deg/s", 180 / math.pi, 3,
+                                 "joints"),
+}
+
+# Why our magnitudes differ from the rig's, by kind of figure. The directions are checked
+# separately; these are the known modelling differences behind the sizes.
+CAUSES: Mapping[str, str] = {
+    "flow": (
+        "Absolute flows and energy scale with how fast the endpoint actually moves (the eq 37 gain "
+        "k_v and its speed cap are not in the paper), with the joint distribution the PID loops "
+        "realise, and with Q_l and valve leakage (assumed). The rig's measured system flow also "
+        "carries pump and valve dynamics the paper itself blames for the gap between its 12.12 % "
+        "theoretical and 9.85 % measured reduction; our plant's valves are ideal critical-centre "
+        "orifices with an assumed 40 Hz spool, so measured and theoretical flow stay closer."),
+    "speed": (
+        "The endpoint speed is set by eq 37 with an assumed k_v and speed cap, and under "
+        "saturation by how much flow is left; the assumed masses, friction and valve sizes "
+        "change how closely the joints follow their setpoints."),
+    "path": (
+        "Position and direction errors come from how far saturation bends the path in our plant: "
+        "with the assumed rated valve flows and pump droop the least-loaded actuator takes a "
+        "different share of the flow than on the rig, and the assumed (uniform-rod) mass model "
+        "sets the loads. The paper measures against the same normal trajectory as we do (its "
+        "Section 4.2 pseudo-inverse run) but on a real arm with sensor noise and backlash."),
+    "compute": (
+        "The paper's 3 ms is Simulink on an Intel Core i7 at 2.6 GHz including its I/O; ours is "
+        "the resolution step alone in Python with Pinocchio on this machine (2 cores, shared)."),
+    "joints": (
+        "Which joint takes the motion depends on the eq 30/34 gains k and k_m (not in the paper) "
+        "and on the joint limits the eq 33 term keeps away from; the rig's joints 2/4/5 also see "
+        "real valve deadband and friction."),
+}
+
+
+@dataclass(frozen=True)
+class ProtocolReport:
+    """Everything the report says about one protocol."""
+
+    protocol: Protocol
+    metrics: Mapping[str, RunMetrics]  # by run name
+    checks: tuple[Check, ...]
+    compare_table: str = ""  # `hydroarm-bag compare` table with the paper's column
+    figures: tuple[str, ...] = ()  # paths relative to the report file
+    bags: Mapping[str, str] = field(default_factory=dict)  # run -> bag path
+
+
+@dataclass(frozen=True)
+class JobReport:
+    protocols: tuple[ProtocolReport, ...]
+    command: str
+    quick: bool
+    wall_time: float  # [s]
+    run_wall_times: Mapping[str, float]  # "protocol/run" -> [s]
+    assumptions: tuple[Assumption, ...]
+    pid_assumed: tuple[str, ...] = ()
+    commit: str = ""
+    machine: str = ""
+    notes: tuple[str, ...] = ()
+
+
+# ------------------------------------------------------------------------------------------
+# Values
+
+
+def metric_value(m: RunMetrics, key: str) -> float:
+    """A metric of one run in SI, including the derived keys the paper's figures use."""
+    if key.startswith("mean_joint") and key.endswith("_speed"):
+        j = int(key[len("mean_joint"):-len("_speed")]) - 1
+        return m.mean_joint_speeds[j] if j < len(m.mean_joint_speeds) else math.nan
+    if key == "unsaturated_peak_flow":
+        return m.peak_demand_before
+    return float(getattr(m, key, math.nan))
+
+
+def fmt(value: float, key: str) -> str:
+    d = DISPLAY.get(key)
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    if d is None:
+        return f"{value:.4g}"
+    return f"{value * d.factor:.{d.decimals}f}"
+
+
+def _pct(new: float, old: float) -> float:
+    return 100.0 * (new - old) / old if old and math.isfinite(old) and math.isfinite(new) \
+        else math.nan
+
+
+def _p(x: float) -> str:
+    return "n/a" if not math.isfinite(x) else f"{x:+.2f} %"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------
+# Sections
+
+
+def _paper_rows(pr: ProtocolReport) -> list[list[str]]:
+    rows: list[list[str]] = []
+    unsat = unsaturated_run(pr.metrics)
+    for f in figures_for(pr.protocol.name):
+        m = pr.metrics.get(f.run)
+        ours, key = _ours_for_figure(f, pr.metrics, unsat)
+        if m is None and not math.isfinite(ours):
+            continue
+        d = DISPLAY.get(key)
+        paper_si = f.value / d.factor if d else f.value
+        diff = _pct(ours, paper_si)
+        rows.append([f.run, d.label if d else f.metric, f"{fmt(ours, key)}",
+                     f"{f.value:g}", f.unit, _p(diff), f.source])
+    return rows
+
+
+def _ours_for_figure(f: PaperFigure, runs: Mapping[str, RunMetrics],
+                     unsat: RunMetrics | None) -> tuple[float, str]:
+    m = runs.get(f.run)
+    if f.metric == "unsaturated_peak_flow":
+        # The pseudo-inverse's peak without the cap: our unlimited-pump run's pump flow peak.
+        if unsat is not None:
+            return unsat.peak_system_flow, "unsaturated_peak_flow"
+        return (m.peak_demand_before if m else math.nan), "unsaturated_peak_flow"
+    if f.metric == "mean_power_change":
+        base = runs.get("pseudo_inverse")
+        if m is None or base is None:
+            return math.nan, f.metric
+        return m.mean_power - base.mean_power, f.metric
+    if f.metric == "max_flow_reduction":
+        return math.nan, f.metric  # a time-series figure; shown in the plots, not computed here
+    if m is None:
+        return math.nan, f.metric
+    return metric_value(m, f.metric), f.metric
+
+
+def _change_rows(pr: ProtocolReport) -> list[list[str]]:
+    rows = []
+    for proto, run, base, key, paper_pct, source in PAPER_CHANGES:
+        if proto != pr.protocol.base_name:
+            continue
+        m, b = pr.metrics.get(run), pr.metrics.get(base)
+        if m is None or b is None:
+            continue
+        ours = _pct(metric_value(m, key), metric_value(b, key))
+        same_sign = math.isfinite(ours) and (ours > 0) == (paper_pct > 0)
+        rows.append([f"{run} vs {base}", DISPLAY[key].label, _p(ours), f"{paper_pct:+.2f} %",
+                     "same" if same_sign else "OPPOSITE", source])
+    return rows
+
+
+def _runs_table(pr: ProtocolReport) -> str:
+    keys = ("mean_system_flow", "peak_system_flow", "mean_demand_flow", "mean_theoretical_flow",
+            "energy", "mean_power", "mean_endpoint_speed", "max_position_error",
+            "mean_position_error", "max_direction_error", "saturated_fraction",
+            "mean_compute_time", "p99_compute_time")
+    names = list(pr.metrics)
+    header = ["metric", "unit", *names]
+    rows = [[DISPLAY[k].label, DISPLAY[k].unit, *(fmt(metric_value(pr.metrics[n], k), k)
+                                                  for n in names)] for k in keys]
+    return _table(header, rows)
+
+
+def _checks_block(checks: Sequence[Check]) -> str:
+    if not checks:
+        return "_No checks (runs missing)._"
+    return "```\n" + "\n".join(c.line for c in checks) + "\n```"
+
+
+def _optimal_section(job: JobReport) -> str:
+    out = ["## Beyond the paper: the `optimal` method (issue 7)", ""]
+    rows = []
+    for pr in job.protocols:
+        base = pr.metrics.get("pseudo_inverse")
+        if base is None:
+            continue
+        for name, m in pr.metrics.items():
+            if m.role == "unsaturated":
+                continue
+            share = flow_reduction_share(m, base) if name != "pseudo_inverse" else 0.0
+            rows.append([pr.protocol.name, name, fmt(m.mean_demand_flow, "mean_demand_flow"),
+                         fmt(m.lower_bound_flow, "lower_bound_flow"),
+                         "n/a" if not math.isfinite(share) else f"{100 * share:.1f} %"])
+    out += ["### Share of the possible flow reduction captured", "",
+            "The instantaneous lower bound is, at each recorded step, the least demand flow any "
+            "instantaneous method could use for that step's endpoint velocity within the joint "
+            "limits (the optimal method's problem without smoothing, solved to optimality "
+            "offline by the bag analysis). Share = (Q_pseudo_inverse - Q_method) / "
+            "(Q_pseudo_inverse - Q_bound), average demand flows over the window.", "",
+            _table(["protocol", "run", "avg demand [L/min]", "avg bound [L/min]", "share"], rows),
+            ""]
+    rows = []
+    for pr in job.protocols:
+        aso = pr.metrics.get("anti_saturation")
+        unl = unsaturated_run(pr.metrics)
+        if aso is None or unl is None:
+            continue
+        for name, m in pr.metrics.items():
+            if name == "anti_saturation" or m.role == "unsaturated":
+                continue
+            won = speed_won_back(m, aso, unl)
+            rows.append([pr.protocol.name, name, fmt(m.mean_endpoint_speed, "mean_endpoint_speed"),
+                         "n/a" if not math.isfinite(won) else f"{100 * won:.1f} %"])
+        out += ["### Speed won back under saturation", "",
+                f"(v_method - v_anti_saturation) / (v_unsaturated - v_anti_saturation) with "
+                f"v_anti_saturation = {fmt(aso.mean_endpoint_speed, 'mean_endpoint_speed')} mm/s and "
+                f"v_unsaturated = {fmt(unl.mean_endpoint_speed, 'mean_endpoint_speed')} mm/s "
+                f"(run `{unl.run}`, Q_max {unl.q_max / LPM:.1f} L/min).", "",
+                _table(["protocol", "run", "avg endpoint speed [mm/s]", "speed won back"], rows),
+                ""]
+    rows = []
+    for pr in job.protocols:
+        for name, m in pr.metrics.items():
+            rows.append([pr.protocol.name, name,
+                         f"{math.degrees(m.limit_violation):.3f}",
+                         f"{math.degrees(m.min_limit_margin):.2f}",
+                         fmt(m.max_velocity_step, "max_velocity_step"), str(m.fallback_steps)])
+    out += ["### Joint limits and smoothness (every run)", "",
+            "Limit excursion: the largest distance by which a measured joint position passed a "
+            "Table 1 limit (0 = never). Velocity step: the largest change of any commanded joint "
+            "velocity from one 10 ms step to the next.", "",
+            _table(["protocol", "run", "max excursion past a limit [deg]",
+                    "smallest margin [deg]", "largest velocity step [deg/s]", "fallback steps"],
+                   rows), ""]
+    checks = [c for pr in job.protocols for c in pr.checks if c.group == "optimal"]
+    out += ["### Goals", "", _checks_block(checks), ""]
+    return "\n".join(out)
+
+
+def _assumptions_section(job: JobReport) -> str:
+    rows = [[f"`{a.file}` `{a.key}`", a.label, f"`{_value_text(a.value)}`",
+             a.reason or "(no reason given in the file)"] for a in job.assumptions]
+    out = ["## Parameters the paper does not give", "",
+           "Chosen once, before any run, and the same for every method and run; the experiments "
+           "set only what the paper's protocols set (Q_max, Q_f, supply pressure, circle, times). "
+           "Values and reasons are read from the config files the runs used.", "",
+           _table(["key", "what", "value", "reason (from the file)"], rows), ""]
+    if job.pid_assumed:
+        out += [f"PID gains of {', '.join(job.pid_assumed)} are assumed (Table 3 gives joints 2, "
+                "4 and 5 only); see `pid.gains` in `config/hydroarm.yaml`.", ""]
+    return "\n".join(out)
+
+
+def _value_text(v: object) -> str:
+    return ", ".join(str(x) for x in v) if isinstance(v, list) else str(v)
+
+
+def _protocol_section(pr: ProtocolReport, job: JobReport) -> str:
+    p = pr.protocol
+    ref = f"{p.reference.protocol}/{p.reference.run}"
+    out = [f"## {p.title}" + (" (quick)" if p.is_quick else ""), "",
+           f"Q_max {p.q_max / LPM:.1f} L/min, Q_f {p.q_f / LPM:.1f} L/min, "
+           f"{p.supply_pressure / 1e6:.0f} MPa; circle eq 36 centre {tuple(p.center)} m, "
+           f"R {p.radius} m, w {p.omega} rad/s; start {tuple(round(math.degrees(v)) for v in p.start_joints)} deg; "
+           f"algorithm {p.algorithm_start:g}-{p.algorithm_end:g} s, metrics over "
+           f"{p.analysis_window[0]:g}-{p.analysis_window[1]:g} s; paths compared with `{ref}`. "
+           f"Source: {p.source}. Settings: `{Path(p.source_file).name}`.", ""]
+    if pr.compare_table:
+        out += ["### `hydroarm-bag compare`, with the paper's figures", "", "```",
+                pr.compare_table.rstrip(), "```", ""]
+    out += ["### Every run", "", _runs_table(pr), ""]
+    rows = _paper_rows(pr)
+    if rows:
+        out += ["### Ours versus the paper", "",
+                "Difference = (ours - paper) / paper. Directions are what must match; sizes "
+                "differ for the reasons given under *Where the magnitudes differ*.", "",
+                _table(["run", "figure", "ours", "paper", "unit", "difference", "source"], rows),
+                ""]
+    rows = _change_rows(pr)
+    if rows:
+        out += ["### The paper's percentages", "",
+                _table(["comparison", "figure", "ours", "paper", "direction", "source"], rows), ""]
+    paper_checks = [c for c in pr.checks if c.group == "paper"]
+    out += ["### Expected directions", "", _checks_block(paper_checks), ""]
+    if pr.figures:
+        out += ["### Figures", ""]
+        out += [f"![{Path(f).stem}]({f})" for f in pr.figures]
+        out += [""]
+    if pr.bags:
+        out += ["Bags: " + ", ".join(f"`{b}`" for b in pr.bags.values()), ""]
+    return "\n".join(out)
+
+
+def _differences_section(job: JobReport) -> str:
+    families: dict[str, list[str]] = {}
+    for pr in job.protocols:
+        for f in figures_for(pr.protocol.name):
+            unsat = unsaturated_run(pr.metrics)
+            ours, key = _ours_for_figure(f, pr.metrics, unsat)
+            d = DISPLAY.get(key)
+            if d is None or not math.isfinite(ours):
+                continue
+            diff = _pct(ours, f.value / d.factor)
+            if math.isfinite(diff) and abs(diff) > 10.0:
+                families.setdefault(d.family, []).append(
+                    f"{pr.protocol.name}/{f.run} {d.label}: {fmt(ours, key)} vs {f.value:g} "
+                    f"{f.unit} ({_p(diff)})")
+    out = ["## Where the magnitudes differ, by how much and why", "",
+           "Figures more than 10 % away from the paper's, grouped by cause. None of the "
+           "parameters below was tuned toward the paper's numbers.", ""]
+    if not families:
+        out += ["_All figures are within 10 % of the paper's._", ""]
+    for family, items in families.items():
+        out += [f"**{family}.** {CAUSES[family]}", ""]
+        out += [f"- {i}" for i in items]
+        out += [""]
+    out += ["**Kinematic versus real arm.** Our arm is the Table 1 DH model exactly, with rigid "
+            "links and ideal encoders; the rig has link compliance, backlash and the hydraulic "
+            "dynamics the paper cites for its own theory/measurement gap [26-28].", ""]
+    return "\n".join(out)
+
+
+def render(job: JobReport) -> str:
+    """The whole report.md."""
+    all_checks = [c for pr in job.protocols for c in pr.checks]
+    paper = [c for c in all_checks if c.group == "paper"]
+    opt = [c for c in all_checks if c.group == "optimal"]
+    runs = sum(len(pr.metrics) for pr in job.protocols)
+    head = [
+        "# hydroarm: the Section 4 experiments of Cheng et al. (2021)" +
+        (" - quick variant" if job.quick else ""), "",
+        f"Generated by `{job.command}`" + (f" at commit `{job.commit}`" if job.commit else "") +
+        f"; {runs} runs in {job.wall_time:.0f} s wall time" +
+        (f" on {job.machine}" if job.machine else "") + ".", "",
+        f"**Expected directions (paper): {sum(c.passed for c in paper)}/{len(paper)} PASS. "
+        f"Goals of the optimal method (issue 7): {sum(c.passed for c in opt)}/{len(opt)} PASS.**",
+        "",
+    ]
+    if job.quick:
+        head += ["This is the shortened CI variant (a few seconds of sim time): the directions "
+                 "are checked, but the magnitudes are not comparable with the paper's 30 s runs.",
+                 ""]
+    head += [
+        "Each run is the real node graph, one process per node (target_generator, planner, "
+        "flow_optimizer, valve_controller, sim_plant, bag_recorder) talking over DDS on "
+        "loopback, in lock-step on sim time (sim_plant owns /clock), one bag per run. The "
+        "metrics are those of `hydroarm-bag analyse` on those bags. The physics is the simulator "
+        "of `hydroarm_sim` (pump station, servo valves, cylinders, Pinocchio dynamics); no "
+        "parameter was tuned toward the paper's numbers.", ""]
+    if job.notes:
+        head += [f"- {n}" for n in job.notes] + [""]
+    body = [_protocol_section(pr, job) for pr in job.protocols]
+    run_rows = [[k, f"{v:.1f}"] for k, v in job.run_wall_times.items()]
+    tail = [_optimal_section(job), _differences_section(job), _assumptions_section(job),
+            "## Run times", "", _table(["run", "wall time [s]"], run_rows), ""]
+    return "\n".join(head + body + tail)
+
+
+def write_report(job: JobReport, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(render(job), encoding="utf-8")
+    return path

@@ -1,0 +1,131 @@
+"""report.md states ours beside the paper's figures, every check, and the assumed parameters."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import yaml
+
+from hydroarm_control.experiments.assumptions import assumptions, yaml_comment
+from hydroarm_control.experiments.checks import section_4_2_checks, section_4_3_checks
+from hydroarm_control.experiments.protocol import load_protocols
+from hydroarm_control.experiments.report import JobReport, ProtocolReport, render
+from test.experiments.test_checks import LPM, runs_4_2, runs_4_3
+
+
+def _job() -> JobReport:
+    protocols = {p.name: p for p in load_protocols()}
+    r42 = {k: dataclasses.replace(v, protocol="section_4_2") for k, v in runs_4_2().items()}
+    r43 = {k: dataclasses.replace(v, protocol="section_4_3") for k, v in runs_4_3().items()}
+    r43["anti_saturation"] = dataclasses.replace(r43["anti_saturation"],
+                                                 mean_endpoint_speed=0.26748)
+    return JobReport(
+        protocols=(
+            ProtocolReport(protocols["section_4_2"], r42,
+                           tuple(section_4_2_checks("section_4_2", r42)),
+                           compare_table="run  avg flow\npi   15.7", figures=("figures/a.png",)),
+            ProtocolReport(protocols["section_4_3"], r43,
+                           tuple(section_4_3_checks("section_4_3", r43))),
+        ),
+        command="hydroarm-experiments", quick=False, wall_time=200.0,
+        run_wall_times={"section_4_2/pseudo_inverse": 25.0}, assumptions=tuple(assumptions()),
+        pid_assumed=("joint1",))
+
+
+def test_the_report_puts_our_figures_beside_the_papers() -> None:
+    text = render(_job())
+    # anti_saturation's speed: ours 267.48 mm/s exactly the paper's -> +0.00 %
+    row = next(line for line in text.splitlines()
+               if line.startswith("| anti_saturation | average endpoint speed"))
+    assert "| 267.48 | 267.48 | mm/s | +0.00 % |" in row
+    # flow_optimization's energy: ours 85 kJ against the paper's 85.182 kJ
+    row = next(line for line in text.splitlines()
+               if line.startswith("| flow_optimization | energy E_c (eq 38)"))
+    assert f"{100 * (85.0 - 85.182) / 85.182:+.2f} %" in row
+
+
+def test_the_report_states_every_check_as_a_pass_or_fail_line() -> None:
+    job = _job()
+    text = render(job)
+    checks = [c for pr in job.protocols for c in pr.checks]
+    assert checks
+    for c in checks:
+        assert c.line in text
+    n_paper = sum(c.group == "paper" for c in checks)
+    assert f"Expected directions (paper): {n_paper}/{n_paper} PASS" in text
+
+
+def test_a_failed_direction_shows_as_fail_and_in_the_headline() -> None:
+    job = _job()
+    pr = job.protocols[1]
+    runs = dict(pr.metrics)
+    runs["anti_saturation_flow_optimization"] = dataclasses.replace(
+        runs["anti_saturation_flow_optimization"], mean_endpoint_speed=0.2)
+    bad = dataclasses.replace(pr, metrics=runs,
+                              checks=tuple(section_4_3_checks("section_4_3", runs)))
+    text = render(dataclasses.replace(job, protocols=(job.protocols[0], bad)))
+    assert "FAIL  [section_4_3] anti_saturation_flow_optimization is faster than anti_saturation" \
+        in text
+    assert "PASS." in text.split("\n\n")[2] and "/" in text
+
+
+def test_percent_changes_are_ours_and_the_papers_with_the_direction_compared() -> None:
+    text = render(_job())
+    row = next(line for line in text.splitlines()
+               if line.startswith("| flow_optimization vs pseudo_inverse | average system flow"))
+    # 15.7 -> 14.2 L/min
+    assert f"{100 * (14.2 - 15.7) / 15.7:+.2f} %" in row and "-9.85 %" in row and "same" in row
+
+
+def test_magnitudes_far_from_the_paper_are_listed_with_their_cause() -> None:
+    job = _job()
+    pr = job.protocols[1]
+    runs = dict(pr.metrics)
+    runs["pseudo_inverse"] = dataclasses.replace(runs["pseudo_inverse"],
+                                                 max_position_error=0.030)
+    text = render(dataclasses.replace(job, protocols=(job.protocols[0],
+                                                      dataclasses.replace(pr, metrics=runs))))
+    section = text.split("## Where the magnitudes differ")[1].split("\n## ")[0]
+    # 30 mm vs the paper's 91.61 mm
+    assert f"section_4_3/pseudo_inverse max position error: 30.00 vs 91.61 mm " \
+           f"({100 * (30 - 91.61) / 91.61:+.2f} %)" in section
+    assert "**path.**" in section
+
+
+def test_the_assumed_parameters_are_read_from_the_config_files() -> None:
+    found = {a.key: a for a in assumptions()}
+    cfg = yaml.safe_load((Path(__file__).resolve().parents[2] / "config" /
+                          "hydroarm.yaml").read_text())
+    for key in ("planner.k_v", "resolution.k", "resolution.k_m", "hydraulics.q_leak_lpm",
+                "dynamics_assumed.link_masses_kg"):
+        node = cfg
+        for part in key.split("."):
+            node = node[part]
+        assert found[key].value == node
+        assert found[key].reason
+    text = render(_job())
+    assert "`hydroarm.yaml` `planner.k_v`" in text
+
+
+def test_yaml_comments_are_found_for_trailing_block_and_sibling_positions() -> None:
+    text = ("a:\n  # block about b\n  b: 1\n  c: 2  # trailing c\n  d: 3\n"
+            "e:\n  f: 'x # not a comment'\n")
+    assert yaml_comment(text, "a.b") == "block about b"
+    assert yaml_comment(text, "a.c") == "trailing c"
+    assert yaml_comment(text, "a.d") == "block about b"  # shared with its siblings above
+    assert yaml_comment(text, "e.f") == ""
+    assert yaml_comment(text, "a.zz") == ""
+
+
+def test_the_optimal_section_reports_share_speed_won_back_limits_and_smoothness() -> None:
+    text = render(_job())
+    section = text.split("## Beyond the paper")[1].split("\n## ")[0]
+    # 4.2 optimal: (13 - 9.5) / (13 - 9) = 87.5 %
+    assert "| section_4_2 | optimal | 9.500 | 9.000 | 87.5 % |" in section
+    # 4.3 optimal: (0.300 - 0.26748) / (0.308 - 0.26748)
+    won = 100 * (0.300 - 0.26748) / (0.308 - 0.26748)
+    assert f"| section_4_3 | optimal | 300.00 | {won:.1f} % |" in section
+    assert "largest velocity step" in section and "max excursion past a limit" in section
+    assert math.isclose(LPM, 1e-3 / 60)
