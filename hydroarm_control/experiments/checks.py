@@ -23,6 +23,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from hydroarm_control.bags import metrics as bag_metrics
 from hydroarm_control.experiments.metrics import RunMetrics
 
 LPM = 1e-3 / 60.0
@@ -65,21 +66,22 @@ def _pct(new: float, old: float) -> str:
 def flow_reduction_share(method: RunMetrics, baseline: RunMetrics) -> float:
     """Issue 7: share of the possible reduction (baseline -> instantaneous bound) captured.
 
-    (Q_baseline - Q_method) / (Q_baseline - Q_bound), mean demand flows over the window, the bound
-    taken along the method's own run; NaN when no reduction is possible."""
-    possible = baseline.mean_demand_flow - method.lower_bound_flow
-    if not possible > 0.0:
-        return math.nan
-    return (baseline.mean_demand_flow - method.mean_demand_flow) / possible
+    (Q_baseline - Q_method) / (Q_baseline - Q_bound), average demand flows over the window, with
+    the bound averaged over the baseline (pseudo-inverse) run's steps, as `hydroarm-bag analyse`
+    reports it; NaN when no reduction is possible."""
+    share = bag_metrics.share_of_reduction(baseline.mean_demand_flow, method.mean_demand_flow,
+                                           baseline.lower_bound_flow)
+    return math.nan if share is None else share / 100.0
 
 
 def speed_won_back(method: RunMetrics, anti_saturation: RunMetrics,
                    unsaturated: RunMetrics) -> float:
-    """Issue 7: (v_method - v_AS) / (v_unsaturated - v_AS), average endpoint speeds."""
-    lost = unsaturated.mean_endpoint_speed - anti_saturation.mean_endpoint_speed
-    if not lost > 0.0:
-        return math.nan
-    return (method.mean_endpoint_speed - anti_saturation.mean_endpoint_speed) / lost
+    """Issue 7: (v_method - v_AS) / (v_unsaturated - v_AS), average endpoint speeds; NaN when
+    no speed was lost."""
+    won = bag_metrics.speed_won_back(method.mean_endpoint_speed,
+                                     anti_saturation.mean_endpoint_speed,
+                                     unsaturated.mean_endpoint_speed)
+    return math.nan if won is None else won / 100.0
 
 
 def unsaturated_run(runs: Mapping[str, RunMetrics]) -> RunMetrics | None:
@@ -125,7 +127,8 @@ def section_4_2_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> list[Ch
         share = flow_reduction_share(opt, pi)
         _check(out, protocol, "optimal: >= 80 % of the possible flow reduction captured",
                share >= OPTIMAL_BOUND_SHARE,
-               f"{100 * share:.1f} % (instantaneous bound {_lpm(opt.lower_bound_flow)})",
+               f"{100 * share:.1f} % (instantaneous bound along the pseudo-inverse run "
+               f"{_lpm(pi.lower_bound_flow)})",
                "issue 7", "optimal")
     out += _common_optimal_checks(protocol, runs)
     return out

@@ -38,7 +38,7 @@ def runs_4_2() -> dict[str, RunMetrics]:
         "pseudo_inverse": metrics("pseudo_inverse", mean_theoretical_flow=12.6 * LPM,
                                   mean_system_flow=15.7 * LPM, energy=94e3,
                                   mean_demand_flow=13 * LPM, mean_position_error=0.0,
-                                  max_velocity_step=0.05),
+                                  lower_bound_flow=9 * LPM, max_velocity_step=0.05),
         "flow_optimization": metrics("flow_optimization", mean_theoretical_flow=11.1 * LPM,
                                      mean_system_flow=14.2 * LPM, energy=85e3,
                                      mean_position_error=0.004),
@@ -79,9 +79,10 @@ def test_all_directions_pass_on_paper_like_numbers() -> None:
     ("4.2", "flow_optimization", {"mean_system_flow": 16 * LPM}, "system (pump) flow"),
     ("4.2", "flow_optimization", {"energy": 95e3}, "lowers the energy"),
     ("4.2", "flow_optimization", {"mean_position_error": 0.011}, "keeps the endpoint path"),
-    ("4.2", "optimal", {"mean_demand_flow": 10.5 * LPM, "lower_bound_flow": 10.2 * LPM},
-     ">= 20 % lower"),
-    ("4.2", "optimal", {"lower_bound_flow": 5 * LPM}, "possible flow reduction"),
+    # 9.5 vs 11.6 L/min is -18.1 % although (11.6 - 9.5) / (11.6 - 9) = 81 % of the possible
+    ("4.2", "pseudo_inverse", {"mean_demand_flow": 11.6 * LPM}, ">= 20 % lower"),
+    # (13 - 9.5) / (13 - 5) = 44 % of the possible although -27 %
+    ("4.2", "pseudo_inverse", {"lower_bound_flow": 5 * LPM}, "possible flow reduction"),
     ("4.2", "optimal", {"limit_violation": math.radians(0.5)}, "joint limits"),
     ("4.2", "optimal", {"max_velocity_step": 0.06}, "velocity step"),
     ("4.3", "pseudo_inverse", {"peak_system_flow": 15 * LPM}, "pinned at Q_max"),

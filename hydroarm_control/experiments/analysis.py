@@ -1,0 +1,108 @@
+"""One bag -> `RunMetrics`: the bag analysis of `hydroarm-bag analyse`, plus the experiment-level
+figures (joint-limit excursion, velocity steps, per-joint speeds) from the same loaded arrays.
+
+The bag is read once (`load_run`); `analyse` and the extras work on those arrays. The issue 7
+lower bound is averaged over the run's commanded steps (`lower_bound_average`, an exact LP per
+sampled step, solved offline).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from hydroarm_control.bags import metrics as bm
+from hydroarm_control.bags.analysis import (
+    Analysis,
+    RunData,
+    Window,
+    analyse,
+    lower_bound_average,
+)
+from hydroarm_control.experiments.metrics import RunMetrics
+from hydroarm_control.experiments.protocol import Protocol, RunSpec
+from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.model.config import LPM
+
+BOUND_SAMPLES = 600  # sampled steps per run for the lower bound (an LP each, ~1 ms)
+
+
+def _f(value: float | None, factor: float = 1.0) -> float:
+    return math.nan if value is None or not math.isfinite(value) else float(value) * factor
+
+
+def joint_extras(data: RunData, model: ArmModel, window: Window) -> dict[str, object]:
+    """Per-joint figures: mean |q_dot_i| in the window [rad/s] (Figure 9), the largest step
+    change of a commanded joint velocity in the window [rad/s], and over the whole run the
+    largest excursion past a Table 1 limit and the smallest margin to one [rad]."""
+    ms = window.mask(data.t_state)
+    t, qd = data.t_state[ms], data.qdot[ms]
+    speeds = tuple(bm.time_average(t, np.abs(qd[:, j])) if len(t) else math.nan
+                   for j in range(qd.shape[1]))
+    msp = window.mask(data.t_setpoint)
+    v = data.qdot_setpoint[msp]
+    step = float(np.nanmax(np.abs(np.diff(v, axis=0)))) if len(v) > 1 else math.nan
+    q = data.q[np.all(np.isfinite(data.q), axis=1)]
+    if len(q):
+        below = model.lower[None, :] - q
+        above = q - model.upper[None, :]
+        violation = float(max(0.0, np.max(below), np.max(above)))
+        margin = float(np.min(np.minimum(-below, -above)))
+    else:
+        violation = margin = math.nan
+    return {"mean_joint_speeds": speeds, "max_velocity_step": step,
+            "limit_violation": violation, "min_limit_margin": margin}
+
+
+def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, run: RunSpec,
+                model: ArmModel, *, bound: bool = True,
+                bound_samples: int = BOUND_SAMPLES) -> tuple[RunMetrics, Analysis]:
+    """All figures of one run over the protocol's analysis window (SI, NaN when unavailable),
+    and the bag analysis they come from (with the lower bound filled in when computed)."""
+    window = Window.parse(protocol.analysis_window)
+    a = analyse(data, reference, window, model=model, lower_bound=False)
+    lower = math.nan
+    if bound:
+        value, note = lower_bound_average(data, model, window, samples=bound_samples)
+        lower = _f(value, LPM)
+        a = replace(a, values={**a.values, "avg_flow_lower_bound_lpm": value},
+                    notes=a.notes + ((note,) if note else ()))
+    v = a.values
+    mh = window.mask(data.t_hps)
+    cumulative = bm.integral(data.t_hps[mh], data.pump_flow[mh]) if mh.sum() > 1 else math.nan
+    duration = _f(v.get("duration_s"))
+    sat = _f(v.get("saturated_time_s"))
+    extras = joint_extras(data, model, window)
+    metrics = RunMetrics(
+        protocol=protocol.name, run=run.name, method=run.method,
+        q_max=protocol.run_q_max(run), q_f=protocol.q_f, window=protocol.analysis_window,
+        mean_system_flow=_f(v.get("avg_system_flow_lpm"), LPM),
+        peak_system_flow=_f(v.get("peak_system_flow_lpm"), LPM),
+        mean_demand_flow=_f(v.get("avg_demand_flow_lpm"), LPM),
+        peak_demand_flow=_f(v.get("peak_demand_flow_lpm"), LPM),
+        peak_demand_before=_f(v.get("peak_unsaturated_demand_lpm"), LPM),
+        mean_theoretical_flow=_f(v.get("avg_theoretical_joint_flow_lpm"), LPM),
+        energy=_f(v.get("energy_kj"), 1e3),
+        mean_power=_f(v.get("avg_power_w")),
+        cumulative_flow=cumulative,
+        mean_endpoint_speed=_f(v.get("avg_endpoint_speed_mm_s"), 1e-3),
+        max_position_error=_f(v.get("max_position_error_mm"), 1e-3),
+        mean_position_error=_f(v.get("avg_position_error_mm"), 1e-3),
+        max_direction_error=math.radians(_f(v.get("max_direction_error_deg"))),
+        saturated_fraction=sat / duration if duration > 0 else math.nan,
+        mean_compute_time=_f(v.get("compute_time_mean_ms"), 1e-3),
+        p99_compute_time=_f(v.get("compute_time_p99_ms"), 1e-3),
+        mean_joint_speeds=extras["mean_joint_speeds"],  # type: ignore[arg-type]
+        lower_bound_flow=lower,
+        max_velocity_step=extras["max_velocity_step"],  # type: ignore[arg-type]
+        limit_violation=extras["limit_violation"],  # type: ignore[arg-type]
+        min_limit_margin=extras["min_limit_margin"],  # type: ignore[arg-type]
+        role=run.role,
+        fallback_steps=int(_f(v.get("fallback_steps")) if v.get("fallback_steps") is not None
+                           else 0),
+        steps=int(window.mask(data.t_flow).sum()),
+        bag=data.path,
+    )
+    return metrics, a

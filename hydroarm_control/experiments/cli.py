@@ -1,0 +1,243 @@
+"""`hydroarm-experiments`: the paper's Section 4 experiments end to end, and report.md.
+
+    hydroarm-experiments                  # both protocols, every run, report/report.md (< 5 min)
+    hydroarm-experiments --quick          # a few seconds of sim time per run (CI)
+    hydroarm-experiments --protocol section_4_3 --out /tmp/r/report.md
+    hydroarm-experiments --skip-runs      # re-analyse the bags already under bags/runs
+
+For every run of `config/experiments/*.yaml` it starts the node graph as separate processes
+(see `launch.py`), records one bag under `bags/runs/<protocol>/<run>/`, prints a progress line,
+then per protocol the `hydroarm-bag compare` table with the paper's figures beside it and the
+PASS/FAIL line of every expected direction, and writes report.md with the plot command's
+figures next to it. Exit code: 0 when every run completed and the report was written (1 when a
+run failed, 2 on a bad protocol file, 3 with --strict when a check FAILs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from hydroarm_control.experiments.checks import Check, protocol_checks, speed_won_back
+from hydroarm_control.experiments.job import PlannedRun, plan_job, run_job
+from hydroarm_control.experiments.launch import RunFailed
+from hydroarm_control.experiments.metrics import RunMetrics
+from hydroarm_control.experiments.protocol import Protocol, load_protocols
+from hydroarm_control.experiments.reference import figures_for
+from hydroarm_control.model.errors import HydroarmError
+
+# The paper's figures shown in the compare table: our metric key -> `hydroarm-bag` metric key.
+COMPARE_KEYS: Mapping[str, str] = {
+    "mean_system_flow": "avg_system_flow_lpm",
+    "mean_theoretical_flow": "avg_theoretical_joint_flow_lpm",
+    "energy": "energy_kj",
+    "mean_power_change": "avg_power_w",
+    "mean_endpoint_speed": "avg_endpoint_speed_mm_s",
+    "max_position_error": "max_position_error_mm",
+    "mean_position_error": "avg_position_error_mm",
+    "max_direction_error": "max_direction_error_deg",
+    "unsaturated_peak_flow": "peak_unsaturated_demand_lpm",
+    "mean_compute_time": "compute_time_mean_ms",
+}
+
+
+@dataclass(frozen=True)
+class ProtocolOutcome:
+    protocol: Protocol
+    metrics: dict[str, RunMetrics]
+    checks: list[Check]
+    table_text: str
+    figures: tuple[str, ...]
+
+
+def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        prog="hydroarm-experiments",
+        description="Run the paper's Section 4 experiments on the simulated arm (node graph, one "
+                    "bag per run) and write report.md with the paper's figures beside ours.")
+    ap.add_argument("--quick", action="store_true",
+                    help="the shortened variant of each protocol (a few seconds of sim time)")
+    ap.add_argument("--protocol", action="append", metavar="NAME_OR_FILE",
+                    help="a protocol name (config/experiments/NAME.yaml) or file; repeatable "
+                         "(default: every shipped protocol)")
+    ap.add_argument("--out", type=Path, default=Path("report") / "report.md",
+                    help="report file (default report/report.md; figures go next to it)")
+    ap.add_argument("--bags-dir", type=Path, default=Path("bags") / "runs",
+                    help="where the bags go: DIR/<protocol>/<run>/ (default bags/runs)")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="runs at a time (each on its own ROS domain; default 1)")
+    ap.add_argument("--skip-runs", action="store_true",
+                    help="do not run anything; analyse the bags already in --bags-dir")
+    ap.add_argument("--no-plots", action="store_true", help="skip the figures")
+    ap.add_argument("--no-bound", action="store_true",
+                    help="skip issue 7's instantaneous lower bound (an LP per sampled step)")
+    ap.add_argument("--timeout", type=float, default=None,
+                    help="wall-clock limit per run [s] (default 60 s + 4x the sim time)")
+    ap.add_argument("--strict", action="store_true",
+                    help="exit with code 3 when any expected direction or goal FAILs")
+    args = ap.parse_args(argv)
+    if args.jobs < 1:
+        ap.error("--jobs must be at least 1")
+    return args
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5, cwd=Path(__file__).resolve().parent)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return out.stdout.strip() if out.returncode == 0 else ""
+
+
+def paper_cells(protocol: str) -> dict[str, str]:
+    """The compare table's `paper` column: hydroarm-bag metric key -> the paper's figures."""
+    cells: dict[str, list[str]] = {}
+    for f in figures_for(protocol):
+        key = COMPARE_KEYS.get(f.metric)
+        if key is None:
+            continue
+        text = f"{f.run} {f.value:g}" + (" (change)" if f.metric == "mean_power_change" else "")
+        cells.setdefault(key, []).append(text)
+    return {k: "; ".join(v) for k, v in cells.items()}
+
+
+def _analyse(planned: Sequence[PlannedRun], *, bound: bool, log: callable) -> tuple[
+        dict[str, dict[str, RunMetrics]], dict[str, dict[str, object]]]:
+    """RunMetrics and bag analyses of every run, by protocol then run name."""
+    from hydroarm_control.bags.analysis import load_run
+    from hydroarm_control.experiments.analysis import run_metrics
+    from hydroarm_control.model.arm import ArmModel
+
+    model = ArmModel.from_config()
+    data = {}
+    for pr in planned:
+        data[(pr.protocol.name, pr.run.name)] = load_run(pr.bag_dir, model)
+    metrics: dict[str, dict[str, RunMetrics]] = {}
+    analyses: dict[str, dict[str, object]] = {}
+    for pr in planned:
+        ref_key = (pr.protocol.reference.protocol, pr.protocol.reference.run)
+        ref = data.get(ref_key)
+        if ref is None:
+            raise HydroarmError(f"{pr.label}: reference run {'/'.join(ref_key)} has no bag")
+        t0 = time.monotonic()
+        m, a = run_metrics(data[(pr.protocol.name, pr.run.name)], ref, pr.protocol, pr.run,
+                           model, bound=bound)
+        metrics.setdefault(pr.protocol.name, {})[pr.run.name] = m
+        analyses.setdefault(pr.protocol.name, {})[pr.run.name] = a
+        log(f"  analysed {pr.label} in {time.monotonic() - t0:.1f} s")
+    return metrics, analyses
+
+
+def _compare_table(protocol: Protocol, metrics: Mapping[str, RunMetrics],
+                   analyses: Mapping[str, object]) -> str:
+    from hydroarm_control.bags.compare import table_from_analyses
+
+    names = list(analyses)
+    baseline = "pseudo_inverse" if "pseudo_inverse" in names else 0
+    won = None
+    aso = metrics.get("anti_saturation")
+    unl = next((m for m in metrics.values() if m.role == "unsaturated"), None)
+    if aso is not None and unl is not None:
+        won = []
+        for n in names:
+            w = speed_won_back(metrics[n], aso, unl)
+            won.append(None if not math.isfinite(w) else 100.0 * w)
+    table = table_from_analyses([analyses[n] for n in names], baseline=baseline,
+                                speed_won_back=won)
+    return table.with_column("paper", paper_cells(protocol.name)).to_text()
+
+
+def _plots(planned: Sequence[PlannedRun], protocol: Protocol, out_dir: Path,
+           log: callable) -> tuple[str, ...]:
+    try:
+        from hydroarm_control.bags.plot import plot
+    except ImportError as err:
+        log(f"  figures skipped: the plot command is not available ({err})")
+        return ()
+    bags = [pr.bag_dir for pr in planned if pr.protocol.name == protocol.name]
+    ref = next(pr.bag_dir for pr in planned if pr.protocol.name == protocol.reference.protocol
+               and pr.run.name == protocol.reference.run)
+    fig_dir = out_dir / "figures" / protocol.name
+    try:
+        paths = plot(bags, out=fig_dir, reference=ref, window=protocol.analysis_window)
+    except HydroarmError as err:
+        log(f"  figures skipped for {protocol.name}: {err}")
+        return ()
+    return tuple(os.path.relpath(p, out_dir) for p in paths)
+
+
+def command(argv: Sequence[str] | None = None) -> int:
+    args = _parse_args(argv)
+    started = time.monotonic()
+    log = lambda s: print(s, flush=True)  # noqa: E731
+    try:
+        protocols = load_protocols(args.protocol, quick=args.quick)
+    except HydroarmError as err:
+        print(f"ERROR: {err}", file=sys.stderr)
+        return 2
+    planned = plan_job(protocols, args.bags_dir)
+    log(f"hydroarm-experiments: {len(planned)} runs of "
+        f"{', '.join(p.name for p in protocols)} -> {args.bags_dir}/")
+    walls: dict[str, float] = {}
+    if not args.skip_runs:
+        try:
+            records = run_job(planned, jobs=args.jobs, progress=log, timeout=args.timeout)
+        except RunFailed as err:
+            print(f"ERROR: {err}", file=sys.stderr)
+            return 1
+        walls = {r.planned.label: r.wall_time for r in records}
+    try:
+        metrics, analyses = _analyse(planned, bound=not args.no_bound, log=log)
+    except HydroarmError as err:
+        print(f"ERROR: {err}", file=sys.stderr)
+        return 1
+    from hydroarm_control.experiments.assumptions import assumptions, pid_assumptions
+    from hydroarm_control.experiments.report import JobReport, ProtocolReport, write_report
+
+    out_dir = args.out.parent
+    reports = []
+    for p in protocols:
+        runs = metrics.get(p.name, {})
+        checks = protocol_checks(p.base_name, p.name, runs)
+        table = _compare_table(p, runs, analyses.get(p.name, {}))
+        log("")
+        log(f"== {p.title}" + (" (quick)" if p.is_quick else ""))
+        log(table)
+        for c in checks:
+            log(c.line)
+        figures = () if args.no_plots else _plots(planned, p, out_dir, log)
+        reports.append(ProtocolReport(p, runs, tuple(checks), table, figures,
+                                      {pr.run.name: str(pr.bag_dir) for pr in planned
+                                       if pr.protocol.name == p.name}))
+    job = JobReport(
+        protocols=tuple(reports),
+        command="hydroarm-experiments" + ("" if not argv else " " + shlex.join(list(argv))),
+        quick=args.quick, wall_time=time.monotonic() - started, run_wall_times=walls,
+        assumptions=tuple(assumptions()), pid_assumed=tuple(pid_assumptions()),
+        commit=_git_commit(),
+        machine=f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    path = write_report(job, args.out)
+    checks_all = [c for r in reports for c in r.checks]
+    failed = [c for c in checks_all if not c.passed]
+    log("")
+    log(f"report: {path}  ({len(checks_all) - len(failed)}/{len(checks_all)} checks PASS; "
+        f"{time.monotonic() - started:.0f} s)")
+    return 3 if (failed and args.strict) else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return command(argv)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
