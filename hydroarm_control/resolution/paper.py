@@ -7,7 +7,8 @@
 
 with N = I - J+ J (eq 25), K = k diag(q_s) and q_s = J+ xdot (eq 30; k <= 0 descends the flow),
 grad H_i = f_i(q_i) A_i with the area of q_s_i's direction (eq 29, `flow_gradient`), grad M the
-exact gradient of the joint-limit index of eq 32 (`joint_limits`), and k_n = min(1, Q_f / (Q_d -
+exact gradient of the joint-limit index of eq 32 (`joint_limits`; the term k_m grad M is clipped
+to each joint's velocity limit, see `flow_optimized_velocity`), and k_n = min(1, Q_f / (Q_d -
 Q_l)) (eq 20, `flow_cap`; applied whenever it is < 1 so the velocity never jumps).
 
 Decisions shared by all four (docs/resolution.md):
@@ -52,10 +53,17 @@ def task_jacobian(model: ArmModel, q: FloatArray) -> FloatArray:
 
 
 def flow_optimized_velocity(jacobian: FloatArray, inverse: FloatArray, qs: FloatArray,
-                            grad_h: FloatArray, grad_m: FloatArray, k: float, k_m: float
-                            ) -> FloatArray:
-    """Eq 34: q_e = q_s + N (K grad H - k_m grad M) with K = k diag(q_s) (eq 30) [rad/s]."""
-    return qs + project_null(jacobian, inverse, k * qs * grad_h - k_m * grad_m)
+                            grad_h: FloatArray, grad_m: FloatArray, k: float, k_m: float,
+                            velocity_limits: FloatArray) -> FloatArray:
+    """Eq 34: q_e = q_s + N (K grad H - k_m grad M) with K = k diag(q_s) (eq 30) [rad/s].
+
+    The joint-limit term k_m grad M is clipped to each joint's velocity limit: eq 32's gradient
+    grows without bound at a limit (and is floored, not infinite, on or beyond it), and a joint
+    cannot follow a faster null-space push anyway. Whenever |k_m dM/dq_i| <= v_max,i (for
+    joint 5 with k_m = 0.01: more than 2.5 deg from a limit) this is eq 34 exactly.
+    """
+    limit_term = np.clip(k_m * grad_m, -velocity_limits, velocity_limits)
+    return qs + project_null(jacobian, inverse, k * qs * grad_h - limit_term)
 
 
 @dataclass(frozen=True)
@@ -73,14 +81,18 @@ class PaperMethod:
         inv = damped_pseudo_inverse(jac, params.manipulability_threshold, params.max_damping)
         rates = FlowRates.at(model.cylinders, q)
         x0, x1, x2 = xdot.tolist()
-        if math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) < params.idle_speed:
+        speed = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        if not speed < 1e100:  # |xdot| overflowing a double: no velocity to command
+            raise InputError(f"{self.name}: |xdot| is not a finite speed, xdot={xdot.tolist()}")
+        if speed < params.idle_speed:
             qdot = np.zeros(model.n)
         else:
             qdot = inv.matrix @ xdot  # q_s, eq 14
             if self.flow_optimization:
                 qdot = flow_optimized_velocity(
                     jac, inv.matrix, qdot, rates.gradient(qdot),
-                    limit_gradient(q, model.lower, model.upper), params.k, params.k_m)
+                    limit_gradient(q, model.lower, model.upper), params.k, params.k_m,
+                    model.velocity_limits)
         flows = rates.joint_flows(qdot)
         if self.anti_saturation:
             cap = cap_flow(qdot, flows, params.q_f, params.q_leak)

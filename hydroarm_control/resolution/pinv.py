@@ -29,9 +29,12 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-# A damped J J^T + lambda^2 I with a determinant below this [m^6] is treated as singular
-# (only possible with max_damping = 0); the SVD pseudo-inverse is used then.
-_SINGULAR_DET = 1e-24
+# (J J^T + lambda^2 I) is treated as numerically singular when det <= _SINGULAR * trace^3, i.e.
+# roughly when its eigenvalue ratio is below 1e-12 (singular values of J below 1e-6 of the
+# largest). That can only happen with max_damping = 0 or threshold = 0; the truncated SVD
+# pseudo-inverse (singular values below _RCOND of the largest dropped) is used then.
+_SINGULAR = 1e-12
+_RCOND = 1e-6
 
 
 @dataclass(frozen=True)
@@ -68,9 +71,9 @@ def damped_pseudo_inverse(jacobian: FloatArray, threshold: float, max_damping: f
                           ) -> DampedInverse:
     """J# of a 3xn Jacobian: eq 14 when w >= `threshold` [m^3], damped least squares below.
 
-    `max_damping` [m] is lambda at w = 0. If the damped matrix is still singular (only with
-    max_damping = 0 at an exact singularity) the SVD pseudo-inverse is used, so the result is
-    always finite.
+    `max_damping` [m] is lambda at w = 0. If the (damped) J J^T is still numerically singular
+    (only possible with max_damping = 0 or threshold = 0) the truncated SVD pseudo-inverse is used,
+    so the result is always finite.
     """
     a, b, c, _, d, e, _, _, f = (jacobian @ jacobian.T).ravel().tolist()
     det, cof = _sym3_cofactors(a, b, c, d, e, f)
@@ -80,8 +83,9 @@ def damped_pseudo_inverse(jacobian: FloatArray, threshold: float, max_damping: f
     if damped:
         damping = max_damping * max_damping * (1.0 - w / threshold) ** 2
         det, cof = _sym3_cofactors(a + damping, b, c, d + damping, e, f + damping)
-    if det <= _SINGULAR_DET:
-        matrix = np.linalg.pinv(jacobian)
+    trace = a + d + f + 3.0 * damping
+    if det <= _SINGULAR * trace * trace * trace:
+        matrix = np.linalg.pinv(jacobian, rcond=_RCOND)
     else:
         inv = np.array(cof).reshape(3, 3)
         inv /= det
