@@ -41,16 +41,22 @@ cylinders:
 # degrees and give a valve signal in percent of full opening is the most plausible reading, and
 # it is the one hydroarm uses: command [-1, 1] = (P e + I int(e) + D de/dt) / 100, e in degrees.
 # Joints 1, 3, 6, 7 (not in Table 3) are assumed, labelled as such.
+# Velocity feed-forward (assumed, not in the paper): u_ff = feedforward_gain * Q_i / ff_flow_lpm,
+# Q_i the joint's eq 19 flow at the desired joint velocity and ff_flow_lpm the valve's flow at
+# full command under a typical load (config/sim.yaml rated flow at 3.5 MPa per edge, times the
+# root of the ~7 MPa supply-edge drop seen when moving: x1.4). integral_limit bounds the I term.
 pid:
   units: percent_per_degree
+  feedforward_gain: 1.0
+  integral_limit: 0.3
   gains:
-    - {joint: joint1, p: 20, i: 1.0,  d: 0.0,  source: assumed}
-    - {joint: joint2, p: 42, i: 1.07, d: 0.0,  source: table3}
-    - {joint: joint3, p: 20, i: 1.0,  d: 0.0,  source: assumed}
-    - {joint: joint4, p: 22, i: 2.27, d: 0.06, source: table3}
-    - {joint: joint5, p: 19, i: 0.77, d: 0.2,  source: table3}
-    - {joint: joint6, p: 19, i: 0.77, d: 0.2,  source: assumed}
-    - {joint: joint7, p: 20, i: 1.0,  d: 0.0,  source: assumed}
+    - {joint: joint1, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 28}
+    - {joint: joint2, p: 42, i: 1.07, d: 0.0,  source: table3,  ff_flow_lpm: 56}
+    - {joint: joint3, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 7}
+    - {joint: joint4, p: 22, i: 2.27, d: 0.06, source: table3,  ff_flow_lpm: 42}
+    - {joint: joint5, p: 19, i: 0.77, d: 0.2,  source: table3,  ff_flow_lpm: 21}
+    - {joint: joint6, p: 19, i: 0.77, d: 0.2,  source: assumed, ff_flow_lpm: 21}
+    - {joint: joint7, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 14}
 
 # Hydraulic supply (Section 4): constant-pressure pump station with a settable maximum flow.
 hydraulics:

@@ -232,12 +232,15 @@ class PidGains:
     i: float
     d: float
     source: str
+    ff_flow: float = 0.0  # [m^3/s] valve flow at full command the feed-forward assumes (0: off)
 
 
 @dataclass(frozen=True)
 class PidConfig:
     units: str
     gains: tuple[PidGains, ...]
+    feedforward_gain: float = 1.0  # [-] scale of the velocity feed-forward
+    integral_limit: float = 0.5  # [-] largest |I term| as a valve command (anti-windup)
 
 
 @dataclass(frozen=True)
@@ -433,9 +436,12 @@ def _parse_pid(sec: Section, names: list[str]) -> PidConfig:
                 i=row.number("i", lo=0.0),
                 d=row.number("d", lo=0.0),
                 source=row.string("source", choices=("table3", "assumed")),
+                ff_flow=row.number("ff_flow_lpm", 0.0, lo=0.0) * LPM,
             )
         )
-    return PidConfig(units=units, gains=tuple(gains))
+    return PidConfig(units=units, gains=tuple(gains),
+                     feedforward_gain=sec.number("feedforward_gain", 1.0, lo=0.0, hi=2.0),
+                     integral_limit=sec.number("integral_limit", 0.5, lo=0.0, hi=1.0))
 
 
 def _parse_hydraulics(sec: Section) -> HydraulicsConfig:
