@@ -23,7 +23,7 @@ import shlex
 import subprocess
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +34,8 @@ from hydroarm_control.experiments.metrics import RunMetrics
 from hydroarm_control.experiments.protocol import Protocol, load_protocols
 from hydroarm_control.experiments.reference import figures_for
 from hydroarm_control.model.errors import HydroarmError
+
+Log = Callable[[str], None]
 
 # The paper's figures shown in the compare table: our metric key -> `hydroarm-bag` metric key.
 COMPARE_KEYS: Mapping[str, str] = {
@@ -111,9 +113,11 @@ def paper_cells(protocol: str) -> dict[str, str]:
     return {k: "; ".join(v) for k, v in cells.items()}
 
 
-def _analyse(planned: Sequence[PlannedRun], *, bound: bool, log: callable) -> tuple[
-        dict[str, dict[str, RunMetrics]], dict[str, dict[str, object]]]:
-    """RunMetrics and bag analyses of every run, by protocol then run name."""
+def _analyse(planned: Sequence[PlannedRun], *, bound: bool, log: Log) -> tuple[
+        dict[str, dict[str, RunMetrics]], dict[str, dict[str, object]], dict[tuple[str, str],
+                                                                              object]]:
+    """RunMetrics and bag analyses of every run, by protocol then run name, and the loaded
+    runs by (protocol, run)."""
     from hydroarm_control.bags.analysis import load_run
     from hydroarm_control.experiments.analysis import run_metrics
     from hydroarm_control.model.arm import ArmModel
@@ -135,7 +139,7 @@ def _analyse(planned: Sequence[PlannedRun], *, bound: bool, log: callable) -> tu
         metrics.setdefault(pr.protocol.name, {})[pr.run.name] = m
         analyses.setdefault(pr.protocol.name, {})[pr.run.name] = a
         log(f"  analysed {pr.label} in {time.monotonic() - t0:.1f} s")
-    return metrics, analyses
+    return metrics, analyses, data
 
 
 def _compare_table(protocol: Protocol, metrics: Mapping[str, RunMetrics],
@@ -157,19 +161,17 @@ def _compare_table(protocol: Protocol, metrics: Mapping[str, RunMetrics],
     return table.with_column("paper", paper_cells(protocol.name)).to_text()
 
 
-def _plots(planned: Sequence[PlannedRun], protocol: Protocol, out_dir: Path,
-           log: callable) -> tuple[str, ...]:
-    try:
-        from hydroarm_control.bags.plot import plot
-    except ImportError as err:
-        log(f"  figures skipped: the plot command is not available ({err})")
-        return ()
-    bags = [pr.bag_dir for pr in planned if pr.protocol.name == protocol.name]
-    ref = next(pr.bag_dir for pr in planned if pr.protocol.name == protocol.reference.protocol
-               and pr.run.name == protocol.reference.run)
+def _plots(planned: Sequence[PlannedRun], protocol: Protocol, data: Mapping[tuple[str, str],
+           object], out_dir: Path, log: Log) -> tuple[str, ...]:
+    """The plot command's figures of one protocol, under out_dir/figures/<protocol>/."""
+    from hydroarm_control.bags.plots import plot_runs
+
+    runs = [data[(pr.protocol.name, pr.run.name)] for pr in planned
+            if pr.protocol.name == protocol.name]
+    ref = data.get((protocol.reference.protocol, protocol.reference.run))
     fig_dir = out_dir / "figures" / protocol.name
     try:
-        paths = plot(bags, out=fig_dir, reference=ref, window=protocol.analysis_window)
+        paths = plot_runs(runs, fig_dir, reference=ref, window=protocol.analysis_window)
     except HydroarmError as err:
         log(f"  figures skipped for {protocol.name}: {err}")
         return ()
@@ -197,7 +199,7 @@ def command(argv: Sequence[str] | None = None) -> int:
             return 1
         walls = {r.planned.label: r.wall_time for r in records}
     try:
-        metrics, analyses = _analyse(planned, bound=not args.no_bound, log=log)
+        metrics, analyses, data = _analyse(planned, bound=not args.no_bound, log=log)
     except HydroarmError as err:
         print(f"ERROR: {err}", file=sys.stderr)
         return 1
@@ -215,7 +217,7 @@ def command(argv: Sequence[str] | None = None) -> int:
         log(table)
         for c in checks:
             log(c.line)
-        figures = () if args.no_plots else _plots(planned, p, out_dir, log)
+        figures = () if args.no_plots else _plots(planned, p, data, out_dir, log)
         reports.append(ProtocolReport(p, runs, tuple(checks), table, figures,
                                       {pr.run.name: str(pr.bag_dir) for pr in planned
                                        if pr.protocol.name == p.name}))

@@ -7,6 +7,7 @@ config: gains, k_v, the mass model, valve sizes and Q_l are the same for every m
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -20,6 +21,23 @@ CHAIN = ("target_generator", "planner", "flow_optimizer", "valve_controller")
 ALL_NODES = (RECORDER, *CHAIN, PLANT)
 
 
+def run_info(protocol: Protocol, run: RunSpec) -> dict[str, object]:
+    """What the bag's metadata records about the run (`hydroarm-bag info` shows it; `analyse`
+    takes its default window from `window`)."""
+    return {
+        "window": list(protocol.analysis_window),
+        "q_max_lpm": round(protocol.run_q_max(run) / LPM, 6),
+        "q_f_lpm": round(protocol.q_f / LPM, 6),
+        "supply_pressure_mpa": protocol.supply_pressure / MPA,
+        "algorithm_start_s": protocol.algorithm_start,
+        "algorithm_end_s": protocol.algorithm_end,
+        "reference": f"{protocol.reference.protocol}/{protocol.reference.run}",
+        "role": run.role,
+        "quick": protocol.is_quick,
+        "source": protocol.source,
+    }
+
+
 def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
                     ) -> dict[str, dict[str, ParamValue]]:
     """Parameters of every node of `run` (before the protocol's verbatim `node_parameters`)."""
@@ -28,7 +46,8 @@ def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
     common: dict[str, ParamValue] = {"use_sim_time": True}
     params: dict[str, dict[str, ParamValue]] = {
         RECORDER: {**common, "output": str(bag_dir), "method": run.method,
-                   "protocol": protocol.name, "run": run.name},
+                   "protocol": protocol.name, "run": run.name,
+                   "run_info": json.dumps(run_info(protocol, run))},
         "target_generator": {
             **common,
             "start_time_s": protocol.algorithm_start,
@@ -47,7 +66,7 @@ def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
             "wait_for_subscribers": True,
             "q_max_lpm": q_max_lpm,
             "supply_pressure_mpa": protocol.supply_pressure / MPA,
-            "start_joints_deg": [math.degrees(v) for v in protocol.start_joints],
+            "start_joints_deg": [round(math.degrees(v), 9) for v in protocol.start_joints],
             "control_period_s": protocol.control_period,
         },
     }

@@ -24,6 +24,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
+
 from hydroarm_control.model.errors import HydroarmError
 
 ParamValue = bool | int | float | str | Sequence[float] | Sequence[int] | Sequence[str]
@@ -88,7 +90,13 @@ def format_param(value: ParamValue) -> str:
         text = repr(value)
         return text if any(c in text for c in ".eEn") else text + ".0"
     if isinstance(value, str):
-        return value
+        # The value is parsed as YAML: quote it when YAML would read it as anything but itself
+        # (JSON objects, "true", numbers, empty strings stay strings).
+        try:
+            plain = yaml.safe_load(value) == value and value != ""
+        except yaml.YAMLError:
+            plain = False
+        return value if plain else "'" + value.replace("'", "''") + "'"
     items = list(value)
     return "[" + ", ".join(format_param(v) for v in items) + "]"
 

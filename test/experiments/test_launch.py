@@ -132,6 +132,13 @@ def test_parameters_are_written_as_ros_args_yaml() -> None:
     assert format_param(1e-5) == "1e-05"
     assert format_param([0.0, 1.4, 1.4]) == "[0.0, 1.4, 1.4]"
     assert format_param("flow_optimization") == "flow_optimization"
+    # strings YAML would read as something else are quoted, so they stay strings
+    assert format_param('{"window": [10, 40]}') == "'{\"window\": [10, 40]}'"
+    assert format_param("true") == "'true'" and format_param("") == "''"
+    assert format_param("it's") == "it's"
+    import yaml
+    for text in ('{"a": "it\'s"}', "12", "[1, 2]", "null", "x: y"):
+        assert yaml.safe_load(format_param(text)) == text
 
 
 def test_domains_are_fresh_per_run_in_the_safe_range_and_avoid_our_own() -> None:
