@@ -1,0 +1,403 @@
+"""Open a bag (rosbag2 directory or a lone .mcap file) and read raw or columnar data from it.
+
+    with Bag("bags/circle_pinv") as bag:
+        print(bag.topics)                     # name -> TopicSummary(msgtype, count)
+        js = bag.joint_series("/hydroarm/joint_states")
+        fe = bag.diagnostic_series("/hydroarm/flow_estimate")
+
+Reading goes through rosbags' MCAP storage reader (chunk indexes, zstd/lz4, CRC checks); the
+columns are decoded by `hydroarm_control.bags.decode`. A file without its MCAP summary raises
+`TruncatedBagError` telling the user to run `hydroarm-bag recover`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hydroarm_control.bags.decode import (
+    JointStateBatch,
+    decode_diagnostic_array,
+    stamp_ns,
+)
+from hydroarm_control.bags.errors import (
+    BagError,
+    BagNotFoundError,
+    MissingTopicError,
+    TruncatedBagError,
+)
+from hydroarm_control.bags.metadata import (
+    METADATA_FILE,
+    RUN_INFO_KEY,
+    BagMetadata,
+    decode_run_info,
+    read_metadata,
+)
+from hydroarm_control.bags.schemas import typestore
+
+FloatArray = NDArray[np.float64]
+ProgressFn = Callable[[int, int], None]  # (messages done, messages total)
+SIM_TIME_LIMIT_NS = 10**17  # stamps below ~3 years are sim time counted from 0
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    name: str
+    msgtype: str
+    count: int
+
+
+def find_mcap_files(path: Path) -> tuple[Path | None, list[Path]]:
+    """(bag directory or None, its MCAP files in order) for a directory or an .mcap path."""
+    if not path.exists():
+        raise BagNotFoundError(f"{path}: no such bag (neither a directory nor a file)")
+    if path.is_file():
+        if path.suffix != ".mcap":
+            raise BagNotFoundError(f"{path}: not a bag (expected a directory or an .mcap file)")
+        parent = path.parent if (path.parent / METADATA_FILE).is_file() else None
+        return parent, [path]
+    meta = path / METADATA_FILE
+    if meta.is_file():
+        md = read_metadata(path)
+        files = [path / f for f in md.files]
+        missing = [str(f) for f in files if not f.is_file()]
+        if missing:
+            raise BagError(f"{path}: metadata.yaml lists missing files: {', '.join(missing)}")
+        if not files:
+            files = sorted(path.glob("*.mcap"))
+        return path, files
+    files = sorted(path.glob("*.mcap"))
+    if not files:
+        raise BagNotFoundError(f"{path}: not a bag (no metadata.yaml and no .mcap file)")
+    return path, files
+
+
+def _open_storage(file: Path) -> Any:
+    from rosbags.rosbag2.errors import ReaderError
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    reader = McapReader(file)
+    try:
+        reader.open()
+    except ReaderError as err:
+        text = str(err)
+        if "end magic" in text or "footer" in text or "summary" in text or "Invalid" in text:
+            raise TruncatedBagError(
+                f"{file} is truncated (no MCAP summary: was the recorder killed?); "
+                f"run `hydroarm-bag recover {file.parent}`") from err
+        raise BagError(f"{file}: cannot read MCAP ({text})") from err
+    except (OSError, EOFError, ValueError, IndexError) as err:
+        raise TruncatedBagError(
+            f"{file} is damaged or truncated ({type(err).__name__}: {err}); "
+            f"run `hydroarm-bag recover {file.parent}`") from err
+    return reader
+
+
+def _mcap_run_info(file: Path) -> str | None:
+    """Run info from the MCAP metadata record (for bags without metadata.yaml)."""
+    from mcap.reader import make_reader
+
+    from hydroarm_control.bags.writer import RUN_INFO_RECORD
+
+    try:
+        with open(file, "rb") as fh:
+            for rec in make_reader(fh).iter_metadata():
+                if rec.name == RUN_INFO_RECORD:
+                    return rec.metadata.get("json")
+    except Exception:  # noqa: BLE001 (best effort: run info is optional)
+        return None
+    return None
+
+
+class Bag:
+    """A bag opened for reading. Use as a context manager (or call `close`)."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.directory, self.files = find_mcap_files(self.path)
+        self.metadata: BagMetadata | None = None
+        if self.directory is not None and (self.directory / METADATA_FILE).is_file():
+            self.metadata = read_metadata(self.directory)
+        self._storages: list[Any] = []
+        try:
+            for f in self.files:
+                self._storages.append(_open_storage(f))
+        except BagError:
+            self.close()
+            raise
+        self._topics: dict[str, TopicSummary] = {}
+        self._connections: dict[str, list[tuple[Any, Any]]] = {}
+        for storage in self._storages:
+            for conn in storage.connections:
+                prev = self._topics.get(conn.topic)
+                if prev is not None and prev.msgtype != conn.msgtype:
+                    raise BagError(f"{self.path}: topic {conn.topic} has two types "
+                                   f"({prev.msgtype}, {conn.msgtype})")
+                count = conn.msgcount + (prev.count if prev else 0)
+                self._topics[conn.topic] = TopicSummary(conn.topic, conn.msgtype, count)
+                self._connections.setdefault(conn.topic, []).append((storage, conn))
+        starts = [s.metadata.start_time for s in self._storages if s.metadata.message_count]
+        ends = [s.metadata.end_time - 1 for s in self._storages if s.metadata.message_count]
+        self.start_ns = min(starts) if starts else 0
+        self.end_ns = max(ends) if ends else 0
+
+    def __enter__(self) -> Bag:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def close(self) -> None:
+        for s in self._storages:
+            try:
+                s.close()
+            except Exception:  # noqa: BLE001
+                pass
+        self._storages = []
+
+    @property
+    def name(self) -> str:
+        return (self.directory or self.path).name
+
+    # ---- summary ------------------------------------------------------------------------
+
+    @property
+    def topics(self) -> Mapping[str, TopicSummary]:
+        return dict(sorted(self._topics.items()))
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self._topics.values())
+
+    @property
+    def duration(self) -> float:
+        """Log-time span of the bag [s]."""
+        return max(0, self.end_ns - self.start_ns) / 1e9 if self.message_count else 0.0
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        if self.metadata is not None and self.metadata.custom_data:
+            return dict(self.metadata.custom_data)
+        text = _mcap_run_info(self.files[0]) if self.files else None
+        return {RUN_INFO_KEY: text} if text else {}
+
+    @property
+    def run_info(self) -> dict[str, Any]:
+        """The recorder's `run_info` JSON object (method, parameters, ...), {} when absent."""
+        return decode_run_info(self.custom_data)
+
+    def has(self, topic: str) -> bool:
+        return self._topics.get(topic, TopicSummary(topic, "", 0)).count > 0
+
+    def require(self, topic: str, msgtype: str | None = None) -> TopicSummary:
+        summary = self._topics.get(topic)
+        if summary is None or summary.count == 0:
+            raise MissingTopicError(str(self.path), topic, sorted(self._topics))
+        if msgtype is not None and summary.msgtype != msgtype:
+            raise BagError(f"{self.path}: topic {topic} is {summary.msgtype}, expected {msgtype}")
+        return summary
+
+    # ---- raw access ---------------------------------------------------------------------
+
+    def raw_messages(self, topics: Iterable[str] | None = None,
+                     progress: ProgressFn | None = None) -> Iterator[tuple[str, int, bytes]]:
+        """(topic, log time [ns], CDR bytes) in log-time order per file; all topics if None."""
+        wanted = list(self._topics) if topics is None else list(topics)
+        for t in wanted:
+            if t not in self._topics:
+                raise MissingTopicError(str(self.path), t, sorted(self._topics))
+        total = sum(self._topics[t].count for t in wanted)
+        done = 0
+        for storage in self._storages:
+            conns = [c for t in wanted for s, c in self._connections.get(t, []) if s is storage]
+            if not conns:
+                continue
+            try:
+                for conn, timestamp, data in storage.messages(conns):
+                    yield conn.topic, timestamp, data
+                    done += 1
+                    if progress is not None and done % 20000 == 0:
+                        progress(done, total)
+            except BagError:
+                raise
+            except Exception as err:  # rosbags ReaderError, zstd errors, short reads
+                raise TruncatedBagError(
+                    f"{storage.path}: damaged data after {done} messages "
+                    f"({type(err).__name__}: {err}); try `hydroarm-bag recover`") from err
+        if progress is not None:
+            progress(total, total)
+
+    def collect(self, topics: Iterable[str],
+                progress: ProgressFn | None = None) -> dict[str, tuple[list[int], list[bytes]]]:
+        """One pass over the bag: per topic, the log times and raw messages."""
+        out: dict[str, tuple[list[int], list[bytes]]] = {t: ([], []) for t in topics}
+        for topic, ts, data in self.raw_messages(list(out), progress):
+            times, raws = out[topic]
+            times.append(ts)
+            raws.append(data)
+        return out
+
+    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """(log time [ns], deserialised rosbags message) for one topic."""
+        msgtype = self.require(topic).msgtype
+        store = typestore()
+        for _, ts, data in self.raw_messages([topic]):
+            yield ts, store.deserialize_cdr(data, msgtype)
+
+    # ---- columns ------------------------------------------------------------------------
+
+    def joint_series(self, topic: str) -> JointSeries:
+        self.require(topic, "sensor_msgs/msg/JointState")
+        times, raws = self.collect([topic])[topic]
+        return JointSeries.from_raw(times, raws)
+
+    def diagnostic_series(self, topic: str) -> DiagnosticSeries:
+        self.require(topic, "diagnostic_msgs/msg/DiagnosticArray")
+        times, raws = self.collect([topic])[topic]
+        return DiagnosticSeries.from_raw(times, raws)
+
+
+def _stamp_or_log(stamps: NDArray[np.int64], log_ns: list[int]) -> NDArray[np.int64]:
+    """Header stamps where set (non-zero), else the recorder's log time."""
+    logs = np.asarray(log_ns, np.int64)
+    return np.where(stamps != 0, stamps, logs) if len(stamps) else logs
+
+
+@dataclass(frozen=True)
+class JointSeries:
+    """sensor_msgs/JointState columns; `time_ns` is header.stamp (log time where unset)."""
+
+    time_ns: NDArray[np.int64]
+    names: tuple[str, ...]
+    position: FloatArray  # (N, n) [rad]
+    velocity: FloatArray  # (N, n) [rad/s]
+    effort: FloatArray  # (N, n)
+
+    @classmethod
+    def from_raw(cls, log_ns: list[int], raws: list[bytes]) -> JointSeries:
+        batch = JointStateBatch.decode(raws)
+        return cls(_stamp_or_log(batch.stamp, log_ns), batch.names, batch.position,
+                   batch.velocity, batch.effort)
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+    def select(self, names: Iterable[str]) -> JointSeries:
+        """Columns reordered to `names`; BagError naming the joints that are missing."""
+        names = tuple(names)
+        missing = [n for n in names if n not in self.names]
+        if missing:
+            raise BagError(f"joint states lack joints {missing} (have {list(self.names)})")
+        idx = [self.names.index(n) for n in names]
+        return JointSeries(self.time_ns, names, self.position[:, idx], self.velocity[:, idx],
+                           self.effort[:, idx])
+
+
+@dataclass(frozen=True)
+class DiagnosticSeries:
+    """diagnostic_msgs/DiagnosticArray values by key (bytes), with `time_ns` per message."""
+
+    time_ns: NDArray[np.int64]
+    columns: Mapping[str, list[bytes | None]]
+
+    @classmethod
+    def from_raw(cls, log_ns: list[int], raws: list[bytes]) -> DiagnosticSeries:
+        n = len(raws)
+        stamps = np.empty(n, np.int64)
+        cols: dict[bytes, list[bytes | None]] = {}
+        rows: list[tuple[bytes, ...]] = []
+        row_keys: tuple[bytes, ...] | None = None
+        row_start = 0
+
+        def flush_rows(upto: int) -> None:
+            # Rows [row_start, upto) share `row_keys`: transpose them in one go.
+            if row_keys is None or not rows:
+                return
+            seen: set[bytes] = set()
+            for j, values in enumerate(zip(*rows)):
+                key = row_keys[j]
+                if key in seen:
+                    continue  # the first status holding a key wins
+                seen.add(key)
+                col = cols.get(key)
+                if col is None:
+                    col = cols[key] = [None] * row_start
+                col.extend(values)
+            for col in cols.values():
+                if len(col) < upto:
+                    col.extend([None] * (upto - len(col)))
+
+        for i, raw in enumerate(raws):
+            msg = decode_diagnostic_array(raw)
+            stamps[i] = msg.stamp
+            if msg.keys != row_keys:
+                flush_rows(i)
+                rows = []
+                row_keys = msg.keys
+                row_start = i
+            rows.append(msg.values)
+        flush_rows(n)
+        return cls(_stamp_or_log(stamps, log_ns),
+                   {k.decode("utf-8", "replace"): v for k, v in cols.items()})
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+    def has(self, key: str) -> bool:
+        return key in self.columns
+
+    def floats(self, key: str) -> FloatArray:
+        """A column as float64 (NaN where missing or not a number; true/false as 1/0)."""
+        col = self.columns.get(key)
+        if col is None:
+            return np.full(len(self), np.nan)
+        try:
+            return np.array([b"nan" if v is None else v for v in col], dtype="S").astype(np.float64)
+        except ValueError:
+            out = np.full(len(col), np.nan)
+            for i, v in enumerate(col):
+                if v is None:
+                    continue
+                s = v.strip().lower()
+                if s in (b"true", b"false"):
+                    out[i] = 1.0 if s == b"true" else 0.0
+                    continue
+                try:
+                    out[i] = float(s)
+                except ValueError:
+                    pass
+            return out
+
+    def bools(self, key: str) -> NDArray[np.bool_]:
+        col = self.columns.get(key)
+        if col is None:
+            return np.zeros(len(self), bool)
+        return np.array([v is not None and v.strip().lower() in (b"true", b"1") for v in col])
+
+    def strings(self, key: str) -> list[str]:
+        col = self.columns.get(key) or [None] * len(self)
+        return ["" if v is None else v.decode("utf-8", "replace") for v in col]
+
+
+def decode_stamped_doubles(log_ns: list[int], raws: list[bytes], count: int
+                           ) -> tuple[NDArray[np.int64], FloatArray]:
+    """Header stamp and the `count` float64 right after a std_msgs/Header (TwistStamped: 6,
+    PointStamped: 3, Vector3Stamped: 3)."""
+    out = np.full((len(raws), count), np.nan)
+    stamps = np.empty(len(raws), np.int64)
+    for i, raw in enumerate(raws):
+        stamps[i] = stamp_ns(raw)
+        (n,) = np.frombuffer(raw, "<u4", count=1, offset=12)
+        pos = 16 + int(n)
+        pos += -(pos - 4) % 8
+        if pos + 8 * count <= len(raw):
+            out[i] = np.frombuffer(raw, "<f8", count=count, offset=pos)
+    return _stamp_or_log(stamps, log_ns), out

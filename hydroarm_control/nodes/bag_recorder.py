@@ -1,0 +1,201 @@
+"""bag_recorder: record the hydroarm topics into a rosbag2 directory (MCAP), crash-tolerant.
+
+    ros2 run hydroarm bag_recorder --ros-args -p output:=bags/my_run -p use_sim_time:=true \
+        -p run_info:='{"method": "flow_optimization", "q_max_lpm": 26.5}'
+
+Subscribes at start to every contract topic (`hydroarm_msgs_py.topics.ALL_TOPICS`) under
+`prefix`, then every `discovery_period_s` looks for more topics under the prefix (plus
+`extra_topics`, default /clock and /diagnostics). Subscriptions are raw: the CDR bytes go straight
+to the file. QoS: reliable (depth `qos_depth`) unless a publisher offers only best effort.
+Messages are stamped with the node clock (sim time with use_sim_time).
+
+Parameters: output, prefix, topics (explicit list; empty = discover), extra_topics,
+exclude_topics, run_info (JSON object), method, protocol, run (merged into run_info),
+compression (zstd | lz4 | none), flush_period_s, discovery_period_s, qos_depth, min_free_mb.
+
+SIGINT/SIGTERM close the bag cleanly (summary + metadata.yaml). A failure to write (unwritable
+path, disk full) is logged as FATAL and the node exits with status 1. After kill -9 run
+`hydroarm-bag recover BAG`: at most the last flush period of data is lost (docs/bags.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from hydroarm_control.bags.errors import BagError, BagWriteError
+from hydroarm_control.bags.recording import (
+    DEFAULT_EXTRA_TOPICS,
+    Recording,
+    TopicFilter,
+    build_run_info,
+    subscription_qos,
+)
+from hydroarm_control.bags.schemas import QosProfile
+from hydroarm_msgs_py import topics as contract
+
+
+class RecorderFailed(Exception):
+    """Writing the bag failed; the message is the BagWriteError's."""
+
+
+def message_class(msgtype: str) -> Any:
+    """The Python class of a ROS 2 type name such as 'sensor_msgs/msg/JointState'."""
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def rclpy_qos(q: QosProfile) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=q.depth,
+        reliability=(ReliabilityPolicy.RELIABLE if q.reliability == "reliable"
+                     else ReliabilityPolicy.BEST_EFFORT),
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.durability == "transient_local"
+                    else DurabilityPolicy.VOLATILE))
+
+
+def _offered(info: Any) -> QosProfile:
+    p = info.qos_profile
+    return QosProfile(
+        "reliable" if p.reliability == ReliabilityPolicy.RELIABLE else "best_effort",
+        "transient_local" if p.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile",
+        max(1, int(p.depth or 1)))
+
+
+_STRINGS = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
+
+
+class BagRecorder(Node):
+    def __init__(self) -> None:
+        # No /rosout: the recorder logs after shutdown when it closes the bag.
+        super().__init__("bag_recorder", enable_rosout=False)
+        p = self.declare_parameter
+        output = p("output", "").value or time.strftime("bags/run_%Y%m%d_%H%M%S")
+        prefix = p("prefix", contract.DEFAULT_PREFIX).value
+        explicit = list(p("topics", [], _STRINGS).value or [])
+        extra = list(p("extra_topics", list(DEFAULT_EXTRA_TOPICS), _STRINGS).value or [])
+        exclude = list(p("exclude_topics", [], _STRINGS).value or [])
+        run_info = p("run_info", "").value
+        fields = {k: p(k, "").value for k in ("method", "protocol", "run")}
+        compression = p("compression", "zstd").value
+        flush_period = float(p("flush_period_s", 0.25).value)
+        discovery = float(p("discovery_period_s", 0.5).value)
+        self.depth = int(p("qos_depth", 1000).value)
+        min_free_mb = float(p("min_free_mb", 50.0).value)
+        if compression not in ("zstd", "lz4", "none"):
+            raise BagError(f"compression must be zstd, lz4 or none, got {compression!r}")
+        if not 0.0 < flush_period <= 1.0:
+            raise BagError(f"flush_period_s must be in (0, 1] s, got {flush_period}")
+        if self.depth < 1:
+            raise BagError(f"qos_depth must be >= 1, got {self.depth}")
+        info = build_run_info(run_info, **fields, prefix=prefix)
+        self.filter = TopicFilter(prefix=prefix, extra=tuple(extra), explicit=tuple(explicit),
+                                  exclude=tuple(exclude))
+        self.recording = Recording(output, filter=self.filter, run_info=info,
+                                   compression=compression, flush_period=flush_period,
+                                   min_free_bytes=int(min_free_mb * 1e6)).open()
+        self._subs: dict[str, Any] = {}
+        self.failure: BagWriteError | None = None
+        for name, msgtype, qos in self.filter.contract_topics():
+            self._subscribe(name, msgtype, qos)
+        for name in explicit:
+            if name not in self._subs:
+                self.get_logger().info(f"waiting for {name} to appear (type unknown yet)")
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(discovery, self._discover, clock=steady)
+        self.create_timer(flush_period, self._tick, clock=steady)
+        self.create_timer(10.0, self._report, clock=steady)
+        self.get_logger().info(f"recording to {self.recording.path} ({len(self._subs)} topics "
+                               f"so far; run_info {info})")
+
+    def _subscribe(self, topic: str, msgtype: str, qos: QosProfile) -> None:
+        try:
+            cls = message_class(msgtype)
+        except (ImportError, AttributeError, ValueError) as err:
+            self.get_logger().warning(f"not recording {topic}: no Python type {msgtype} ({err})")
+            return
+        offered = [_offered(i) for i in self.get_publishers_info_by_topic(topic)]
+        chosen = subscription_qos(offered, qos, self.depth)
+        self.recording.declare(topic, msgtype, qos if not offered else chosen)
+        self._subs[topic] = self.create_subscription(
+            cls, topic, lambda data, t=topic: self._on_message(t, data), rclpy_qos(chosen),
+            raw=True)
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or not self.filter.wants(topic):
+                continue
+            if len(types) != 1:
+                self.get_logger().warning(f"not recording {topic}: several types {types}")
+                self._subs[topic] = None
+                continue
+            if not self.recording.accepts(topic, types[0]):
+                self.get_logger().warning(f"not recording {topic}: type {types[0]} unknown")
+                self._subs[topic] = None
+                continue
+            self._subscribe(topic, types[0], QosProfile(depth=self.depth))
+            self.get_logger().info(f"recording {topic} ({types[0]})")
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        try:
+            self.recording.record(topic, data, self.get_clock().now().nanoseconds)
+        except BagWriteError as err:
+            raise RecorderFailed(str(err)) from err
+
+    def _tick(self) -> None:
+        try:
+            self.recording.tick()
+        except BagWriteError as err:
+            raise RecorderFailed(str(err)) from err
+
+    def _report(self) -> None:
+        s = self.recording.stats
+        self.get_logger().debug(f"{s.written} messages written on {len(s.per_topic)} topics")
+
+    def close(self) -> int:
+        """Close the bag; 0 on success, 1 if writing failed at any point."""
+        try:
+            self.recording.close()
+        except BagWriteError as err:
+            self.get_logger().fatal(f"bag not closed cleanly: {err}")
+            return 1
+        s = self.recording.stats
+        self.get_logger().info(f"closed {self.recording.path}: {s.written} messages on "
+                               f"{len(s.per_topic)} topics")
+        return 0 if self.recording.failed is None else 1
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node: BagRecorder | None = None
+    code = 0
+    try:
+        node = BagRecorder()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RecorderFailed as err:
+        if node is not None:
+            node.get_logger().fatal(f"recording stopped: {err}")
+        code = 1
+    except BagError as err:
+        rclpy.logging.get_logger("bag_recorder").fatal(str(err))
+        code = 1
+    finally:
+        if node is not None:
+            code = node.close() or code
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
