@@ -7,10 +7,10 @@ Eq 32, with r_i = q_i,max - q_i,min:
 is 4/n per joint at mid-range and grows without bound at either limit. Differentiated exactly
 (d/dq of 1/((u - q)(q - l)) = (2q - u - l) / ((u - q)^2 (q - l)^2)):
 
-    dM/dq_i = (1/n) r_i^2 (2 q_i - q_i,max - q_i,min) / ((q_i,max - q_i)^2 (q_i - q_i,min)^2)   [1/rad]
+    dM/dq_i = (1/n) r_i^2 (2 q_i - q_i,max - q_i,min) / ((q_i,max - q_i)^2 (q_i - q_i,min)^2)
 
-which is zero at mid-range and "has a larger value only near the joint limit" (Section 3.3). So
-that a joint sitting on (or, after a disturbance, beyond) a limit never yields inf or NaN, the
+in 1/rad, zero at mid-range and "a larger value only near the joint limit" (Section 3.3). So that
+a joint sitting on (or, after a disturbance, beyond) a limit never yields inf or NaN, the
 distances to the limits are floored at `LIMIT_FLOOR` of the range in the gradient; beyond a limit
 the gradient keeps pointing back inside.
 """

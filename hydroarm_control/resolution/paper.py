@@ -1,9 +1,9 @@
 """The paper's four redundancy-resolution methods (Section 3), registered by name.
 
-    pseudo_inverse                      q_dot = J+ xdot                                    eq 14
-    anti_saturation                     eq 14, then q_k = k_n q_dot                        eqs 20-24
-    flow_optimization                   q_e = J+ xdot + N (K grad H - k_m grad M)          eq 34
-    anti_saturation_flow_optimization   eq 34, then eqs 20-21                              Figure 5
+    pseudo_inverse                      q_dot = J+ xdot                             eq 14
+    anti_saturation                     eq 14, then q_k = k_n q_dot                 eqs 20-24
+    flow_optimization                   q_e = J+ xdot + N (K grad H - k_m grad M)   eq 34
+    anti_saturation_flow_optimization   eq 34, then eqs 20-21                       Figure 5
 
 with N = I - J+ J (eq 25), K = k diag(q_s) and q_s = J+ xdot (eq 30; k <= 0 descends the flow),
 grad H_i = f_i(q_i) A_i with the area of q_s_i's direction (eq 29, `flow_gradient`), grad M the
