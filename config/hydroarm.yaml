@@ -71,17 +71,20 @@ hydraulics:
 resolution:
   method: flow_optimization
   # eq 30 flow-adaptive gain [rad/m^3] (<= 0: descend the flow). K grad H = k diag(G) q_s is a
-  # gradient step of length |k| on q_dot^T diag(G) q_dot; one projected step lands on the least-flow
-  # (G-weighted) solution when |k| = 1 / lambda_max(N diag(G) N), which is 3180..5710 rad/m^3 over
-  # the circle. |k| = 3000 stays below that at every step (never overshoots) and gives most of the
-  # reduction (average demand -20 % vs pseudo_inverse); |k| >= 8000 overshoots and flow rises again.
+  # gradient step of length |k| on q_dot^T diag(G) q_dot, projected by N; it lands on that
+  # quadratic's minimum along an eigenvector of N diag(G) N when |k| = 1 / its eigenvalue. Over
+  # the circle 1 / lambda_max is 3180..5710 rad/m^3: |k| = 3000 never overshoots at any step and
+  # still gives most of the reduction (average demand -20 % vs pseudo_inverse); |k| >= 8000
+  # overshoots and the flow rises again (-12000: -2.5 %, and joint 5 past its limit).
   k: -3000.0
-  # eq 34 joint-limit avoidance gain [rad^2/s]. k_m dM/dq is < 1 deg/s beyond a quarter of a range
-  # from a limit and ~100 deg/s 2 deg from it. Without it (k_m = 0) the flow term drives joint 5
-  # 16 deg past its limit; 0.01 keeps every joint >= 2 deg inside at ~1 % of the flow saving.
+  # eq 34 joint-limit avoidance gain [rad^2/s]. k_m dM/dq is < 1 deg/s a quarter of a range from a
+  # limit and ~100 deg/s 2 deg from it (clipped to the joint's velocity limit). Without it
+  # (k_m = 0) the flow term drives joint 5 16 deg past its limit; 0.01 keeps every joint >= 2 deg
+  # inside, at +1 % average demand compared with 0.002 (which leaves 1 deg).
   k_m: 0.01
   # Damped least squares below this manipulability sqrt(det(J J^T)) [m^3] (Nakamura 1986);
-  # above it the inverse is the paper's plain J+ (eq 14). Inside the joint limits w >= 0.05.
+  # above it the inverse is the paper's plain J+ (eq 14). Inside the joint limits w >= 0.049
+  # (numerical minimum), so damping only acts on poses outside them.
   manipulability_threshold: 0.01
   max_damping: 0.05              # lambda at zero manipulability [m]
   # Below this endpoint speed [m/s] the command is "hold": q_dot = 0, so a released teleop stick
@@ -95,8 +98,8 @@ planner:
   # eq 37 gain [1/s] (not given in the paper). The endpoint settles on a circle of radius
   # R k_v / sqrt(k_v^2 + w^2), speed w R k_v / sqrt(k_v^2 + w^2): k_v = 1 gives 314 mm/s, the
   # paper's measured normal average endpoint speed (308 mm/s, Section 4.3), and a pseudo-inverse
-  # peak demand of 26.6 L/min at the Section 4.2 supply of 26.5. (k_v = 3 asks 529 mm/s and drives
-  # the pseudo-inverse arm through near-singular poses, peak demand > 2000 L/min.)
+  # peak demand of 26.6 L/min at the Section 4.2 supply of 26.5. (k_v = 3, 468 mm/s, drives the
+  # pseudo-inverse arm 78 deg past joint 5's limit into near-singular poses: peak > 2000 L/min.)
   k_v: 1.0
   max_speed_m_s: 1.0             # speed limit on the eq 37 output (assumed)
   circle:
