@@ -74,6 +74,10 @@ HPS_STATE = Topic(
 CHAMBER_PRESSURES = Topic(
     "chamber_pressures", "sensor_msgs/msg/JointState", "reliable", "effort = Pa",
     "Cylinder chamber pressures: names <joint>/a (rodless) and <joint>/b (rod side), in effort.")
+TARGET_SCHEDULE = Topic(
+    "target_schedule", "diagnostic_msgs/msg/DiagnosticArray", "latched", "s (keys say)",
+    "When target_generator publishes target_point (sim/ROS time window), so the planner knows "
+    "in lock-step which steps have a target and waits for it (docs/lockstep.md).")
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", "reliable", "s",
               "Sim time, from sim_plant (use_sim_time).")
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "reliable", "-",
@@ -81,7 +85,8 @@ DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "reli
 
 ALL_TOPICS: tuple[Topic, ...] = (
     TARGET_POINT, CMD_TWIST, CMD_VEL, EE_VELOCITY_CMD, JOINT_STATES, JOINT_SETPOINT,
-    FLOW_ESTIMATE, STATUS, VALVE_COMMAND, HPS_STATE, CHAMBER_PRESSURES, CLOCK, DIAGNOSTICS,
+    FLOW_ESTIMATE, STATUS, VALVE_COMMAND, HPS_STATE, CHAMBER_PRESSURES, TARGET_SCHEDULE, CLOCK,
+    DIAGNOSTICS,
 )
 
 # Keys of the DiagnosticArray-based topics (one DiagnosticStatus each; values are repr(float)
@@ -105,6 +110,11 @@ HPS_STATE_KEYS = (
     "relief_flow",  # flow through the relief valve [m^3/s]
     "energy",  # E_c = integral of p Q dt at the pump outlet (eq 38) [J]
     "q_max",  # current maximum pump flow setting [m^3/s]
+)
+
+TARGET_SCHEDULE_KEYS = (
+    "start_time",  # first stamp that has a target point [s]
+    "end_time",  # last stamp that has a target point [s] ("inf": no end)
 )
 
 # Services (relative to the prefix).
