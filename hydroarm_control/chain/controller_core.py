@@ -1,0 +1,204 @@
+"""Valve controller core: joint setpoint + joint state -> servo valve commands in [-1, 1].
+
+For the setpoint stamped t it takes the joint state of the same stamp and runs the per-joint PID
+(`hydroarm_control.valve_control`, Table 3 gains, velocity feed-forward, anti-windup) with
+dt = the stamp difference to the previous step (the nominal period on the first step or after a
+gap). The valve command is stamped t. Valves go to null (0, closed centre: the cylinders hold):
+
+- on a hold setpoint (the optimizer is paused), the PID is reset;
+- when the joint state of a step is older than `stale_timeout` by the node clock, and from the
+  node's timer (`check_stale`) when joint states stop arriving or setpoints stop arriving for
+  `setpoint_timeout` after they had started; the reason is given once in `events` and counted;
+- if the PID ever returned a non-finite value (counted; nothing non-finite leaves this core).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from hydroarm_control.chain.counters import Counters
+from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
+from hydroarm_msgs_py.convert import (
+    ConversionError,
+    JointSample,
+    JointSetpoint,
+    ValveCommand,
+    ns_to_seconds,
+)
+
+
+class JointPidLike(Protocol):
+    """What the controller needs of the PID (hydroarm_control.valve_control)."""
+
+    def update(self, q_set: np.ndarray, qdot_set: np.ndarray, q: np.ndarray, qdot: np.ndarray,
+               dt: float) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    period: float  # nominal control period [s]
+    max_gap: float  # a stamp gap above this [s] resets the PID and uses `period`
+    stale_timeout_ns: int  # joint state older than this (node clock): null valves
+    setpoint_timeout_ns: int  # no setpoint for this long after the first one: null valves
+    stamps: StampPolicy
+
+
+@dataclass(frozen=True)
+class ControllerOutput:
+    command: ValveCommand
+    reason: str  # "pid", "hold", "stale_joint_state", "stale_setpoint", "non_finite"
+
+
+class ControllerCore:
+    """Event-driven PID valve controller with a stale-input null rule (module docstring)."""
+
+    def __init__(self, names: Sequence[str], pid: JointPidLike, settings: ControllerSettings
+                 ) -> None:
+        self.names = tuple(names)
+        self.pid = pid
+        self.settings = settings
+        self.counters = Counters("steps", "rejected", "null_commands", "stale_joint_states",
+                                 "stale_setpoints", "unpaired_setpoints", "non_finite_outputs")
+        self.events: list[str] = []
+        self._states: StampBuffer[JointSample] = StampBuffer(64)
+        self._js_guard = StampGuard(settings.stamps)
+        self._sp_guard = StampGuard(settings.stamps)
+        self._pending: JointSetpoint | None = None
+        self._last: ControllerOutput | None = None
+        self._last_step_ns: int | None = None
+        self._last_js_ns: int | None = None  # node clock at the newest joint state
+        self._last_sp_ns: int | None = None  # node clock at the newest setpoint
+        self._stale: str | None = None  # why the valves are nulled by the timer, if they are
+
+    def reject(self, topic: str, err: ConversionError) -> None:
+        self.counters.reject(topic, err.reason)
+
+    # ---- inputs ---------------------------------------------------------------------------
+
+    def on_joint_state(self, sample: JointSample, now_ns: int | None
+                       ) -> ControllerOutput | None:
+        try:
+            if self._js_guard.check(sample.stamp_ns, now_ns):
+                return None
+        except ConversionError as err:
+            self.reject("joint_states", err)
+            return None
+        self._states.put(sample.stamp_ns, sample)
+        self._last_js_ns = now_ns
+        pending = self._pending
+        if pending is None:
+            return None
+        if pending.stamp_ns == sample.stamp_ns:
+            self._pending = None
+            return self._step(pending, sample, now_ns)
+        if pending.stamp_ns < sample.stamp_ns:
+            self._pending = None
+            self.counters.inc("unpaired_setpoints")
+        return None
+
+    def on_setpoint(self, setpoint: JointSetpoint, now_ns: int | None
+                    ) -> ControllerOutput | None:
+        try:
+            repeat = self._sp_guard.check(setpoint.stamp_ns, now_ns)
+        except ConversionError as err:
+            self.reject("joint_setpoint", err)
+            return None
+        self._last_sp_ns = now_ns
+        if repeat:
+            last = self._last
+            return last if last is not None and last.command.stamp_ns == setpoint.stamp_ns \
+                else None
+        sample = self._states.get(setpoint.stamp_ns)
+        if sample is not None:
+            return self._step(setpoint, sample, now_ns)
+        latest = self._states.latest()
+        if latest is not None and latest[0] > setpoint.stamp_ns:
+            self.counters.inc("unpaired_setpoints")
+            return None
+        self._pending = setpoint
+        return None
+
+    def check_stale(self, now_ns: int | None) -> ControllerOutput | None:
+        """Timer: null valves (stamped now) while joint states or setpoints have stopped."""
+        if now_ns is None:
+            return None
+        reason = None
+        if self._last_js_ns is not None and \
+                now_ns - self._last_js_ns > self.settings.stale_timeout_ns:
+            reason = "stale_joint_state"
+            why = (f"no joint state for {ns_to_seconds(now_ns - self._last_js_ns):.3f} s "
+                   f"(timeout {ns_to_seconds(self.settings.stale_timeout_ns):.3f} s)")
+        elif self._last_sp_ns is not None and \
+                now_ns - self._last_sp_ns > self.settings.setpoint_timeout_ns:
+            reason = "stale_setpoint"
+            why = (f"no joint setpoint for {ns_to_seconds(now_ns - self._last_sp_ns):.3f} s "
+                   f"(timeout {ns_to_seconds(self.settings.setpoint_timeout_ns):.3f} s)")
+        if reason is None:
+            if self._stale is not None:
+                self.events.append(f"inputs fresh again after {self._stale}: PID resumes")
+            self._stale = None
+            return None
+        if self._stale != reason:
+            self.counters.inc(f"{reason}s")
+            self.events.append(f"valves to null: {why}")
+            self.pid.reset()
+            self._last_step_ns = None
+        self._stale = reason
+        return self._null(now_ns, reason)
+
+    @property
+    def stale_reason(self) -> str | None:
+        return self._stale
+
+    # ---- the step -------------------------------------------------------------------------
+
+    def _step(self, setpoint: JointSetpoint, sample: JointSample, now_ns: int | None
+              ) -> ControllerOutput:
+        t = setpoint.stamp_ns
+        if setpoint.hold:
+            self.pid.reset()
+            self._last_step_ns = None
+            return self._remember(self._null(t, "hold"))
+        if now_ns is not None and now_ns - sample.stamp_ns > self.settings.stale_timeout_ns:
+            if self.counters.inc("stale_joint_states") == 1:
+                self.events.append(
+                    f"valves to null: joint state of the step is "
+                    f"{ns_to_seconds(now_ns - sample.stamp_ns):.3f} s old (timeout "
+                    f"{ns_to_seconds(self.settings.stale_timeout_ns):.3f} s)")
+            self.pid.reset()
+            self._last_step_ns = None
+            return self._remember(self._null(t, "stale_joint_state"))
+        dt = self.settings.period
+        if self._last_step_ns is not None:
+            gap = ns_to_seconds(t - self._last_step_ns)
+            if 0.0 < gap <= self.settings.max_gap:
+                dt = gap
+            else:
+                self.pid.reset()
+        assert setpoint.position is not None
+        u = np.asarray(self.pid.update(setpoint.position, setpoint.velocity, sample.position,
+                                       sample.velocity, dt), dtype=float)
+        if u.shape != (len(self.names),) or not np.all(np.isfinite(u)):
+            if self.counters.inc("non_finite_outputs") == 1:
+                self.events.append(f"PID returned {u.tolist()}: valves to null, PID reset")
+            self.pid.reset()
+            self._last_step_ns = None
+            return self._remember(self._null(t, "non_finite"))
+        self._last_step_ns = t
+        self.counters.inc("steps")
+        return self._remember(ControllerOutput(
+            ValveCommand(t, self.names, np.clip(u, -1.0, 1.0)), "pid"))
+
+    def _null(self, stamp_ns: int, reason: str) -> ControllerOutput:
+        self.counters.inc("null_commands")
+        return ControllerOutput(ValveCommand.null(stamp_ns, self.names), reason)
+
+    def _remember(self, out: ControllerOutput) -> ControllerOutput:
+        self._last = out
+        return out

@@ -1,0 +1,287 @@
+"""Flow optimizer core: endpoint velocity + joint state -> joint setpoint and flow estimate.
+
+For the command stamped t it takes the joint state of the same stamp (the planner stamps its
+command with the joint state it used), resolves the joint velocities with the selected method
+(`hydroarm_control.resolution`: eq 14, eqs 20-24, eq 34, Figure 5, or the optimal method), and
+publishes, stamped t:
+
+- a joint setpoint: velocity q_dot [rad/s] and the position integrated over one control step,
+  q_set(t + T) = q_set(t) + q_dot T, from the optimizer's own previous setpoint (so the PID gets
+  a smooth reference rather than the noisy measurement). The setpoint is initialised from the
+  measured position and re-synchronised to it after a pause, a method change or when the two
+  differ by more than `resync_threshold` on some joint. q_dot is clipped by
+  `joint_velocity_bounds` so q_set never passes a joint limit (less `limit_margin`);
+- a flow estimate (per-joint flows, eq 19; demand before/after eqs 20-22; Q_f, Q_max, Q_l, k_n,
+  saturated, method, compute time);
+- a status code (`hydroarm_msgs_py.status.Status`, the most severe that holds).
+
+Below `halt_manipulability` (sqrt(det(J J^T)) [m^3]) the arm is halted (zero velocity). Paused
+(the pause service), the setpoint is a hold: the valve controller puts the valves to null.
+A command that cannot be paired exactly is dropped and counted ("unpaired_command").
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from hydroarm_control.chain.counters import Counters
+from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
+from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.resolution import Resolution, ResolutionParams, Resolver
+from hydroarm_control.resolution.joint_limits import joint_velocity_bounds
+from hydroarm_msgs_py.convert import (
+    ConversionError,
+    EndpointVelocity,
+    FlowEstimate,
+    JointSample,
+    JointSetpoint,
+    ns_to_seconds,
+)
+from hydroarm_msgs_py.status import Status
+
+
+@dataclass(frozen=True)
+class OptimizerSettings:
+    """Optimizer parameters in SI: period [s], angles [rad], manipulability [m^3], times [ns]."""
+
+    period: float  # control period T used to integrate the setpoint
+    resync_threshold: float  # |q_set - q| above this on any joint re-synchronises q_set to q
+    limit_margin: float  # setpoints stay this far inside the joint limits
+    halt_manipulability: float  # below this: HALTED_AT_SINGULARITY, zero velocity
+    joint_state_timeout_ns: int  # a paired joint state older than this (node clock) is stale
+    command_timeout_ns: int  # no command for this long: STALE_COMMAND (status only)
+    stamps: StampPolicy
+
+
+@dataclass(frozen=True)
+class OptimizerOutput:
+    setpoint: JointSetpoint
+    estimate: FlowEstimate
+    status: Status
+    resolution: Resolution | None  # None for hold / halted / stale steps
+
+
+class OptimizerCore:
+    """Event-driven redundancy resolution with setpoint integration (module docstring)."""
+
+    def __init__(self, model: ArmModel, method: str, params: ResolutionParams,
+                 settings: OptimizerSettings) -> None:
+        if not settings.period > 0.0:
+            raise ValueError(f"period must be > 0, got {settings.period}")
+        self.model = model
+        self.names = model.joint_names
+        self.params = params
+        self.settings = settings
+        self.resolver = Resolver(model, method, params)
+        self.counters = Counters("steps", "rejected", "resyncs", "unpaired_commands",
+                                 "stale_joint_states", "limit_clips")
+        self.events: list[str] = []
+        self._states: StampBuffer[JointSample] = StampBuffer(64)
+        self._js_guard = StampGuard(settings.stamps)
+        self._cmd_guard = StampGuard(settings.stamps)
+        self._pending: EndpointVelocity | None = None
+        self._q_set: np.ndarray | None = None
+        self._paused = False
+        self._last: OptimizerOutput | None = None
+        self._last_command_ns: int | None = None  # node clock at the last command received
+        self._rejected_since_step = False
+        self.last_status = Status.OK
+
+    # ---- configuration ---------------------------------------------------------------------
+
+    @property
+    def method(self) -> str:
+        return self.resolver.method
+
+    def set_method(self, name: str) -> None:
+        """Switch the resolution method (UnknownMethodError lists the available ones)."""
+        self.resolver.method = name
+        self.resolver.reset()
+        self._q_set = None  # re-synchronise: a new method, a fresh reference
+        self.events.append(f"method set to {name}")
+
+    def set_supply(self, *, q_f: float | None = None, q_max: float | None = None) -> None:
+        changes = {k: v for k, v in (("q_f", q_f), ("q_max", q_max)) if v is not None}
+        self.params = replace(self.params, **changes)
+        self.resolver.params = self.params
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    def pause(self, paused: bool) -> str:
+        """The pause service: hold the arm still (valves to null) until resumed."""
+        if paused == self._paused:
+            return "already paused" if paused else "not paused"
+        self._paused = paused
+        self._q_set = None  # resume from the measured position
+        self.resolver.reset()
+        self.events.append("paused: holding the arm still" if paused else "resumed")
+        return "paused" if paused else "resumed"
+
+    # ---- inputs ---------------------------------------------------------------------------
+
+    def reject(self, topic: str, err: ConversionError) -> None:
+        self.counters.reject(topic, err.reason)
+        self._rejected_since_step = True
+
+    def on_joint_state(self, sample: JointSample, now_ns: int | None) -> OptimizerOutput | None:
+        try:
+            if self._js_guard.check(sample.stamp_ns, now_ns):
+                return None  # a re-sent step: the command for it answers from the cache
+        except ConversionError as err:
+            self.reject("joint_states", err)
+            return None
+        self._states.put(sample.stamp_ns, sample)
+        pending = self._pending
+        if pending is None:
+            return None
+        if pending.stamp_ns == sample.stamp_ns:
+            self._pending = None
+            return self._step(pending, sample, now_ns)
+        if pending.stamp_ns < sample.stamp_ns:  # its joint state never came
+            self._pending = None
+            self.counters.inc("unpaired_commands")
+        return None
+
+    def on_command(self, command: EndpointVelocity, now_ns: int | None
+                   ) -> OptimizerOutput | None:
+        try:
+            repeat = self._cmd_guard.check(command.stamp_ns, now_ns)
+        except ConversionError as err:
+            self.reject("ee_velocity_cmd", err)
+            return None
+        self._last_command_ns = now_ns
+        if repeat:
+            last = self._last
+            return last if last is not None and last.setpoint.stamp_ns == command.stamp_ns \
+                else None
+        sample = self._states.get(command.stamp_ns)
+        if sample is not None:
+            return self._step(command, sample, now_ns)
+        latest = self._states.latest()
+        if latest is not None and latest[0] > command.stamp_ns:
+            self.counters.inc("unpaired_commands")
+            return None
+        self._pending = command  # its joint state is still on the way
+        return None
+
+    def idle_status(self, now_ns: int | None) -> Status | None:
+        """Status for the node's timer when no step happens: PAUSED or STALE_COMMAND, or None."""
+        if self._paused:
+            return Status.PAUSED
+        if now_ns is None or self._last_command_ns is None:
+            return None
+        if now_ns - self._last_command_ns > self.settings.command_timeout_ns:
+            return Status.STALE_COMMAND
+        return None
+
+    # ---- the step -------------------------------------------------------------------------
+
+    def _step(self, command: EndpointVelocity, sample: JointSample, now_ns: int | None
+              ) -> OptimizerOutput:
+        t = command.stamp_ns
+        q = np.asarray(sample.position)
+        codes: set[Status] = set()
+        if self._rejected_since_step:
+            codes.add(Status.INPUT_REJECTED)
+            self._rejected_since_step = False
+        if self._paused:
+            out = self._hold_output(t, q, Status.PAUSED, codes)
+            return self._remember(out)
+        if now_ns is not None and now_ns - t > self.settings.joint_state_timeout_ns:
+            self.counters.inc("stale_joint_states")
+            codes.add(Status.STALE_JOINT_STATE)
+            return self._remember(self._still_output(t, q, codes))
+        q_set = self._reference(q)
+        result = self.resolver.step(q, command.linear)
+        qdot = np.array(result.qdot, dtype=float)
+        if result.saturated or result.k_n < 1.0:
+            codes.add(Status.FLOW_SATURATED)
+        if result.near_limit:
+            codes.add(Status.JOINT_NEAR_LIMIT)
+        if result.damped:
+            codes.add(Status.APPROACHING_SINGULARITY)
+        if result.manipulability < self.settings.halt_manipulability:
+            codes.add(Status.HALTED_AT_SINGULARITY)
+            qdot[:] = 0.0
+        bounds = joint_velocity_bounds(self.model, q_set, self.settings.period,
+                                       self.settings.limit_margin)
+        clipped = bounds.clip(qdot)
+        if not np.array_equal(clipped, qdot):
+            self.counters.inc("limit_clips")
+            codes.add(Status.JOINT_NEAR_LIMIT)
+        if not np.all(np.isfinite(clipped)):  # never pass NaN on (the methods do not emit it)
+            self.counters.inc("non_finite_output")
+            clipped = np.zeros_like(clipped)
+        new_set = np.clip(q_set + clipped * self.settings.period, self.model.lower,
+                          self.model.upper)
+        self._q_set = new_set
+        flows = result.joint_flows if np.array_equal(clipped, result.qdot) else \
+            self.model.joint_flows(q, clipped)
+        estimate = self._estimate(t, result, flows, float(np.sum(flows)) + self.params.q_leak)
+        status = max(codes, default=Status.OK)
+        self.counters.inc("steps")
+        return self._remember(OptimizerOutput(
+            JointSetpoint(t, self.names, new_set, clipped), estimate, status, result))
+
+    def _reference(self, q: np.ndarray) -> np.ndarray:
+        """The setpoint to integrate from: the previous one, or q when absent or diverged."""
+        if self._q_set is None:
+            self._q_set = np.array(q, dtype=float)
+            return self._q_set
+        error = float(np.max(np.abs(self._q_set - q)))
+        if error > self.settings.resync_threshold:
+            if self.counters.inc("resyncs") == 1:
+                self.events.append(
+                    f"setpoint re-synchronised to the measured position (|q_set - q| = "
+                    f"{math.degrees(error):.1f} deg > "
+                    f"{math.degrees(self.settings.resync_threshold):.1f} deg)")
+            self._q_set = np.array(q, dtype=float)
+        return self._q_set
+
+    def _estimate(self, t: int, result: Resolution, flows: np.ndarray, after: float
+                  ) -> FlowEstimate:
+        p = self.params
+        return FlowEstimate(
+            t, result.method, result.demand_flow_before, after, p.q_f, p.q_max, p.q_leak,
+            result.k_n, result.scale, result.saturated, result.compute_time,
+            result.manipulability, result.fallback, self.names, flows)
+
+    def _zero_estimate(self, t: int, compute_time: float = 0.0) -> FlowEstimate:
+        p = self.params
+        return FlowEstimate(t, self.method, p.q_leak, p.q_leak, p.q_f, p.q_max, p.q_leak, 1.0,
+                            0.0, False, compute_time, 0.0, False, self.names,
+                            np.zeros(len(self.names)))
+
+    def _hold_output(self, t: int, q: np.ndarray, code: Status, codes: set[Status]
+                     ) -> OptimizerOutput:
+        codes.add(code)
+        return OptimizerOutput(JointSetpoint.hold_at(t, self.names), self._zero_estimate(t),
+                               max(codes), None)
+
+    def _still_output(self, t: int, q: np.ndarray, codes: set[Status]) -> OptimizerOutput:
+        """Zero velocity at the current setpoint (or the measured position)."""
+        start = time.perf_counter()
+        q_set = self._q_set if self._q_set is not None else np.array(q, dtype=float)
+        return OptimizerOutput(
+            JointSetpoint(t, self.names, q_set, np.zeros(len(self.names))),
+            self._zero_estimate(t, time.perf_counter() - start), max(codes), None)
+
+    def _remember(self, out: OptimizerOutput) -> OptimizerOutput:
+        self._last = out
+        self.last_status = out.status
+        if out.status is not Status.OK:
+            self.counters.inc(f"status/{out.status.name.lower()}")
+        return out
+
+
+def describe(out: OptimizerOutput) -> str:
+    """One line for logs: stamp, status, demand flow in L/min."""
+    e = out.estimate
+    return (f"t={ns_to_seconds(out.setpoint.stamp_ns):.3f} s {out.status.name} "
+            f"{e.method} Q_d={e.demand_flow_before * 60_000.0:.2f} L/min k_n={e.k_n:.3f}")

@@ -1,0 +1,213 @@
+"""Planner core: joint state (+ target point or teleop) -> endpoint velocity (eq 37).
+
+For each joint state of stamp t it produces one endpoint velocity stamped t:
+
+1. teleop: if a teleop twist arrived within `teleop_timeout` (node clock), its linear part,
+   clipped to `max_speed`, overrides everything else. When teleop stops, the core says so once
+   (`events`) and falls back to 3 (or to 2 when a target stream is running).
+2. target: eq 37, xdot = k_v (x_t(t) - x_c(t)) with x_c the tool position of the measured joints
+   (forward kinematics, eq 3) and x_t the target point stamped t; norm clipped to `max_speed`.
+   With a target schedule (target_generator publishes one, docs/lockstep.md) a step inside the
+   schedule waits for its target: `on_joint_state` returns None and the output follows from
+   `on_target` (or `on_wait_timeout`, which commands zero velocity and counts it). Without a
+   schedule the newest target not older than `target_timeout` is used (real-time streams).
+3. idle: zero velocity (the optimizer then holds the arm).
+
+A repeat of the last joint-state stamp (the plant re-sending a step) returns the cached output.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from hydroarm_control.chain.counters import Counters
+from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
+from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.planning.planner import PotentialFieldPlanner
+from hydroarm_msgs_py.convert import (
+    ConversionError,
+    EndpointVelocity,
+    JointSample,
+    TargetPoint,
+    TargetSchedule,
+    ns_to_seconds,
+)
+
+Source = Literal["teleop", "target", "idle", "wait_timeout"]
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Planner parameters in SI ([1/s], [m/s], times [ns])."""
+
+    k_v: float
+    max_speed: float
+    teleop_timeout_ns: int
+    target_timeout_ns: int  # freshness of a target without a schedule
+    stamps: StampPolicy
+    frame_id: str = "base_link"
+
+
+@dataclass(frozen=True)
+class PlannerOutput:
+    command: EndpointVelocity
+    source: Source
+    target: TargetPoint | None = None
+
+
+class PlannerCore:
+    """Event-driven eq 37 planner with teleop override (see the module docstring)."""
+
+    def __init__(self, model: ArmModel, settings: PlannerSettings) -> None:
+        self.model = model
+        self.settings = settings
+        self.field = PotentialFieldPlanner(k_v=settings.k_v, max_speed=settings.max_speed)
+        self.counters = Counters("steps", "rejected", "target_wait_timeouts", "teleop_timeouts")
+        self.events: list[str] = []  # one-time log lines for the node to print
+        self.schedule: TargetSchedule | None = None
+        self._targets: StampBuffer[TargetPoint] = StampBuffer(256)
+        self._js_guard = StampGuard(settings.stamps)
+        self._target_guard = StampGuard(settings.stamps)
+        self._twist_guard = StampGuard(settings.stamps)
+        self._teleop: tuple[np.ndarray, int] | None = None  # (linear, receipt time)
+        self._teleop_active = False
+        self._pending: JointSample | None = None
+        self._last: PlannerOutput | None = None
+
+    # ---- inputs ---------------------------------------------------------------------------
+
+    def reject(self, topic: str, err: ConversionError) -> None:
+        self.counters.reject(topic, err.reason)
+
+    def on_schedule(self, schedule: TargetSchedule) -> None:
+        self.schedule = schedule
+
+    def forget_schedule(self) -> None:
+        """The target publisher went away: stop waiting for targets."""
+        self.schedule = None
+
+    def on_teleop(self, command: EndpointVelocity, now_ns: int, *, stamped: bool,
+                  topic: str = "cmd_twist") -> None:
+        """A teleop twist received at `now_ns`; stamped ones (TwistStamped) are stamp-checked."""
+        if stamped:
+            try:
+                self._twist_guard.check(command.stamp_ns, now_ns)
+            except ConversionError as err:
+                self.reject(topic, err)
+                return
+        if command.frame_id != self.settings.frame_id:
+            self.counters.reject(topic, "wrong_frame")
+            return
+        self._teleop = (np.array(command.linear), now_ns)
+        if not self._teleop_active:
+            self.events.append("teleop active: endpoint velocity from "
+                               f"{topic} overrides the target stream")
+        self._teleop_active = True
+
+    def on_target(self, target: TargetPoint, now_ns: int | None) -> PlannerOutput | None:
+        """Store a target point; completes a step waiting for exactly this stamp."""
+        try:
+            self._target_guard.check(target.stamp_ns, now_ns)
+        except ConversionError as err:
+            self.reject("target_point", err)
+            return None
+        self._targets.put(target.stamp_ns, target)
+        pending = self._pending
+        if pending is not None and pending.stamp_ns == target.stamp_ns:
+            self._pending = None
+            return self._finish(pending, self._velocity(pending, target), "target", target)
+        return None
+
+    def on_joint_state(self, sample: JointSample, now_ns: int | None) -> PlannerOutput | None:
+        """The step for `sample`; None while it waits for its scheduled target point."""
+        try:
+            repeat = self._js_guard.check(sample.stamp_ns, now_ns)
+        except ConversionError as err:
+            self.reject("joint_states", err)
+            return None
+        if repeat:
+            last = self._last
+            return last if last is not None and last.command.stamp_ns == sample.stamp_ns \
+                else None
+        if self._pending is not None:  # a newer state supersedes a step still waiting
+            self.counters.inc("target_wait_superseded")
+            self._pending = None
+        t = sample.stamp_ns
+        teleop = self._teleop_velocity(now_ns)
+        if teleop is not None:
+            return self._finish(sample, teleop, "teleop")
+        target = self._targets.get(t)
+        if target is not None:
+            return self._finish(sample, self._velocity(sample, target), "target", target)
+        if self.schedule is not None:
+            if self.schedule.contains(t):
+                self._pending = sample
+                return None
+            return self._finish(sample, np.zeros(3), "idle")
+        latest = self._targets.latest_at_or_before(t)
+        if latest is not None and t - latest[0] <= self.settings.target_timeout_ns:
+            return self._finish(sample, self._velocity(sample, latest[1]), "target", latest[1])
+        return self._finish(sample, np.zeros(3), "idle")
+
+    def on_wait_timeout(self) -> PlannerOutput | None:
+        """The node's wall-time wait for a scheduled target expired: zero velocity, counted."""
+        pending = self._pending
+        if pending is None:
+            return None
+        self._pending = None
+        if self.counters.inc("target_wait_timeouts") == 1:
+            self.events.append(
+                f"no target point for stamp {ns_to_seconds(pending.stamp_ns):.3f} s inside the "
+                "target schedule: commanding zero velocity (counted on /diagnostics)")
+        return self._finish(pending, np.zeros(3), "wait_timeout")
+
+    @property
+    def waiting(self) -> bool:
+        return self._pending is not None
+
+    @property
+    def teleop_active(self) -> bool:
+        return self._teleop_active
+
+    # ---- internals ------------------------------------------------------------------------
+
+    def _teleop_velocity(self, now_ns: int | None) -> np.ndarray | None:
+        if self._teleop is None:
+            return None
+        linear, received = self._teleop
+        fresh = now_ns is None or now_ns - received <= self.settings.teleop_timeout_ns
+        if fresh:
+            return self._clip(linear)
+        self._teleop = None
+        self._teleop_active = False
+        self.counters.inc("teleop_timeouts")
+        self.events.append(
+            f"teleop command timed out ({ns_to_seconds(self.settings.teleop_timeout_ns):.3f} s "
+            "without a twist): commanding zero velocity")
+        return None
+
+    def _clip(self, v: np.ndarray) -> np.ndarray:
+        speed = float(np.linalg.norm(v))
+        if speed > self.settings.max_speed:
+            return v * (self.settings.max_speed / speed)
+        return np.array(v, dtype=float)
+
+    def _velocity(self, sample: JointSample, target: TargetPoint) -> np.ndarray:
+        """Eq 37 at the measured joints: k_v (x_t - x_c), clipped to max_speed [m/s]."""
+        current = self.model.tool_position(sample.position)
+        return self.field.velocity(target.position, current)
+
+    def _finish(self, sample: JointSample, v: np.ndarray, source: Source,
+                target: TargetPoint | None = None) -> PlannerOutput:
+        if not np.all(np.isfinite(v)):  # cannot happen with validated inputs; never publish it
+            self.counters.inc("non_finite_output")
+            v, source = np.zeros(3), "idle"
+        out = PlannerOutput(EndpointVelocity(sample.stamp_ns, v, self.settings.frame_id),
+                            source, target)
+        self.counters.inc("steps")
+        self.counters.inc(f"source/{source}")
+        self._last = out
+        return out
