@@ -1,0 +1,339 @@
+"""Shared pieces of the hydroarm node shells: parameters, clocks, health, logging, main().
+
+- `ParamSpec` + `declare_parameters(node, specs)`: declared with descriptions and ranges (so
+  `ros2 param describe` is useful), defaults from config/hydroarm.yaml (the callers pass them),
+  validated at start-up; a bad value raises `ParameterError` naming the parameter, the value and
+  what was expected, and `run_node` turns it into `ERROR: ...` and exit code 1. Integers given
+  for floating-point parameters (`-p start_time_s:=10`) are accepted as floats.
+- `ros_now_ns(node)`: the node clock (sim time with use_sim_time) in ns, None before the first
+  /clock message.
+- `steady_timer(node, period, callback)`: a wall-clock timer, whatever use_sim_time says
+  (lock-step timeouts and the 1 Hz health are wall-time matters).
+- `Health`: publishes the node's counters on /diagnostics at about 1 Hz.
+- `run_node(factory, args)`: the Jazzy main(): init, spin until the node says it is done, clean
+  shutdown on SIGINT/SIGTERM, exit codes.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.timer import Timer
+
+from hydroarm_control.model.errors import ConfigError, HydroarmError
+from hydroarm_msgs_py import qos, topics
+from hydroarm_msgs_py.convert import health_msg
+
+# A stamp this far [s] from the node clock means the clocks disagree (use_sim_time mismatch).
+CLOCK_MISMATCH_S = 1000.0
+
+
+class ParameterError(ConfigError):
+    """A node parameter holds a bad value: names the parameter, the value and the expectation."""
+
+    def __init__(self, node: str, name: str, value: object, expected: str) -> None:
+        super().__init__(name, value, expected, source=f"node {node} parameter")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One declared parameter. `lo`/`hi` give a range (FloatingPointRange / IntegerRange for
+    scalars, checked per element for arrays); `length` fixes an array's length; `choices` a
+    string's allowed values (`choices_fn` when they are only known at run time)."""
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    length: int | None = None
+    choices: Sequence[str] | None = None
+    read_only: bool = True
+    dynamic: bool = False  # several types allowed (validated by `validate`)
+    validate: Callable[[Any], Any] | None = None  # extra check/convert; raise ValueError(expected)
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(description=self.description, read_only=self.read_only,
+                                dynamic_typing=self.dynamic)
+        extra = []
+        if self.choices is not None:
+            extra.append(f"one of: {', '.join(self.choices)}")
+        if self.length is not None:
+            extra.append(f"{self.length} values")
+        if extra:
+            d.additional_constraints = "; ".join(extra)
+        if isinstance(self.default, bool) or self.lo is None or self.hi is None:
+            return d
+        if isinstance(self.default, float):
+            d.floating_point_range = [FloatingPointRange(from_value=float(self.lo),
+                                                         to_value=float(self.hi), step=0.0)]
+        elif isinstance(self.default, int):
+            d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi),
+                                            step=1)]
+        elif self.length is None and isinstance(self.default, (list, tuple)):
+            d.additional_constraints = (d.additional_constraints + "; " if
+                                        d.additional_constraints else "") + \
+                f"each in [{self.lo}, {self.hi}]"
+        return d
+
+    def expected(self) -> str:
+        if self.choices is not None:
+            return f"one of {', '.join(self.choices)}"
+        kind = _kind(self.default)
+        if self.lo is not None or self.hi is not None:
+            lo = "-inf" if self.lo is None else f"{self.lo:g}"
+            hi = "inf" if self.hi is None else f"{self.hi:g}"
+            kind += f" in [{lo}, {hi}]"
+        if self.length is not None:
+            kind = f"{self.length} values, each {kind}"
+        return kind
+
+    def check(self, value: Any) -> Any:
+        """The validated value (floats for float parameters); ValueError(expected) if bad."""
+        if self.validate is not None:
+            return self.validate(value)
+        if isinstance(self.default, bool):
+            if not isinstance(value, bool):
+                raise ValueError("true or false")
+            return value
+        if isinstance(self.default, str):
+            if not isinstance(value, str) or not value:
+                raise ValueError("a non-empty string")
+            if self.choices is not None and value not in self.choices:
+                raise ValueError(self.expected())
+            return value
+        if isinstance(self.default, (list, tuple)):
+            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+                raise ValueError(self.expected())
+            items = [self._number(v) for v in value]
+            if self.length is not None and len(items) != self.length:
+                raise ValueError(self.expected())
+            return items
+        return self._number(value)
+
+    def _number(self, value: Any) -> float | int:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(self.expected())
+        integer = isinstance(self.default, int) and not isinstance(self.default, bool)
+        if integer and isinstance(value, float):
+            raise ValueError(self.expected())
+        x: float | int = value if integer else float(value)
+        if not math.isfinite(float(x)):
+            raise ValueError(self.expected())
+        if (self.lo is not None and x < self.lo) or (self.hi is not None and x > self.hi):
+            raise ValueError(self.expected())
+        return x
+
+
+def _kind(default: Any) -> str:
+    if isinstance(default, bool):
+        return "true or false"
+    if isinstance(default, int):
+        return "an integer"
+    if isinstance(default, float):
+        return "a number"
+    if isinstance(default, str):
+        return "a string"
+    if isinstance(default, (list, tuple)):
+        return "a number"
+    return type(default).__name__
+
+
+def _coerce_overrides(node: Node, specs: Sequence[ParamSpec]) -> None:
+    """Integers given for float parameters become floats (rclpy would refuse the type)."""
+    overrides = getattr(node, "_parameter_overrides", None)
+    if not isinstance(overrides, dict):
+        return
+    for spec in specs:
+        p = overrides.get(spec.name)
+        if p is None:
+            continue
+        v = p.value
+        if isinstance(spec.default, float) and isinstance(v, int) and not isinstance(v, bool):
+            overrides[spec.name] = Parameter(spec.name, value=float(v))
+        elif isinstance(spec.default, (list, tuple)) and spec.default and \
+                isinstance(spec.default[0], float) and isinstance(v, (list, tuple)) and \
+                all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            overrides[spec.name] = Parameter(spec.name, value=[float(x) for x in v])
+
+
+def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
+    """Declare and validate `specs`; returns name -> validated value (ParameterError if bad)."""
+    from rclpy.exceptions import (
+        InvalidParameterTypeException,
+        InvalidParameterValueException,
+    )
+
+    _coerce_overrides(node, specs)
+    values: dict[str, Any] = {}
+    for spec in specs:
+        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+        try:
+            param = node.declare_parameter(spec.name, default, spec.descriptor())
+        except (InvalidParameterValueException, InvalidParameterTypeException) as err:
+            raise ParameterError(node.get_name(), spec.name, _override(node, spec.name),
+                                 spec.expected() + f" ({_short(err)})") from None
+        value = param.value
+        if isinstance(value, tuple):
+            value = list(value)
+        elif hasattr(value, "tolist"):
+            value = value.tolist()
+        try:
+            values[spec.name] = spec.check(value)
+        except ValueError as err:
+            raise ParameterError(node.get_name(), spec.name, value, str(err)) from None
+    return values
+
+
+def _override(node: Node, name: str) -> object:
+    p = getattr(node, "_parameter_overrides", {}).get(name)
+    return p.value if p is not None else "<default>"
+
+
+def _short(err: Exception) -> str:
+    text = str(err).strip().splitlines()
+    return text[-1] if text else type(err).__name__
+
+
+def topic_name(prefix: str, topic: topics.Topic) -> str:
+    return topic.resolve(prefix)
+
+
+def validate_prefix(value: Any) -> str:
+    if not isinstance(value, str) or not value.startswith("/") or " " in value:
+        raise ValueError("a topic namespace starting with '/', e.g. /hydroarm")
+    return value.rstrip("/") or "/"
+
+
+PREFIX_SPEC = ParamSpec("prefix", topics.DEFAULT_PREFIX,
+                        "Namespace of every hydroarm topic (/clock and /diagnostics are global).",
+                        validate=validate_prefix)
+
+
+# ------------------------------------------------------------------------------------------
+# Time
+
+
+def ros_now_ns(node: Node) -> int | None:
+    """The node clock in ns (sim time under use_sim_time); None before any time is known."""
+    ns = node.get_clock().now().nanoseconds
+    return ns if ns > 0 else None
+
+
+_STEADY = Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def steady_timer(node: Node, period: float, callback: Callable[[], None]) -> Timer:
+    """A timer on the steady wall clock (not paused by sim time)."""
+    return node.create_timer(period, callback, clock=_STEADY)
+
+
+def steady_now() -> float:
+    return _STEADY.now().nanoseconds * 1e-9
+
+
+# ------------------------------------------------------------------------------------------
+# Health on /diagnostics
+
+
+class Health:
+    """Publishes `values()` as the node's DiagnosticStatus on /diagnostics at `rate` Hz."""
+
+    def __init__(self, node: Node, values: Callable[[], Mapping[str, Any]],
+                 level: Callable[[], tuple[str, str]] | None = None, rate: float = 1.0) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self._node = node
+        self._values = values
+        self._level = level
+        self._name = node.get_fully_qualified_name().lstrip("/") or node.get_name()
+        self._pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                          qos.profile(topics.DIAGNOSTICS))
+        self._timer = steady_timer(node, 1.0 / rate, self.publish)
+
+    def publish(self) -> None:
+        level, message = self._level() if self._level is not None else ("ok", "running")
+        stamp = self._node.get_clock().now().nanoseconds
+        self._pub.publish(health_msg(max(stamp, 0), self._name, level,  # type: ignore[arg-type]
+                                     message, self._values()))
+
+
+def log_events(node: Node, events: list[str], *, warn: bool = False) -> None:
+    """Print and clear a core's one-time event lines."""
+    log = node.get_logger()
+    for line in events:
+        (log.warning if warn else log.info)(line)
+    events.clear()
+
+
+class ClockMismatchWarner:
+    """Warns once when input stamps are wildly off the node clock (use_sim_time mismatch)."""
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self._warned = False
+
+    def check(self, topic: str, stamp_ns: int, now_ns: int | None) -> None:
+        if self._warned or now_ns is None:
+            return
+        if abs(stamp_ns - now_ns) > CLOCK_MISMATCH_S * 1e9:
+            self._warned = True
+            sim = self._node.get_parameter("use_sim_time").value
+            self._node.get_logger().warning(
+                f"{topic} stamps are {abs(stamp_ns - now_ns) * 1e-9:.0f} s from this node's "
+                f"clock (use_sim_time={'true' if sim else 'false'}): every message is rejected. "
+                "Run every node with the same use_sim_time (true with sim_plant).")
+
+
+# ------------------------------------------------------------------------------------------
+# main()
+
+
+class Finishable:
+    """Mixin: a node sets `self.finished = True` (and `exit_code`) to end `run_node`."""
+
+    finished: bool = False
+    exit_code: int = 0
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Create the node, spin it until SIGINT/SIGTERM or until it finishes; 0 on a clean exit."""
+    rclpy.init(args=args)  # also installs the SIGINT/SIGTERM handlers that end the spin
+    node: Node | None = None
+    executor = SingleThreadedExecutor()
+    code = 0
+    try:
+        try:
+            node = factory()
+        except HydroarmError as err:
+            print(f"ERROR: {err}", file=sys.stderr)
+            return 1
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, "finished", False):
+            executor.spin_once(timeout_sec=0.1)
+        code = int(getattr(node, "exit_code", 0))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except HydroarmError as err:
+        print(f"ERROR: {err}", file=sys.stderr)
+        code = 1
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            closer = getattr(node, "close", None)
+            if callable(closer):
+                closer()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+

@@ -1,0 +1,227 @@
+"""flow_optimizer node: ee_velocity_cmd + joint_states -> joint_setpoint, flow_estimate, status.
+
+Thin shell over `hydroarm_control.chain.optimizer_core.OptimizerCore` (redundancy resolution of
+eqs 14-34 by the `method` parameter, setpoint integration, joint-limit clamp). `method` can be
+changed at run time (`ros2 param set /flow_optimizer method anti_saturation`); unknown names are
+refused with the list of available ones. The std_srvs/SetBool service `<prefix>/pause` holds the
+arm still (valves to null through the valve controller) until called with false.
+
+    ros2 run hydroarm flow_optimizer --ros-args -p use_sim_time:=true -p method:=pseudo_inverse
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+from dataclasses import replace
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Int8
+from std_srvs.srv import SetBool
+
+from hydroarm_control.chain.optimizer_core import (
+    OptimizerCore,
+    OptimizerOutput,
+    OptimizerSettings,
+)
+from hydroarm_control.chain.stamps import StampPolicy
+from hydroarm_control.model import LPM, ArmModel, load_config
+from hydroarm_control.nodes.common import (
+    PREFIX_SPEC,
+    ClockMismatchWarner,
+    Health,
+    ParameterError,
+    ParamSpec,
+    declare_parameters,
+    log_events,
+    ros_now_ns,
+    run_node,
+    steady_timer,
+)
+from hydroarm_control.resolution import ResolutionParams, UnknownMethodError, methods
+from hydroarm_msgs_py import qos, topics
+from hydroarm_msgs_py.convert import (
+    ConversionError,
+    EndpointVelocity,
+    JointSample,
+    seconds_to_ns,
+    status_msg,
+)
+from hydroarm_msgs_py.status import Status
+
+
+def parameter_specs() -> list[ParamSpec]:
+    cfg = load_config()
+    h, r = cfg.hydraulics, cfg.resolution
+    available = sorted(methods())
+    return [
+        PREFIX_SPEC,
+        ParamSpec("method", r.method, "Redundancy resolution method (changeable at run time).",
+                  choices=available, read_only=False),
+        ParamSpec("q_f_lpm", h.q_f / LPM, "Eq 20 flow threshold Q_f [L/min].", lo=0.01,
+                  hi=1000.0),
+        ParamSpec("q_max_lpm", h.q_max / LPM, "Maximum pump flow Q_max [L/min] (saturated flag).",
+                  lo=0.01, hi=1000.0),
+        ParamSpec("q_leak_lpm", h.q_leak / LPM, "Leakage Q_l of eq 17 [L/min].", lo=0.0,
+                  hi=100.0),
+        ParamSpec("k", r.k, "Eq 30 flow-adaptive gain k [rad/m^3] (<= 0 descends the flow).",
+                  lo=-1e9, hi=0.0),
+        ParamSpec("k_m", r.k_m, "Eq 34 joint-limit avoidance gain k_m [rad^2/s].", lo=0.0,
+                  hi=1e6),
+        ParamSpec("control_period_s", cfg.planner.control_period,
+                  "Control period T [s]: setpoints are integrated over one T.", lo=1e-4, hi=1.0),
+        ParamSpec("resync_threshold_deg", 10.0,
+                  "Re-synchronise the setpoint to the measured position when they differ by "
+                  "more than this on a joint [deg].", lo=0.01, hi=360.0),
+        ParamSpec("limit_margin_deg", 0.5, "Setpoints stay this far inside the joint limits "
+                  "[deg].", lo=0.0, hi=30.0),
+        ParamSpec("halt_manipulability", 1e-4,
+                  "Below this sqrt(det(J J^T)) [m^3] the arm is halted (status 4).", lo=0.0,
+                  hi=10.0),
+        ParamSpec("joint_state_timeout_s", 0.05,
+                  "A joint state older than this [s] by the node clock is stale: zero velocity.",
+                  lo=0.001, hi=10.0),
+        ParamSpec("command_timeout_s", 0.2,
+                  "No ee_velocity_cmd for this long [s]: status STALE_COMMAND.", lo=0.001,
+                  hi=60.0),
+        ParamSpec("stamp_max_future_s", 0.5,
+                  "Inputs stamped further than this [s] ahead of the node clock are rejected.",
+                  lo=0.0, hi=3600.0),
+        ParamSpec("stamp_max_age_s", 1.0,
+                  "Inputs stamped older than this [s] by the node clock are rejected (0: off).",
+                  lo=0.0, hi=3600.0),
+    ]
+
+
+class FlowOptimizerNode(Node):
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("flow_optimizer", **node_kwargs)
+        p = declare_parameters(self, parameter_specs())
+        cfg = load_config()
+        model = ArmModel(cfg)
+        self.names = model.joint_names
+        q_f, q_max, q_leak = p["q_f_lpm"] * LPM, p["q_max_lpm"] * LPM, p["q_leak_lpm"] * LPM
+        if q_f + q_leak > q_max:
+            raise ParameterError(self.get_name(), "q_f_lpm", p["q_f_lpm"],
+                                 f"q_f_lpm + q_leak_lpm <= q_max_lpm ({p['q_max_lpm']})")
+        base = ResolutionParams.from_config(cfg)
+        params = replace(base, k=p["k"], k_m=p["k_m"], q_f=q_f, q_max=q_max, q_leak=q_leak,
+                         dt=p["control_period_s"])
+        self.core = OptimizerCore(model, p["method"], params, OptimizerSettings(
+            period=p["control_period_s"],
+            resync_threshold=math.radians(p["resync_threshold_deg"]),
+            limit_margin=math.radians(p["limit_margin_deg"]),
+            halt_manipulability=p["halt_manipulability"],
+            joint_state_timeout_ns=seconds_to_ns(p["joint_state_timeout_s"]),
+            command_timeout_ns=seconds_to_ns(p["command_timeout_s"]),
+            stamps=StampPolicy(seconds_to_ns(p["stamp_max_future_s"]),
+                               seconds_to_ns(p["stamp_max_age_s"]))))
+        prefix = p["prefix"]
+        self.setpoint_pub = self.create_publisher(
+            JointState, topics.JOINT_SETPOINT.resolve(prefix), qos.profile(topics.JOINT_SETPOINT))
+        self.estimate_pub = self.create_publisher(
+            DiagnosticArray, topics.FLOW_ESTIMATE.resolve(prefix),
+            qos.profile(topics.FLOW_ESTIMATE))
+        self.status_pub = self.create_publisher(Int8, topics.STATUS.resolve(prefix),
+                                                qos.profile(topics.STATUS))
+        self.create_subscription(JointState, topics.JOINT_STATES.resolve(prefix),
+                                 self.on_joint_state, qos.profile(topics.JOINT_STATES))
+        self.create_subscription(TwistStamped, topics.EE_VELOCITY_CMD.resolve(prefix),
+                                 self.on_command, qos.profile(topics.EE_VELOCITY_CMD))
+        self.create_service(SetBool, f"{prefix.rstrip('/')}/{topics.PAUSE_SERVICE}",
+                            self.on_pause)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.status_timer = steady_timer(self, 0.1, self.on_status_timer)
+        self.mismatch = ClockMismatchWarner(self)
+        self.health = Health(self, self.health_values, self.health_level)
+        self.get_logger().info(
+            f"flow_optimizer up: method {p['method']}, Q_f {p['q_f_lpm']} L/min, Q_max "
+            f"{p['q_max_lpm']} L/min, T {p['control_period_s']} s, topics under {prefix}")
+
+    # ---- callbacks ------------------------------------------------------------------------
+
+    def on_joint_state(self, msg: JointState) -> None:
+        now = ros_now_ns(self)
+        try:
+            sample = JointSample.from_msg(msg, self.names)
+        except ConversionError as err:
+            self.core.reject("joint_states", err)
+            return
+        self.mismatch.check("joint_states", sample.stamp_ns, now)
+        self.publish(self.core.on_joint_state(sample, now))
+
+    def on_command(self, msg: TwistStamped) -> None:
+        try:
+            command = EndpointVelocity.from_msg(msg)
+        except ConversionError as err:
+            self.core.reject("ee_velocity_cmd", err)
+            return
+        self.publish(self.core.on_command(command, ros_now_ns(self)))
+
+    def on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        response.message = self.core.pause(bool(request.data))
+        response.success = True
+        log_events(self, self.core.events)
+        self.status_pub.publish(status_msg(Status.PAUSED if self.core.paused else Status.OK))
+        return response
+
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            if param.name != "method":
+                continue
+            name = param.value
+            if not isinstance(name, str):
+                return SetParametersResult(successful=False,
+                                           reason=f"method must be a string, got {name!r}")
+            try:
+                self.core.set_method(name)
+            except UnknownMethodError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+            log_events(self, self.core.events)
+        return SetParametersResult(successful=True)
+
+    def on_status_timer(self) -> None:
+        code = self.core.idle_status(ros_now_ns(self))
+        if code is not None:
+            self.status_pub.publish(status_msg(code))
+
+    # ---- helpers --------------------------------------------------------------------------
+
+    def publish(self, out: OptimizerOutput | None) -> None:
+        if out is None:
+            return
+        self.setpoint_pub.publish(out.setpoint.to_msg())
+        self.estimate_pub.publish(out.estimate.to_msg())
+        self.status_pub.publish(status_msg(out.status))
+        if self.core.events:
+            log_events(self, self.core.events)
+
+    def health_values(self) -> dict[str, object]:
+        values: dict[str, object] = dict(self.core.counters.snapshot())
+        values["method"] = self.core.method
+        values["status"] = self.core.last_status.name
+        values["paused"] = self.core.paused
+        return values
+
+    def health_level(self) -> tuple[str, str]:
+        status = self.core.last_status
+        c = self.core.counters
+        level = "ok" if status in (Status.OK, Status.FLOW_SATURATED, Status.JOINT_NEAR_LIMIT,
+                                   Status.PAUSED) else "warn"
+        if c["rejected"]:
+            level = "warn"
+        return level, f"{self.core.method}: {status.name}, {c['rejected']} inputs rejected"
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(FlowOptimizerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,132 @@
+"""target_generator node: the eq 36 circle as geometry_msgs/PointStamped on target_point.
+
+With use_sim_time it publishes one target per /clock tick, stamped with that tick, for sim times
+start_time_s <= t <= start_time_s + duration_s (eq 36's t is sim t - start_time_s), and a latched
+target_schedule describing that window so the planner can wait for each target in lock-step.
+Before the window it publishes nothing (the planner then commands zero velocity); after it, it
+stops. Without sim time it publishes on a wall timer at `rate_hz`, with start_time_s counted
+from the node's start, and no schedule (the planner uses the newest fresh target).
+
+    ros2 run hydroarm target_generator --ros-args -p use_sim_time:=true \
+        -p start_time_s:=10.0 -p duration_s:=30.0
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from hydroarm_control.chain.counters import Counters
+from hydroarm_control.chain.target_core import TargetCore, TargetSettings
+from hydroarm_control.model import load_config
+from hydroarm_control.nodes.common import (
+    PREFIX_SPEC,
+    Health,
+    ParamSpec,
+    declare_parameters,
+    ros_now_ns,
+    run_node,
+)
+from hydroarm_control.planning.planner import CircleTarget
+from hydroarm_msgs_py import qos, topics
+from hydroarm_msgs_py.convert import ConversionError, clock_from_msg, seconds_to_ns
+
+
+def parameter_specs() -> list[ParamSpec]:
+    cfg = load_config()
+    c = cfg.planner.circle
+    return [
+        PREFIX_SPEC,
+        ParamSpec("center_m", list(c.center), "Eq 36 circle centre (x0, y0, z0) [m], base frame.",
+                  lo=-10.0, hi=10.0, length=3),
+        ParamSpec("radius_m", c.radius, "Eq 36 radius R [m].", lo=0.0, hi=10.0),
+        ParamSpec("omega_rad_s", c.omega, "Eq 36 angular velocity omega [rad/s].",
+                  lo=-100.0, hi=100.0),
+        ParamSpec("start_time_s", 0.0,
+                  "First target at this time [s] (sim time; from node start without sim time); "
+                  "eq 36's t = time - start_time_s.", lo=0.0, hi=1e9),
+        ParamSpec("duration_s", 0.0, "Publish targets for this long [s] (0: no end).",
+                  lo=0.0, hi=1e9),
+        ParamSpec("rate_hz", 1.0 / cfg.planner.control_period,
+                  "Publish rate without sim time [Hz] (with sim time: one per /clock tick).",
+                  lo=0.1, hi=10000.0),
+        ParamSpec("frame_id", cfg.base_frame, "frame_id of the target points."),
+    ]
+
+
+class TargetGeneratorNode(Node):
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("target_generator", **node_kwargs)
+        p = declare_parameters(self, parameter_specs())
+        prefix = p["prefix"]
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        center = p["center_m"]
+        self.settings = TargetSettings(
+            CircleTarget((center[0], center[1], center[2]), p["radius_m"], p["omega_rad_s"]),
+            seconds_to_ns(p["start_time_s"]),
+            seconds_to_ns(p["duration_s"]) if p["duration_s"] > 0.0 else None,
+            p["frame_id"])
+        self.counters = Counters("published", "rejected", "clock_rewinds")
+        self.pub = self.create_publisher(PointStamped, topics.TARGET_POINT.resolve(prefix),
+                                         qos.profile(topics.TARGET_POINT))
+        self.core: TargetCore
+        if self.sim_time:
+            self.core = TargetCore(self.settings)
+            self.schedule_pub = self.create_publisher(
+                DiagnosticArray, topics.TARGET_SCHEDULE.resolve(prefix),
+                qos.profile(topics.TARGET_SCHEDULE))
+            self.schedule_pub.publish(self.core.schedule().to_msg())
+            self._last_clock: int | None = None
+            self.create_subscription(Clock, topics.CLOCK.name, self.on_clock,
+                                     qos.profile(topics.CLOCK))
+        else:
+            self._t0: int | None = None
+            self.create_timer(1.0 / p["rate_hz"], self.on_timer)
+        self.health = Health(self, self.counters.snapshot)
+        end = "no end" if self.settings.duration_ns is None else f"for {p['duration_s']} s"
+        self.get_logger().info(
+            f"target_generator up: circle centre {center} m, R {p['radius_m']} m, "
+            f"omega {p['omega_rad_s']} rad/s from t = {p['start_time_s']} s, {end} "
+            f"({'one per /clock tick' if self.sim_time else str(p['rate_hz']) + ' Hz'})")
+
+    def on_clock(self, msg: Clock) -> None:
+        try:
+            t = clock_from_msg(msg)
+        except ConversionError as err:
+            self.counters.reject("clock", err.reason)
+            return
+        if self._last_clock is not None and t < self._last_clock:
+            self.counters.inc("clock_rewinds")
+            self.core.rewind()
+        self._last_clock = t
+        self.emit(t)
+
+    def on_timer(self) -> None:
+        now = ros_now_ns(self)
+        if now is None:
+            return
+        if self._t0 is None:
+            self._t0 = now
+            shifted = TargetSettings(self.settings.circle, self.settings.start_ns + now,
+                                     self.settings.duration_ns, self.settings.frame_id)
+            self.core = TargetCore(shifted)
+        self.emit(now)
+
+    def emit(self, t: int) -> None:
+        target = self.core.on_tick(t)
+        if target is not None:
+            self.pub.publish(target.to_msg())
+            self.counters.inc("published")
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(TargetGeneratorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,141 @@
+"""valve_controller node: joint_setpoint + joint_states -> valve_command (PID, Table 3).
+
+Thin shell over `hydroarm_control.chain.controller_core.ControllerCore` with the PID of
+`hydroarm_control.valve_control` (gains from config/hydroarm.yaml `pid`). Valve commands are
+sensor_msgs/JointState with `effort` = opening in [-1, 1], stamped with the step's joint-state
+stamp. When joint states go stale (`stale_timeout_s`, default 50 ms) or setpoints stop
+(`setpoint_timeout_s`) the valves go to null, it logs why once and counts it on /diagnostics.
+
+    ros2 run hydroarm valve_controller --ros-args -p use_sim_time:=true
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hydroarm_control.chain.controller_core import (
+    ControllerCore,
+    ControllerOutput,
+    ControllerSettings,
+)
+from hydroarm_control.chain.stamps import StampPolicy
+from hydroarm_control.model import ArmModel, load_config
+from hydroarm_control.nodes.common import (
+    PREFIX_SPEC,
+    ClockMismatchWarner,
+    Health,
+    ParamSpec,
+    declare_parameters,
+    log_events,
+    ros_now_ns,
+    run_node,
+    steady_timer,
+)
+from hydroarm_control.valve_control import JointPid
+from hydroarm_msgs_py import qos, topics
+from hydroarm_msgs_py.convert import ConversionError, JointSample, JointSetpoint, seconds_to_ns
+
+
+def parameter_specs() -> list[ParamSpec]:
+    cfg = load_config()
+    return [
+        PREFIX_SPEC,
+        ParamSpec("control_period_s", cfg.planner.control_period,
+                  "Nominal control period [s]: the PID's dt on the first step and after a gap.",
+                  lo=1e-4, hi=1.0),
+        ParamSpec("max_gap_s", 0.0,
+                  "A stamp gap above this [s] resets the PID (0: 5 control periods).",
+                  lo=0.0, hi=60.0),
+        ParamSpec("stale_timeout_s", 0.05,
+                  "Joint states older than this [s] (node clock): valves to null.",
+                  lo=0.001, hi=10.0),
+        ParamSpec("setpoint_timeout_s", 0.1,
+                  "No joint setpoint for this long [s] after the first one: valves to null.",
+                  lo=0.001, hi=60.0),
+        ParamSpec("check_rate_hz", 50.0, "Rate of the staleness check [Hz].", lo=1.0,
+                  hi=1000.0),
+        ParamSpec("stamp_max_future_s", 0.5,
+                  "Inputs stamped further than this [s] ahead of the node clock are rejected.",
+                  lo=0.0, hi=3600.0),
+        ParamSpec("stamp_max_age_s", 1.0,
+                  "Inputs stamped older than this [s] by the node clock are rejected (0: off).",
+                  lo=0.0, hi=3600.0),
+    ]
+
+
+class ValveControllerNode(Node):
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("valve_controller", **node_kwargs)
+        p = declare_parameters(self, parameter_specs())
+        cfg = load_config()
+        model = ArmModel(cfg)
+        self.names = model.joint_names
+        period = p["control_period_s"]
+        self.core = ControllerCore(self.names, JointPid.from_config(cfg, model),
+                                   ControllerSettings(
+            period=period, max_gap=p["max_gap_s"] or 5.0 * period,
+            stale_timeout_ns=seconds_to_ns(p["stale_timeout_s"]),
+            setpoint_timeout_ns=seconds_to_ns(p["setpoint_timeout_s"]),
+            stamps=StampPolicy(seconds_to_ns(p["stamp_max_future_s"]),
+                               seconds_to_ns(p["stamp_max_age_s"]))))
+        prefix = p["prefix"]
+        self.pub = self.create_publisher(JointState, topics.VALVE_COMMAND.resolve(prefix),
+                                         qos.profile(topics.VALVE_COMMAND))
+        self.create_subscription(JointState, topics.JOINT_STATES.resolve(prefix),
+                                 self.on_joint_state, qos.profile(topics.JOINT_STATES))
+        self.create_subscription(JointState, topics.JOINT_SETPOINT.resolve(prefix),
+                                 self.on_setpoint, qos.profile(topics.JOINT_SETPOINT))
+        # Staleness is judged on the node clock (sim time under use_sim_time).
+        self.create_timer(1.0 / p["check_rate_hz"], self.on_check)
+        self.mismatch = ClockMismatchWarner(self)
+        self.health = Health(self, self.core.counters.snapshot, self.health_level)
+        self.get_logger().info(
+            f"valve_controller up: PID ({cfg.pid.units}), stale timeout "
+            f"{p['stale_timeout_s']} s, topics under {prefix}")
+
+    def on_joint_state(self, msg: JointState) -> None:
+        now = ros_now_ns(self)
+        try:
+            sample = JointSample.from_msg(msg, self.names)
+        except ConversionError as err:
+            self.core.reject("joint_states", err)
+            return
+        self.mismatch.check("joint_states", sample.stamp_ns, now)
+        self.publish(self.core.on_joint_state(sample, now))
+
+    def on_setpoint(self, msg: JointState) -> None:
+        try:
+            setpoint = JointSetpoint.from_msg(msg, self.names)
+        except ConversionError as err:
+            self.core.reject("joint_setpoint", err)
+            return
+        self.publish(self.core.on_setpoint(setpoint, ros_now_ns(self)))
+
+    def on_check(self) -> None:
+        self.publish(self.core.check_stale(ros_now_ns(self)))
+
+    def publish(self, out: ControllerOutput | None) -> None:
+        if out is not None:
+            self.pub.publish(out.command.to_msg())
+        if self.core.events:
+            log_events(self, self.core.events, warn=out is not None and out.reason != "pid")
+
+    def health_level(self) -> tuple[str, str]:
+        c = self.core.counters
+        if self.core.stale_reason is not None:
+            return "warn", f"valves at null: {self.core.stale_reason}"
+        if c["rejected"]:
+            return "warn", f"{c['rejected']} inputs rejected"
+        return "ok", "PID running"
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(ValveControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

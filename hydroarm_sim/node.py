@@ -1,0 +1,281 @@
+"""sim_plant node: the simulated hydraulic arm (hydroarm_sim.plant) on the topic contract.
+
+Subscribes valve_command; publishes /clock, joint_states, hps_state and chamber_pressures, all
+stamped with the plant's sim time. In lock-step (default) the plant owns time and steps only when
+the valve command of the current step arrives (hydroarm_sim.lockstep, docs/lockstep.md), so runs
+are deterministic and faster than real time; `real_time_factor` > 0 paces it to a multiple of
+real time (1: real time, for teleop and watching). `lockstep:=false` free-runs on a wall timer
+at the control rate with the newest command instead.
+
+    ros2 run hydroarm sim_plant --ros-args -p use_sim_time:=true
+    ros2 run hydroarm sim_plant --ros-args -p duration_s:=40.5 -p wait_for_subscribers:=4
+
+`duration_s` > 0 makes it exit cleanly (code 0) after that sim time; `wait_for_subscribers`
+(N, or true = 4: the three chain nodes and a recorder) holds step 0 until N subscriptions match
+joint_states, so a recorder started first misses nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from hydroarm_control.model import LPM, MPA, load_config
+from hydroarm_control.model.errors import HydroarmError
+from hydroarm_control.nodes.common import (
+    PREFIX_SPEC,
+    Health,
+    ParameterError,
+    ParamSpec,
+    declare_parameters,
+    log_events,
+    run_node,
+    steady_now,
+    steady_timer,
+)
+from hydroarm_msgs_py import qos, topics
+from hydroarm_msgs_py.convert import ConversionError, ValveCommand, clock_msg, seconds_to_ns
+from hydroarm_sim.lockstep import LockstepSettings, PlantStepper, StepOutputs
+
+DEFAULT_CHAIN_SUBSCRIBERS = 4  # wait_for_subscribers: true -> planner, optimizer, controller,
+# and one recorder
+
+
+def _subscribers(value: Any) -> int:
+    if isinstance(value, bool):
+        return DEFAULT_CHAIN_SUBSCRIBERS if value else 0
+    if isinstance(value, int) and 0 <= value <= 1000:
+        return value
+    raise ValueError("an integer in [0, 1000] or true/false (true: 4)")
+
+
+def _path_or_empty(value: Any) -> str:
+    if not isinstance(value, str):
+        raise ValueError("a file path (empty: the shipped config/sim.yaml)")
+    return value
+
+
+def parameter_specs() -> list[ParamSpec]:
+    cfg = load_config()
+    h = cfg.hydraulics
+    return [
+        PREFIX_SPEC,
+        ParamSpec("control_period_s", cfg.planner.control_period,
+                  "Plant step = control period T [s] (sim time per lock-step).", lo=1e-4, hi=1.0),
+        ParamSpec("start_joints_deg", [math.degrees(v) for v in cfg.planner.start_joints],
+                  "Start joint positions [deg] (inside the joint limits).", lo=-360.0, hi=360.0,
+                  length=len(cfg.joints)),
+        ParamSpec("q_max_lpm", h.q_max / LPM, "Pump maximum flow Q_max [L/min].", lo=0.01,
+                  hi=1000.0),
+        ParamSpec("supply_pressure_mpa", h.supply_pressure / MPA,
+                  "Supply pressure setpoint [MPa].", lo=0.1, hi=35.0),
+        ParamSpec("duration_s", 0.0, "Exit cleanly after this sim time [s] (0: run forever).",
+                  lo=0.0, hi=1e9),
+        ParamSpec("lockstep", True,
+                  "Lock-step with the chain (deterministic); false: free-run on a wall timer."),
+        ParamSpec("real_time_factor", 0.0,
+                  "Lock-step pace as a multiple of real time (0: as fast as the chain answers).",
+                  lo=0.0, hi=1000.0),
+        ParamSpec("step_timeout_s", 1.0,
+                  "Wall time [s] to wait for a step's valve command before re-sending it / the "
+                  "timeout rule (docs/lockstep.md).", lo=0.001, hi=600.0),
+        ParamSpec("max_resends", 2, "Re-sends of a step before the timeout rule nulls the valves.",
+                  lo=0, hi=1000),
+        ParamSpec("command_timeout_s", 0.05,
+                  "Free-run: a valve command older than this [s] is replaced by null.",
+                  lo=0.001, hi=10.0),
+        ParamSpec("wait_for_subscribers", 0,
+                  "Hold step 0 until this many subscriptions match joint_states (true: 4).",
+                  dynamic=True, validate=_subscribers),
+        ParamSpec("sim_config", "", "Simulator config file (empty: the shipped config/sim.yaml).",
+                  validate=_path_or_empty),
+    ]
+
+
+class SimPlantNode(Node):
+    finished = False
+    exit_code = 0
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("sim_plant", **node_kwargs)
+        p = declare_parameters(self, parameter_specs())
+        from hydroarm_sim.plant import HydraulicArmPlant
+
+        try:
+            self.plant = HydraulicArmPlant.from_config(p["sim_config"] or None)
+            self.plant.set_supply(q_max=p["q_max_lpm"] * LPM,
+                                  pressure=p["supply_pressure_mpa"] * MPA)
+        except HydroarmError as err:
+            raise ParameterError(self.get_name(), "q_max_lpm/supply_pressure_mpa/sim_config",
+                                 (p["q_max_lpm"], p["supply_pressure_mpa"], p["sim_config"]),
+                                 str(err)) from None
+        model = self.plant.model
+        self.names = model.joint_names
+        q0 = [math.radians(v) for v in p["start_joints_deg"]]
+        if not model.within_limits(q0):
+            raise ParameterError(self.get_name(), "start_joints_deg", p["start_joints_deg"],
+                                 "joint positions inside the joint limits "
+                                 f"{[round(math.degrees(v), 3) for v in model.lower]} .. "
+                                 f"{[round(math.degrees(v), 3) for v in model.upper]} deg")
+        self.period = p["control_period_s"]
+        duration = p["duration_s"]
+        self.stepper = PlantStepper(
+            self.plant, self.names,
+            LockstepSettings(seconds_to_ns(self.period),
+                             seconds_to_ns(duration) if duration > 0.0 else None,
+                             max_resends=p["max_resends"],
+                             command_timeout_ns=seconds_to_ns(p["command_timeout_s"])),
+            q0, pressure_setpoint=self.plant.pressure_setpoint, q_max=self.plant.q_max)
+        self.lockstep: bool = p["lockstep"]
+        self.rtf: float = p["real_time_factor"]
+        self.need_subscribers: int = p["wait_for_subscribers"]
+        prefix = p["prefix"]
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK.name, qos.profile(topics.CLOCK))
+        self.js_pub = self.create_publisher(JointState, topics.JOINT_STATES.resolve(prefix),
+                                            qos.profile(topics.JOINT_STATES))
+        self.hps_pub = self.create_publisher(DiagnosticArray, topics.HPS_STATE.resolve(prefix),
+                                             qos.profile(topics.HPS_STATE))
+        self.chamber_pub = self.create_publisher(
+            JointState, topics.CHAMBER_PRESSURES.resolve(prefix),
+            qos.profile(topics.CHAMBER_PRESSURES))
+        self.create_subscription(JointState, topics.VALVE_COMMAND.resolve(prefix),
+                                 self.on_valve_command, qos.profile(topics.VALVE_COMMAND))
+        self.started = False
+        self.wall_start = 0.0
+        self.sim_start_ns = 0
+        self.start_timer = steady_timer(self, 0.02, self.on_start_check)
+        self.timeout_timer = steady_timer(self, p["step_timeout_s"], self.on_step_timeout)
+        self.timeout_timer.cancel()
+        self.run_timer = None
+        if not self.lockstep:
+            self.run_timer = steady_timer(self, self.period, self.on_free_run_tick)
+            self.run_timer.cancel()
+        self.health = Health(self, self.health_values, self.health_level)
+        mode = "lock-step" if self.lockstep else "free-run"
+        end = f"{duration} s" if duration > 0.0 else "forever"
+        self.get_logger().info(
+            f"sim_plant up: {mode}, T {self.period} s, Q_max {p['q_max_lpm']} L/min, "
+            f"{p['supply_pressure_mpa']} MPa, run {end}; waiting for "
+            f"{self.need_subscribers} joint_states subscribers")
+
+    # ---- start-up -------------------------------------------------------------------------
+
+    def on_start_check(self) -> None:
+        if self.started:
+            return
+        if self.js_pub.get_subscription_count() < self.need_subscribers:
+            return
+        self.started = True
+        self.start_timer.cancel()
+        self.wall_start = steady_now()
+        self.get_logger().info("stepping")
+        self.publish_step(self.stepper.current)
+        if self.lockstep:
+            self.timeout_timer.reset()
+        elif self.run_timer is not None:
+            self.run_timer.reset()
+
+    # ---- lock-step ------------------------------------------------------------------------
+
+    def on_valve_command(self, msg: JointState) -> None:
+        try:
+            command = ValveCommand.from_msg(msg, self.names)
+        except ConversionError as err:
+            self.stepper.counters.reject("valve_command", err.reason)
+            return
+        if not self.started:
+            return
+        if not self.lockstep:
+            self.stepper.offer(command)
+            return
+        outcome = self.stepper.on_command(command)
+        if outcome == "stepped":
+            self.pace()
+            self.publish_step(self.stepper.current)
+            self.timeout_timer.reset()
+        elif outcome == "finished":
+            self.finish()
+
+    def on_step_timeout(self) -> None:
+        if not self.started or self.finished:
+            return
+        outcome = self.stepper.on_timeout()
+        log_events(self, self.stepper.events, warn=True)
+        if outcome == "finished":
+            self.finish()
+            return
+        self.publish_step(self.stepper.current)  # a re-send, or the step after a null step
+        self.timeout_timer.reset()
+
+    def pace(self) -> None:
+        if self.rtf <= 0.0:
+            return
+        due = self.wall_start + self.stepper.stamp_ns * 1e-9 / self.rtf
+        delay = due - steady_now()
+        if delay > 0.0:
+            time.sleep(delay)
+
+    # ---- free-run -------------------------------------------------------------------------
+
+    def on_free_run_tick(self) -> None:
+        if not self.stepper.tick():
+            self.finish()
+            return
+        self.publish_step(self.stepper.current)
+
+    # ---- helpers --------------------------------------------------------------------------
+
+    def publish_step(self, out: StepOutputs) -> None:
+        self.clock_pub.publish(clock_msg(out.stamp_ns))
+        self.js_pub.publish(out.joint_state.to_msg())
+        self.hps_pub.publish(out.hps.to_msg())
+        self.chamber_pub.publish(out.chambers.to_msg())
+
+    def finish(self) -> None:
+        if self.finished:
+            return
+        self.finished = True
+        self.timeout_timer.cancel()
+        if self.run_timer is not None:
+            self.run_timer.cancel()
+        c = self.stepper.counters
+        wall = steady_now() - self.wall_start
+        sim = self.stepper.stamp_ns * 1e-9
+        self.get_logger().info(
+            f"finished at t = {sim:.3f} s sim after {wall:.1f} s wall "
+            f"({sim / wall if wall > 0 else 0.0:.1f}x real time); steps {c['steps']}, "
+            f"re-sends {c['resends']}, timeouts {c['timeouts']}, rejected {c['rejected']}")
+        self.health.publish()
+
+    def health_values(self) -> dict[str, object]:
+        values: dict[str, object] = dict(self.stepper.counters.snapshot())
+        values["sim_time"] = self.stepper.stamp_ns * 1e-9
+        values["mode"] = "lockstep" if self.lockstep else "free_run"
+        values["faults"] = ",".join(self.stepper.current.faults)
+        values["plant_rejected_commands"] = getattr(self.plant, "rejected_commands", 0)
+        return values
+
+    def health_level(self) -> tuple[str, str]:
+        c = self.stepper.counters
+        if not self.started:
+            return "ok", f"waiting for {self.need_subscribers} joint_states subscribers"
+        if not self.stepper.chain_seen:
+            return "warn", "waiting for the first valve command (is valve_controller running?)"
+        if c["timeouts"] or c["rejected"]:
+            return "warn", f"{c['timeouts']} step timeouts, {c['rejected']} commands rejected"
+        return "ok", f"t = {self.stepper.stamp_ns * 1e-9:.2f} s"
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(SimPlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
