@@ -152,12 +152,13 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
 
 # ---- command line ---------------------------------------------------------------------------
 
-_HEADER = ("method", "avg Q_d L/min", "peak Q_d L/min", "vs first", "avg speed mm/s",
-           "min k_n", "over Q_max", "worst margin deg", "step us")
+_HEADER = ("method", "avg Q_d L/min", "peak Q_d L/min", "Q_d vs 1st", "avg speed mm/s",
+           "min k_n", "over Q_max", "worst margin deg", "mean step us")
 
 
 def format_table(runs: Sequence[CircleRun], q_max: float) -> str:
-    """The hydroarm-circle table: one row per run; 'vs first' compares average demand flows."""
+    """The hydroarm-circle table, one row per run; 'Q_d vs 1st' compares with the first row's
+    average demand, 'over Q_max' is the share of steps whose uncorrected demand exceeds Q_max."""
     rows = [_HEADER]
     ref = runs[0].average_demand_flow if runs else 1.0
     for r in runs:

@@ -105,7 +105,7 @@ def test_the_cli_prints_one_row_per_method(capsys) -> None:
     for name in ("pseudo_inverse", "anti_saturation", "flow_optimization",
                  "anti_saturation_flow_optimization"):
         assert any(line.startswith(name + " ") for line in out.splitlines()), name
-    assert "avg Q_d L/min" in out and "worst margin deg" in out and "step us" in out
+    assert "avg Q_d L/min" in out and "worst margin deg" in out and "mean step us" in out
 
 
 def test_the_cli_takes_the_section_4_3_supply(capsys) -> None:
