@@ -40,7 +40,8 @@ cylinders:
 # Table 3 gives P, I, D for joints 2, 4 and 5 only. The paper's gains act on the joint error in
 # degrees and give a valve signal in percent of full opening is the most plausible reading, and
 # it is the one hydroarm uses: command [-1, 1] = (P e + I int(e) + D de/dt) / 100, e in degrees.
-# Joints 1, 3, 6, 7 (not in Table 3) are assumed, labelled as such.
+# Joints 1, 3, 6, 7 (not in Table 3) are assumed, labelled as such. Checked in the simulator
+# (docs/simulator.md): this reading is stable with < 1 % step overshoot; per_radian oscillates.
 # Velocity feed-forward (assumed, not in the paper): u_ff = feedforward_gain * Q_i / ff_flow_lpm,
 # Q_i the joint's eq 19 flow at the desired joint velocity and ff_flow_lpm the valve's flow at
 # full command under a typical load (config/sim.yaml rated flow at 3.5 MPa per edge, times the

@@ -91,6 +91,8 @@ class HydraulicArmPlant:
         self._schedule = FaultSchedule(sim.faults)
         self._sensors = SensorModel(sim.sensors)
         self._spool_cache: dict[float, tuple[FloatArray, FloatArray]] = {}
+        # the compiled sub-step integrator; bench/bench_sim.py swaps in its interpreted py_func
+        self.integrator = K.integrate
         self.rejected_commands = 0
         self.nonfinite_commands = 0
         self.clamped_commands = 0
@@ -315,7 +317,7 @@ class HydraulicArmPlant:
         for _ in range(chunks):
             mass = self.dynamics.mass_matrix(self._q)
             bias = self.dynamics.bias(self._q, self._v)
-            K.integrate(per, h, self._jp, self._sp, mass, bias, self._u, phi, gam, self._q,
+            self.integrator(per, h, self._jp, self._sp, mass, bias, self._u, phi, gam, self._q,
                         self._v, self._ma, self._mb, self._pa, self._pb, self._xs, self._xd,
                         self._sup, self._acc, self._qa, self._qb)
         self._t += dt
