@@ -164,11 +164,13 @@ def _cylinders(sec: Section) -> CylinderSimConfig:
     return CylinderSimConfig(
         dead_volume=tuple(v * 1e-6 for v in sec.numbers("dead_volume_cm3", N_JOINTS, lo=1.0)),
         reflected_inertia=sec.numbers("reflected_inertia_kgm2", N_JOINTS, lo=0.0),
-        internal_leakage=tuple(
-            v * LPM_PER_MPA for v in sec.numbers("internal_leakage_lpm_per_mpa", N_JOINTS, lo=0.0)),
-        external_leakage=tuple(
-            v * LPM_PER_MPA for v in sec.numbers("external_leakage_lpm_per_mpa", N_JOINTS, lo=0.0)),
+        internal_leakage=_leakage(sec, "internal_leakage_lpm_per_mpa"),
+        external_leakage=_leakage(sec, "external_leakage_lpm_per_mpa"),
     )
+
+
+def _leakage(sec: Section, key: str) -> tuple[float, ...]:
+    return tuple(v * LPM_PER_MPA for v in sec.numbers(key, N_JOINTS, lo=0.0))
 
 
 def _friction(sec: Section) -> FrictionConfig:

@@ -71,7 +71,7 @@ def _parse_one(row: Section, kind: str, at: float, names: tuple[str, ...]) -> Fa
     if kind == "pump_q_max":
         return Fault("pump_q_max", at, value=row.number("q_max_lpm", lo=0.0, lo_open=True) * LPM)
     if kind == "stuck_valve":
-        pos = row.number("position", math.nan, lo=-1.0, hi=1.0) if row.has("position") else math.nan
+        pos = row.number("position", lo=-1.0, hi=1.0) if row.has("position") else math.nan
         return Fault("stuck_valve", at, joint=_joint(row, names, True), value=pos)
     if kind == "raised_leakage":
         return Fault("raised_leakage", at, joint=_joint(row, names, True),
@@ -83,7 +83,8 @@ def _parse_one(row: Section, kind: str, at: float, names: tuple[str, ...]) -> Fa
                           f"no joint for sensor {sensor} (only {', '.join(JOINT_SENSORS)})",
                           row.source)
     mode = row.string("mode", "freeze", choices=("freeze", "zero"))
-    return Fault("dead_sensor", at, joint=joint, sensor=sensor, mode=mode)  # type: ignore[arg-type]
+    return Fault("dead_sensor", at, joint=joint, sensor=sensor,  # type: ignore[arg-type]
+                 mode=mode)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)

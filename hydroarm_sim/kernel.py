@@ -136,7 +136,7 @@ def _pressure(m: float, vol: float, beta: float, pvap: float) -> float:
 @njit(cache=True)
 def _solve_locked(abase: np.ndarray, r0: np.ndarray, r1: np.ndarray, locked: np.ndarray,
                   target: np.ndarray, a: np.ndarray, y0: np.ndarray, y1: np.ndarray) -> None:
-    """Solve abase [y0 y1] = [r0 r1] (SPD, Cholesky) with y0_j = target_j, y1_j = 0 for locked j."""
+    """Solve abase [y0 y1] = [r0 r1] (SPD, Cholesky), y0_j = target_j and y1_j = 0 if locked."""
     n = r0.shape[0]
     for r in range(n):
         y0[r] = r0[r]

@@ -75,7 +75,8 @@ def test_spool_discretisation_is_exact_for_a_held_command() -> None:
         exact = 1 - np.exp(-z * w * t) * (np.cos(wd * t) + z / np.sqrt(1 - z * z) * np.sin(wd * t))
         assert x[0] == pytest.approx(exact, abs=1e-12)
     phi, gam = valve.spool_transition("first_order", 40.0, 0.7, h)
-    assert phi[0, 0] == pytest.approx(np.exp(-w * h)) and gam[0] == pytest.approx(1 - np.exp(-w * h))
+    assert phi[0, 0] == pytest.approx(np.exp(-w * h))
+    assert gam[0] == pytest.approx(1 - np.exp(-w * h))
 
 
 def test_halving_the_substep_barely_changes_a_run(sim_config) -> None:
