@@ -176,9 +176,6 @@ class RunData:
     origin_ns: int = 0
     counts: Mapping[str, int] = field(default_factory=dict)
 
-    def in_window(self, t: FloatArray, window: Window) -> NDArray[np.bool_]:
-        return window.mask(t)
-
 
 def _seconds(ns: NDArray[np.int64], origin: int) -> FloatArray:
     return (np.asarray(ns, np.int64) - origin).astype(np.float64) / 1e9
@@ -377,10 +374,16 @@ def path_errors(run: RunData, reference: RunData, window: Window, *,
     mask = window.mask(run.t_state)
     if ref_mask.sum() < 2 or mask.sum() < 2:
         raise BagError("not enough endpoint samples in the window for path errors")
+    # Differentiate and filter over the whole run, then cut the window: no artificial edges.
+    plane = run.endpoint[:, PLANE]
+    vel_all = m.mean_filter(m.velocities(run.t_state, plane),
+                            m.samples_for(velocity_filter, run.t_state))
     t = run.t_state[mask]
-    pts = run.endpoint[mask][:, PLANE]
-    dist, tangent = m.nearest_on_path(pts, ref_path)
-    vel = m.mean_filter(m.velocities(t, pts), m.samples_for(velocity_filter, t))
+    try:
+        dist, tangent = m.nearest_on_path(plane[mask], ref_path)
+    except ValueError as err:
+        raise BagError(f"reference {reference.name}: {err}") from err
+    vel = vel_all[mask]
     return PathErrors(t, dist, m.direction_errors(vel, tangent, min_speed))
 
 
@@ -495,15 +498,19 @@ def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[
     v["avg_endpoint_speed_mm_s"] = (m.average_speed(ts, data.endpoint[ms]) * 1e3
                                     if len(ts) > 1 else None)
 
+    v["max_position_error_mm"] = v["avg_position_error_mm"] = None
+    v["max_direction_error_deg"] = None
     if ref is not None:
-        errs = path_errors(data, ref, win, velocity_filter=velocity_filter, min_speed=min_speed)
-        v["max_position_error_mm"] = float(np.max(errs.position)) * 1e3
-        v["avg_position_error_mm"] = m.time_average(errs.t, errs.position) * 1e3
-        d = errs.direction[np.isfinite(errs.direction)]
-        v["max_direction_error_deg"] = float(np.degrees(d.max())) if len(d) else None
-    else:
-        v["max_position_error_mm"] = v["avg_position_error_mm"] = None
-        v["max_direction_error_deg"] = None
+        try:
+            errs = path_errors(data, ref, win, velocity_filter=velocity_filter,
+                               min_speed=min_speed)
+        except BagError as err:
+            notes.append(f"path errors unavailable: {err}")
+        else:
+            v["max_position_error_mm"] = float(np.max(errs.position)) * 1e3
+            v["avg_position_error_mm"] = m.time_average(errs.t, errs.position) * 1e3
+            d = errs.direction[np.isfinite(errs.direction)]
+            v["max_direction_error_deg"] = float(np.degrees(d.max())) if len(d) else None
 
     if mf.sum():
         v["saturated_time_s"] = m.time_true(data.t_flow[mf], data.saturated[mf])

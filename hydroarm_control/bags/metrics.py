@@ -125,8 +125,12 @@ def densify(path: FloatArray, spacing: float) -> tuple[FloatArray, NDArray[np.in
 
 def nearest_on_path(points: FloatArray, path: FloatArray, *, spacing: float | None = None,
                     candidates: int = 4) -> tuple[FloatArray, FloatArray]:
-    """Distance from each point to the polyline `path`, and the unit tangent of the path segment
-    holding the nearest point (oriented in the path's direction of travel).
+    """Distance from each point to the polyline `path`, and the unit tangent of the path at the
+    nearest point (oriented in the path's direction of travel).
+
+    The tangent is interpolated along the segment between the vertex tangents (central
+    differences of the vertices), so a sampled curve's tangent is not mistaken for its chord:
+    for a circle sampled every 0.0127 rad the chord alone would be off by 0.36 degrees.
 
     Exact point-to-segment distances on the segments next to the `candidates` nearest vertices of
     a densified copy of the path (vertex spacing `spacing`, default path length / 20000 but at
@@ -153,6 +157,7 @@ def nearest_on_path(points: FloatArray, path: FloatArray, *, spacing: float | No
     len2 = np.einsum("ij,ij->i", d_all, d_all)
     best = np.full(len(pts), np.inf)
     best_seg = np.zeros(len(pts), np.int64)
+    best_u = np.zeros(len(pts))
     n_seg = len(a_all)
     for j in range(k):
         s0 = seg_of[idx[:, j]]
@@ -164,7 +169,20 @@ def nearest_on_path(points: FloatArray, path: FloatArray, *, spacing: float | No
             better = dist < best
             best[better] = dist[better]
             best_seg[better] = s[better]
-    tangents = d_all[best_seg] / np.sqrt(len2[best_seg])[:, None]
+            best_u[better] = u[better]
+    vertex_t = np.gradient(ref, axis=0, edge_order=2 if len(ref) > 2 else 1)
+    # Second-order ends suit an evenly sampled curve; where they point against the end chord
+    # (uneven spacing) use the chord.
+    for end, chord_end in ((0, d_all[0]), (-1, d_all[-1])):
+        if vertex_t[end] @ chord_end <= 0:
+            vertex_t[end] = chord_end
+    vertex_t /= np.linalg.norm(vertex_t, axis=1)[:, None]
+    tangents = ((1.0 - best_u)[:, None] * vertex_t[best_seg]
+                + best_u[:, None] * vertex_t[best_seg + 1])
+    norm = np.linalg.norm(tangents, axis=1)
+    chord = d_all[best_seg] / np.sqrt(len2[best_seg])[:, None]
+    # Where the vertex tangents cancel (a path reversing on itself) fall back to the chord.
+    tangents = np.where((norm > 1e-9)[:, None], tangents / np.maximum(norm, 1e-12)[:, None], chord)
     return best, tangents
 
 

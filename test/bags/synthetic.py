@@ -125,18 +125,24 @@ def write_run(path: Path, run: Run) -> Path:
     return path
 
 
-def ik_path(model, points: np.ndarray, q0: Sequence[float] | None = None) -> np.ndarray:  # type: ignore[no-untyped-def]
+def ik_path(model, points: np.ndarray, q0: Sequence[float] | None = None,  # type: ignore[no-untyped-def]
+            walk: bool = True) -> np.ndarray:
     """Joint positions whose forward kinematics hit `points` (N, 3) to 1e-12 m (Newton with the
     pseudo-inverse, warm-started from the previous sample)."""
     q = np.radians([0, -30, 0, 60, 0, 0, 0]) if q0 is None else np.asarray(q0, float)
     out = np.empty((len(points), 7))
+    start = model.tool_position(q)
+    for a in np.linspace(0.0, 1.0, 40)[1:-1] if walk else ():  # Newton stays local
+        q = ik_path(model, (start + a * (points[0] - start))[None, :], q, walk=False)[0]
     for i, p in enumerate(points):
-        for _ in range(50):
+        for _ in range(200):
             k = model.kinematics(q)
             err = p - k.position
             if np.linalg.norm(err) < 1e-12:
                 break
-            q = q + np.linalg.pinv(k.jacobian) @ err
+            step = np.linalg.pinv(k.jacobian) @ err
+            norm = np.linalg.norm(step)
+            q = q + (step if norm < 0.2 else step * (0.2 / norm))  # long first moves in steps
         else:
             raise AssertionError(f"IK did not converge at point {i}: {p}")
         out[i] = q
