@@ -23,11 +23,12 @@ Payloads (SI: rad, rad/s, Pa, m^3/s; valve opening dimensionless in [-1, 1]):
 - VALVE_COMMAND (host -> target, 56 bytes): 7 float64 valve openings u_i in [-1, 1].
 - SETPOINT (host -> target, 112 bytes): 7 float64 positions [rad], 7 float64 velocities [rad/s],
   for a target that runs its own PID (the paper's arrangement).
-- STATE (target -> host, 256 bytes): 7 positions [rad], 7 velocities [rad/s], supply pressure
-  [Pa], pump flow [m^3/s], relief flow [m^3/s] (0 unless status has RELIEF_FLOW_MEASURED),
-  14 chamber pressures [Pa] ordered joint1 a (rodless), joint1 b (rod side), joint2 a, ..., then
-  uint32 status (TargetStatus bits) and uint32 ack sequence (the sequence number of the last
-  command the target accepted).
+- STATE (target -> host, 272 bytes): 7 positions [rad], 7 velocities [rad/s], supply pressure
+  [Pa] and pump flow [m^3/s] (the pressure sensor and flow meter at the pump outlet), relief
+  flow [m^3/s] (0 unless status has RELIEF_FLOW_MEASURED), the pump station's pressure setpoint
+  [Pa] and maximum flow setting Q_max [m^3/s], 14 chamber pressures [Pa] ordered joint1 a
+  (rodless), joint1 b (rod side), joint2 a, ..., then uint32 status (TargetStatus bits) and
+  uint32 ack sequence (the sequence number of the last command the target accepted).
 
 Versioning: the first 8 bytes (magic, version, type, payload length) and the trailing CRC-32 keep
 their place in every version; any other change of layout or meaning bumps the version, and a
@@ -60,7 +61,8 @@ CRC_SIZE = _CRC.size  # 4
 
 _VALVES = struct.Struct(f"<{N_JOINTS}d")
 _SETPOINT = struct.Struct(f"<{2 * N_JOINTS}d")
-_STATE_FLOATS = 2 * N_JOINTS + 3 + 2 * N_JOINTS
+_STATE_SCALARS = 5  # supply pressure, pump flow, relief flow, pressure setpoint, Q_max
+_STATE_FLOATS = 2 * N_JOINTS + _STATE_SCALARS + 2 * N_JOINTS
 _STATE = struct.Struct(f"<{_STATE_FLOATS}dII")
 
 _INT64_MIN = -(1 << 63)
@@ -240,6 +242,8 @@ class TargetState:
     supply_pressure: float  # pump outlet pressure [Pa]
     pump_flow: float  # pump outlet flow (flow meter) [m^3/s]
     relief_flow: float  # [m^3/s], 0 unless RELIEF_FLOW_MEASURED
+    pressure_setpoint: float  # pump station pressure setting [Pa]
+    q_max: float  # pump station maximum flow setting [m^3/s]
     chamber_pressures: tuple[tuple[float, float], ...]  # [Pa]
     status: TargetStatus
     ack_sequence: int  # sequence of the last command the target accepted
@@ -250,7 +254,8 @@ class TargetState:
         _check_header_fields(self.sequence, self.stamp_ns)
         object.__setattr__(self, "positions", _floats(self.positions, N_JOINTS, "positions"))
         object.__setattr__(self, "velocities", _floats(self.velocities, N_JOINTS, "velocities"))
-        for name in ("supply_pressure", "pump_flow", "relief_flow"):
+        for name in ("supply_pressure", "pump_flow", "relief_flow", "pressure_setpoint",
+                     "q_max"):
             object.__setattr__(self, name, _floats((getattr(self, name),), 1, name)[0])
         try:
             pairs = [tuple(p) for p in self.chamber_pressures]  # type: ignore[union-attr]
@@ -287,7 +292,8 @@ def encode(msg: Message) -> bytes:
     elif isinstance(msg, TargetState):
         flat = [v for pair in msg.chamber_pressures for v in pair]
         payload = _STATE.pack(*msg.positions, *msg.velocities, msg.supply_pressure, msg.pump_flow,
-                              msg.relief_flow, *flat, int(msg.status), msg.ack_sequence)
+                              msg.relief_flow, msg.pressure_setpoint, msg.q_max, *flat,
+                              int(msg.status), msg.ack_sequence)
     else:
         raise EncodeError(f"cannot encode {type(msg).__name__}")
     head = _HEADER.pack(MAGIC, PROTOCOL_VERSION, int(msg.msg_type), len(payload), msg.sequence,
@@ -350,9 +356,10 @@ def decode(data: bytes) -> Message:
             return Setpoint(sequence, stamp_ns, v[:N_JOINTS], v[N_JOINTS:])
         v = _STATE.unpack_from(data, HEADER_SIZE)
         k = 2 * N_JOINTS
-        cp = v[k + 3:k + 3 + 2 * N_JOINTS]
+        m = k + _STATE_SCALARS
+        cp = v[m:m + 2 * N_JOINTS]
         return TargetState(
-            sequence, stamp_ns, v[:N_JOINTS], v[N_JOINTS:k], v[k], v[k + 1], v[k + 2],
+            sequence, stamp_ns, v[:N_JOINTS], v[N_JOINTS:k], *v[k:m],
             tuple((cp[2 * i], cp[2 * i + 1]) for i in range(N_JOINTS)),
             TargetStatus(v[-2]), v[-1])
     except NonFiniteField as err:

@@ -233,6 +233,11 @@ class BridgeCore:
             return self._submit(None, err.reason)
         return self._submit(lambda seq, now: Setpoint(seq, now, q, qd), "")
 
+    def submit_hold(self) -> SendResult:
+        """A valid "hold still" from ROS (a paused optimizer's hold setpoint): null valves are
+        sent and the command counts as fresh."""
+        return self._submit(ValveCommand.null, "")
+
     def reject(self, reason: str) -> SendResult:
         """A ROS message the node could not even convert (names, lengths): count, send null."""
         if reason not in COMMAND_REJECT_REASONS:
@@ -321,6 +326,11 @@ class BridgeCore:
     @property
     def state_fresh(self) -> bool:
         return self._state_fresh
+
+    @property
+    def last_command_ns(self) -> int | None:
+        """Core clock [ns] at the newest valid ROS command (None before the first)."""
+        return self._last_command_ns
 
     @property
     def last_state(self) -> TargetState | None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from hydroarm_control.model.errors import HydroarmError
 
 COMMAND_REJECT_REASONS: tuple[str, ...] = ("non_finite", "out_of_range", "length", "names",
-                                           "mode", "malformed")
+                                           "stamp", "mode", "malformed")
 
 
 class BridgeError(HydroarmError):

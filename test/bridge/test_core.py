@@ -32,7 +32,7 @@ class Target:
             self.seq += 1
             seq = self.seq
         st = c.TargetState(seq, time.monotonic_ns() if stamp is None else stamp, (q,) * 7,
-                           (0.0,) * 7, 1.2e7, 2e-4, 0.0, ((3e6, 1e6),) * 7,
+                           (0.0,) * 7, 1.2e7, 2e-4, 0.0, 1.2e7, 4.4e-4, ((3e6, 1e6),) * 7,
                            c.TargetStatus.ENABLED, ack)
         return c.encode(st)
 

@@ -14,7 +14,8 @@ PEER = (LOOPBACK, 25000)
 
 
 def _state(seq: int, stamp: int) -> bytes:
-    return c.encode(c.TargetState(seq, stamp, (0.0,) * 7, (0.0,) * 7, 1.2e7, 1e-4, 0.0,
+    return c.encode(c.TargetState(seq, stamp, (0.0,) * 7, (0.0,) * 7, 1.2e7, 1e-4, 0.0, 1.2e7,
+                                  4.4e-4,
                                   ((1e6, 1e6),) * 7, c.TargetStatus.ENABLED, 0))
 
 

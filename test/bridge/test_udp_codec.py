@@ -17,13 +17,14 @@ HEADER = "<4sBBHIq"
 
 def _state(rng: np.random.Generator | None = None, seq: int = 7, stamp: int = 123) -> c.TargetState:
     if rng is None:
-        vals = np.arange(1.0, 32.0) * 0.1  # every field distinct
+        vals = np.arange(1.0, 34.0) * 0.1  # every field distinct
     else:
-        vals = rng.normal(size=31) * rng.choice([1e-6, 1.0, 1e7], size=31)
+        vals = rng.normal(size=33) * rng.choice([1e-6, 1.0, 1e7], size=33)
     return c.TargetState(
         sequence=seq, stamp_ns=stamp, positions=tuple(vals[0:7]), velocities=tuple(vals[7:14]),
         supply_pressure=float(vals[14]), pump_flow=float(vals[15]), relief_flow=float(vals[16]),
-        chamber_pressures=tuple((float(vals[17 + 2 * i]), float(vals[18 + 2 * i]))
+        pressure_setpoint=float(vals[17]), q_max=float(vals[18]),
+        chamber_pressures=tuple((float(vals[19 + 2 * i]), float(vals[20 + 2 * i]))
                                 for i in range(7)),
         status=c.TargetStatus.ENABLED | c.TargetStatus.SETPOINT_MODE, ack_sequence=99)
 
@@ -47,11 +48,11 @@ def test_layout_matches_the_documented_byte_table() -> None:
     assert c.encode(sp) == body + struct.pack("<I", zlib.crc32(body))
     st = _state()
     floats = [*st.positions, *st.velocities, st.supply_pressure, st.pump_flow, st.relief_flow,
-              *[v for p in st.chamber_pressures for v in p]]
-    body = struct.pack(HEADER, b"HYDA", 1, 3, 256, 7, 123) + struct.pack(
-        "<31dII", *floats, 1 | 32, 99)
+              st.pressure_setpoint, st.q_max, *[v for p in st.chamber_pressures for v in p]]
+    body = struct.pack(HEADER, b"HYDA", 1, 3, 272, 7, 123) + struct.pack(
+        "<33dII", *floats, 1 | 32, 99)
     assert c.encode(st) == body + struct.pack("<I", zlib.crc32(body))
-    assert len(c.encode(st)) == 20 + 256 + 4
+    assert len(c.encode(st)) == 20 + 272 + 4
 
 
 def test_round_trip_keeps_every_field() -> None:
@@ -62,7 +63,8 @@ def test_round_trip_keeps_every_field() -> None:
             assert getattr(back, name) == getattr(msg, name), name
     st = c.decode(c.encode(_state()))
     assert isinstance(st, c.TargetState)
-    assert st.chamber_pressures[3] == (pytest.approx(2.4), pytest.approx(2.5))
+    assert st.chamber_pressures[3] == (pytest.approx(2.6), pytest.approx(2.7))
+    assert (st.pressure_setpoint, st.q_max) == (pytest.approx(1.8), pytest.approx(1.9))
     assert st.status == c.TargetStatus.ENABLED | c.TargetStatus.SETPOINT_MODE
 
 

@@ -1,0 +1,283 @@
+"""`hardware_bridge`: the node graph's plant interface towards a real arm over UDP (issue 8).
+
+It sits exactly where `sim_plant` sits (paper Figure 6: the host sends commands to the real-time
+target, the encoders, the flow meter and the pressure sensors come back):
+
+- subscribes `valve_command` (mode `valve`) or `joint_setpoint` (mode `setpoint`, for a target
+  that runs its own PID as in the paper), checks every message and forwards it to the target;
+- publishes `joint_states` (position, velocity, hydraulic joint torque from the measured chamber
+  pressures), `hps_state` (supply pressure, pump flow, relief flow, energy of eq 38, Q_max) and
+  `chamber_pressures`, one of each per accepted target state, stamped with this node's clock at
+  reception (wall time: there is no /clock from the bridge; the chain runs event-driven off
+  joint_states);
+- publishes its health on /diagnostics: link freshness, drops by reason, rejected commands.
+
+Safety (docs/hardware_bridge.md): when the target's state is stale this node publishes no
+joint_states (the valve controller then nulls the valves itself) and /diagnostics goes ERROR;
+it sends null valves to the target whenever the state is stale, no valid command came within
+`command_timeout_s`, or a command was rejected (non-finite, out of range, unknown joints, stamp
+older than `command_timeout_s` or from the future).
+
+All link logic is in `hydroarm_control.bridge.BridgeCore`; this module only moves messages.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hydroarm_control.bridge import (
+    BridgeConfig,
+    BridgeCore,
+    BridgeStatus,
+    CommandLimits,
+    TimeoutEvents,
+    parse_bridge_config,
+)
+from hydroarm_control.bridge.config import bridge_parameter_defaults
+from hydroarm_control.bridge.link import Accepted
+from hydroarm_control.bridge.measurements import EnergyMeter, hydraulic_torques
+from hydroarm_control.chain.stamps import StampGuard, StampPolicy
+from hydroarm_control.model.config import Section, load_config
+from hydroarm_control.model.cylinders import CylinderGeometry
+from hydroarm_control.nodes.common import (
+    PREFIX_SPEC,
+    Health,
+    ParamSpec,
+    declare_parameters,
+    run_node,
+)
+from hydroarm_msgs_py import qos, topics
+from hydroarm_msgs_py.convert import (
+    ChamberPressures,
+    ConversionError,
+    HpsState,
+    JointSample,
+    JointSetpoint,
+    ValveCommand,
+)
+from hydroarm_msgs_py.udp_codec import TargetState
+
+NODE_NAME = "hardware_bridge"
+
+# ConversionError reasons (hydroarm_msgs_py.convert, chain.stamps) -> the core's reject reasons.
+_REASON = {
+    "non_finite": "non_finite", "wrong_length": "length", "unknown_joint": "names",
+    "duplicate_joint": "names", "missing_joint": "names", "out_of_range": "out_of_range",
+    "bad_stamp": "stamp", "stamp_past": "stamp", "stamp_future": "stamp",
+}
+# Parameters: (description, range); defaults and types come from the shipped config/bridge.yaml.
+_PARAMETERS: dict[str, tuple[str, tuple[float, float] | None]] = {
+    "mode": ("valve: forward valve_command; setpoint: forward joint_setpoint", None),
+    "local_address": ("this host's IPv4 address on the link (bind address, never 0.0.0.0)",
+                      None),
+    "local_port": ("this host's UDP port (0: any free port)", (0, 65535)),
+    "peer_address": ("the target's IPv4 address; datagrams from elsewhere are dropped", None),
+    "peer_port": ("the target's UDP port; datagrams from other ports are dropped", (1, 65535)),
+    "state_timeout_s": ("no valid state for this long: stale status [s]", (1e-3, 10.0)),
+    "command_timeout_s": ("no valid ROS command for this long: null valves [s]", (1e-3, 10.0)),
+    "max_state_age_s": ("states older than this (sender stamp) are stale [s]", (1e-3, 10.0)),
+    "clock": ("relative: learn the target clock offset; synchronized: PTP/NTP clocks", None),
+    "clock_window_s": ("window of the clock-offset estimate [s]", (1e-3, 3600.0)),
+    "resync_after_s": ("silence after which a new sequence baseline is accepted [s]",
+                       (1e-3, 3600.0)),
+    "null_period_s": ("period of null valve commands while holding [s]", (1e-4, 1.0)),
+    "setpoint_position_margin_deg": ("setpoints beyond the joint limits +- this are rejected "
+                                     "[deg]", (0.0, 30.0)),
+    "setpoint_velocity_scale": ("setpoint |velocity| beyond scale * limit is rejected",
+                                (1e-3, 10.0)),
+    "watchdog_period_s": ("how often the timeouts are checked [s]", (1e-4, 0.1)),
+    "diagnostics_period_s": ("period of /diagnostics [s]", (0.01, 60.0)),
+}
+_CHOICES = {"mode": ("valve", "setpoint"), "clock": ("relative", "synchronized")}
+
+
+def _any_path(value: Any) -> str:
+    if not isinstance(value, str):
+        raise ValueError("a file path (empty: the shipped config)")
+    return value
+
+
+def parameter_specs() -> list[ParamSpec]:
+    """The node's parameters, defaults from config/bridge.yaml (section hardware_bridge)."""
+    defaults = bridge_parameter_defaults()
+    specs = [PREFIX_SPEC]
+    for name, (text, span) in _PARAMETERS.items():
+        default = defaults[name]
+        if span is not None and isinstance(span[0], float) and isinstance(default, int):
+            default = float(default)
+        specs.append(ParamSpec(name, default, text, lo=None if span is None else span[0],
+                               hi=None if span is None else span[1], choices=_CHOICES.get(name)))
+    specs.append(ParamSpec("arm_config", "", "path of hydroarm.yaml (empty: the shipped config)",
+                           validate=_any_path))
+    return specs
+
+
+class HardwareBridgeNode(Node):
+    """The node shell over `BridgeCore` (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        params = declare_parameters(self, parameter_specs())
+        self.config: BridgeConfig = parse_bridge_config(
+            Section(params, NODE_NAME, f"node {NODE_NAME} parameters"))
+        arm = load_config(params["arm_config"] or None)
+        self.names = arm.joint_names
+        self._geometry = CylinderGeometry.from_config(arm)
+        limits = CommandLimits.from_config(arm, self.config.setpoint_position_margin,
+                                           self.config.setpoint_velocity_scale)
+        self.core = BridgeCore(self.config, limits)
+        self._energy = EnergyMeter()
+        self._guard = StampGuard(StampPolicy(max_future_ns=int(self.config.watchdog_period * 1e9),
+                                             max_age_ns=int(self.config.command_timeout * 1e9)))
+        self._guard_lock = threading.Lock()
+        prefix = self.config.prefix
+        self._pub_js = self.create_publisher(JointState, topics.JOINT_STATES.resolve(prefix),
+                                             qos.profile(topics.JOINT_STATES))
+        self._pub_hps = self.create_publisher(DiagnosticArray, topics.HPS_STATE.resolve(prefix),
+                                              qos.profile(topics.HPS_STATE))
+        self._pub_cp = self.create_publisher(JointState,
+                                             topics.CHAMBER_PRESSURES.resolve(prefix),
+                                             qos.profile(topics.CHAMBER_PRESSURES))
+        if self.config.mode == "valve":
+            self.create_subscription(JointState, topics.VALVE_COMMAND.resolve(prefix),
+                                     self._on_valve_command, qos.profile(topics.VALVE_COMMAND))
+        else:
+            self.create_subscription(JointState, topics.JOINT_SETPOINT.resolve(prefix),
+                                     self._on_setpoint, qos.profile(topics.JOINT_SETPOINT))
+        self._health = Health(self, self._health_values, self._health_level,
+                              rate=1.0 / self.config.diagnostics_period)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self.core.run, name="hardware_bridge_udp",
+                                        args=(self._stop, self._on_state, self._on_events),
+                                        daemon=True)
+        self._thread.start()
+        local = self.core.local
+        self.get_logger().info(
+            f"{self.config.mode} mode: UDP {local[0]}:{local[1]} <-> target "
+            f"{self.config.link.peer_address}:{self.config.link.peer_port}; state timeout "
+            f"{self.config.state_timeout * 1e3:g} ms, command timeout "
+            f"{self.config.command_timeout * 1e3:g} ms")
+
+    # ------------------------------------------------------------ ROS -> target
+
+    def _now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
+    def _check_stamp(self, stamp_ns: int) -> None:
+        with self._guard_lock:
+            self._guard.check(stamp_ns, self._now_ns())
+
+    def _reject(self, err: ConversionError) -> None:
+        self.core.reject(_REASON.get(err.reason, "malformed"))
+
+    def _on_valve_command(self, msg: JointState) -> None:
+        try:
+            cmd = ValveCommand.from_msg(msg, self.names)
+            self._check_stamp(cmd.stamp_ns)
+        except ConversionError as err:
+            self._reject(err)
+            return
+        self.core.submit_valves(cmd.opening.tolist())
+
+    def _on_setpoint(self, msg: JointState) -> None:
+        try:
+            sp = JointSetpoint.from_msg(msg, self.names)
+            self._check_stamp(sp.stamp_ns)
+        except ConversionError as err:
+            self._reject(err)
+            return
+        if sp.position is None:
+            self.core.submit_hold()
+        else:
+            self.core.submit_setpoint(sp.position.tolist(), sp.velocity.tolist())
+
+    # ------------------------------------------------------------ target -> ROS
+
+    def _on_state(self, accepted: Accepted) -> None:
+        state = accepted.message
+        assert isinstance(state, TargetState)
+        stamp = self._now_ns()
+        q = np.array(state.positions)
+        chambers = np.array(state.chamber_pressures)
+        energy = self._energy.add(state.stamp_ns, state.supply_pressure, state.pump_flow)
+        try:
+            torque = hydraulic_torques(self._geometry, q, chambers)
+            js = JointSample(stamp, self.names, q, np.array(state.velocities), torque)
+            cp = ChamberPressures(stamp, self.names, chambers)
+            hps = HpsState(stamp, state.supply_pressure, state.pressure_setpoint,
+                           state.pump_flow, state.relief_flow, energy, state.q_max)
+        except ConversionError as err:  # cannot happen for a decoded state; never crash on it
+            self.get_logger().error(f"target state not publishable: {err}")
+            return
+        self._pub_js.publish(js.to_msg())
+        self._pub_cp.publish(cp.to_msg())
+        self._pub_hps.publish(hps.to_msg())
+
+    def _on_events(self, events: TimeoutEvents) -> None:
+        """Runs in the UDP thread: say it once, and publish the health at once."""
+        if events.state_went_stale:
+            self.get_logger().error(self.core.status().message)
+        elif events.commands_went_stale:
+            self.get_logger().warning(
+                f"no valid command for {self.config.command_timeout * 1e3:g} ms: null valves")
+        self._health.publish()
+
+    # ------------------------------------------------------------ health
+
+    def _health_level(self) -> tuple[str, str]:
+        s = self.core.status()
+        return s.level.lower(), s.message
+
+    def _health_values(self) -> Mapping[str, object]:
+        return diagnostic_values(self.core.status(), self._energy.gaps)
+
+    def close(self) -> None:
+        """Stop the UDP thread and close the socket (run_node calls it before destroy_node)."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        self.core.close()
+
+    def destroy_node(self) -> None:
+        self.close()
+        super().destroy_node()
+
+
+def diagnostic_values(s: BridgeStatus, energy_gaps: int = 0) -> Mapping[str, object]:
+    """The /diagnostics KeyValues of the bridge (SI; "nan" stands for "not yet")."""
+
+    def opt(x: float | None) -> float:
+        return math.nan if x is None else float(x)
+
+    out: dict[str, object] = {
+        "mode": s.mode, "local": f"{s.local[0]}:{s.local[1]}", "peer": f"{s.peer[0]}:{s.peer[1]}",
+        "state_fresh": s.state_fresh, "commands_fresh": s.commands_fresh,
+        "state_age": opt(s.state_age), "command_age": opt(s.command_age),
+        "target_status": -1 if s.target_status is None else int(s.target_status),
+        "states_accepted": s.states_accepted, "commands_forwarded": s.commands_forwarded,
+        "nulls_sent": s.nulls_sent, "held_for_stale_state": s.held_for_stale_state,
+        "state_timeouts": s.state_timeouts, "command_timeouts": s.command_timeouts,
+        "send_errors": s.send_errors, "resyncs": s.resyncs,
+        "round_trip": opt(s.last_round_trip), "energy_gaps": energy_gaps,
+        "dropped": sum(s.drops.values()), "rejected": sum(s.rejected.values()),
+    }
+    out.update({f"dropped/{k}": v for k, v in s.drops.items()})
+    out.update({f"rejected/{k}": v for k, v in s.rejected.items()})
+    return out
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of `hardware_bridge` (`ros2 run hydroarm hardware_bridge`)."""
+    return run_node(HardwareBridgeNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
