@@ -1,7 +1,9 @@
 """bag_recorder: record the hydroarm topics into a rosbag2 directory (MCAP), crash-tolerant.
 
     ros2 run hydroarm bag_recorder --ros-args -p output:=bags/my_run -p use_sim_time:=true \
-        -p run_info:='{"method": "flow_optimization", "q_max_lpm": 26.5}'
+        -p "run_info:='{\"method\": \"flow_optimization\", \"q_max_lpm\": 26.5}'"
+
+(ROS parameter values are YAML: the JSON must be quoted inside the argument to stay a string.)
 
 Subscribes at start to every contract topic (`hydroarm_msgs_py.topics.ALL_TOPICS`) under
 `prefix`, then every `discovery_period_s` looks for more topics under the prefix (plus
