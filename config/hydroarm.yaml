@@ -121,10 +121,11 @@ dynamics_assumed:
 #   min -W s + sum_i (G+_i u+_i + G-_i u-_i) / Q_ref + (rho/2) ||q_dot - q_dot_prev||^2
 #   s.t. J q_dot = s xdot, 0 <= s <= 1, sum flows + Q_l <= Q_f, joint position and speed boxes.
 optimal:
-  scale_weight: 100.0              # W: dominant, so s is maximised before flow is minimised
-  smoothness_weight_s2_rad2: 2.0   # rho [s^2/rad^2]: keeps valve commands from jumping
+  scale_weight: 10000.0            # W: dominant, so s is maximised before flow is minimised
+  smoothness_weight_s2_rad2: 118.0 # rho [s^2/rad^2]: keeps valve commands from jumping
   flow_reference_lpm: 25.0         # Q_ref: flow that costs 1 per second in the objective
   joint_limit_margin_deg: 1.0      # joint position limits are kept this far inside Table 1's
-  time_budget_ms: 3.0              # slower solves fall back to anti_saturation_flow_optimization
-  solver: proxsuite                # QP backend, chosen by bench/bench_optimal.py (docs/optimal.md)
+  limit_deceleration_deg_s2: 90.0  # joints brake before a limit no harder than this
+  time_budget_ms: 5.0              # solves using more CPU fall back to anti_saturation_flow_optimization
+  solver: daqp                     # QP backend, chosen by benchmark (docs/optimal.md)
   max_iterations: 200              # solver iteration cap; hitting it also falls back

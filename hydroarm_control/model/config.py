@@ -289,6 +289,9 @@ class DynamicsConfig:
     payload: float  # [kg]
 
 
+OPTIMAL_SOLVERS = ("daqp",)  # QP backends of hydroarm_control.resolution.optimal.SOLVERS
+
+
 @dataclass(frozen=True)
 class OptimalConfig:
     """The `optimal` method's QP (issue 7, docs/optimal.md) in SI."""
@@ -297,6 +300,7 @@ class OptimalConfig:
     smoothness_weight: float  # rho of (rho/2)||q_dot - q_dot_prev||^2 [s^2/rad^2]
     flow_reference: float  # Q_ref dividing the eq 19 flow in the objective [m^3/s]
     joint_limit_margin: float  # joint position limits shrunk by this on each side [rad]
+    limit_deceleration: float  # joints brake before a limit at this deceleration [rad/s^2]
     time_budget: float  # a solve slower than this falls back to the paper's method [s]
     solver: str  # QP backend name (see hydroarm_control.resolution.optimal.SOLVERS)
     max_iterations: int  # solver iteration cap (a cap hit counts as a failure -> fallback)
@@ -493,8 +497,10 @@ def _parse_optimal(sec: Section) -> OptimalConfig:
         smoothness_weight=sec.number("smoothness_weight_s2_rad2", lo=0.0),
         flow_reference=sec.number("flow_reference_lpm", lo=0.0, lo_open=True) * LPM,
         joint_limit_margin=math.radians(sec.number("joint_limit_margin_deg", lo=0.0, hi=10.0)),
+        limit_deceleration=math.radians(
+            sec.number("limit_deceleration_deg_s2", lo=0.0, lo_open=True)),
         time_budget=sec.number("time_budget_ms", lo=0.0, lo_open=True, hi=1000.0) * 1e-3,
-        solver=sec.string("solver"),
+        solver=sec.string("solver", choices=OPTIMAL_SOLVERS),
         max_iterations=sec.integer("max_iterations", lo=1),
     )
 

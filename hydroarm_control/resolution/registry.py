@@ -89,6 +89,7 @@ class Resolver:
         self.params = params if params is not None else ResolutionParams.from_config(model.config)
         self._method = get_method(method)
         self.previous: FloatArray | None = None
+        self.fallback_count = 0  # steps whose method fell back (Resolution.fallback), for nodes
 
     @property
     def method(self) -> str:
@@ -105,4 +106,6 @@ class Resolver:
         qv, xv = _validated(self.model, q, xdot)
         result = self._method.solve(self.model, qv, xv, self.params, self.previous)
         self.previous = np.array(result.qdot, copy=True)
+        if result.fallback:
+            self.fallback_count += 1
         return result

@@ -1,0 +1,285 @@
+"""The `optimal` method (issue 7): flow-optimal redundancy resolution with hard limits.
+
+Each control step solves the convex QP of `flow_lp` (docs/optimal.md):
+
+    minimise   -W s + sum_i (G+_i u+_i + G-_i u-_i) / Q_ref + (rho/2) ||q_dot - q_dot_prev||^2
+    subject to J q_dot = s xdot, 0 <= s <= 1                              (eq 13, scaled)
+               sum_i Q_i(q_i, q_dot_i) + Q_l <= Q_f                        (eqs 17-19)
+               joint speed limits and joint position limits over the step (boxes)
+
+with q_dot = u+ - u-, G+_i = f_i A_i1 and G-_i = f_i A_i2 (eqs 16, 19). W dominates, so s is
+maximised first: under saturation the endpoint keeps the direction of xdot (as eq 24) and goes as
+fast as the flow allows; without saturation s = 1 and the demand flow is minimised exactly, not by
+a gradient step (eq 34). The smoothness term keeps valve commands from jumping between the
+vertices a pure linear program would pick.
+
+The QP is solved by DAQP (a dual active-set solver, chosen by benchmark on this problem, see
+docs/optimal.md and bench/bench_optimal.py), warm-started from the previous step's q_dot. If the
+solver fails, hits its iteration cap, returns a point that violates the constraints or takes longer
+than the time budget, the step falls back to `anti_saturation_flow_optimization` and the result
+says `fallback=True` (`Resolver.fallback_count` counts them).
+
+`flow_lower_bound` solves the same problem without smoothing and without the flow cap, exactly
+(HiGHS simplex through scipy), for the offline judgement of every method.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+from scipy.optimize import linprog
+
+from hydroarm_control.model.arm import ArmModel, as_vector
+from hydroarm_control.model.config import OptimalConfig
+from hydroarm_control.model.errors import HydroarmError
+from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionParams
+from hydroarm_control.resolution.flow_gradient import FlowRates
+from hydroarm_control.resolution.flow_lp import FlowProblem, QPMatrices, build_flow_problem
+from hydroarm_control.resolution.joint_limits import near_limit
+from hydroarm_control.resolution.paper import task_jacobian
+from hydroarm_control.resolution.pinv import damped_pseudo_inverse
+from hydroarm_control.resolution.registry import get_method, register
+
+try:  # the pinned backend (requirements.txt); without it every step falls back, loudly.
+    import daqp as _daqp
+except ImportError:  # pragma: no cover - exercised only on a broken install
+    _daqp = None
+
+FALLBACK_METHOD = "anti_saturation_flow_optimization"
+ACCEPT_VIOLATION = 1e-7  # a solver answer violating a constraint by more is rejected [SI / 1]
+
+
+class SolverError(HydroarmError):
+    """The QP backend did not return an optimal point (wrapped at the boundary, with its cause)."""
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    x: FloatArray  # [u+ (n), u- (n), s]
+    iterations: int
+
+
+class QPBackend(Protocol):
+    """A QP solver adapter: min 1/2 x'Hx + g'x s.t. A x = b, C x <= c_max, lb <= x <= ub."""
+
+    name: str
+
+    def solve(self, m: QPMatrices, *, primal_start: FloatArray | None,
+              max_iterations: int) -> QPSolution: ...
+
+
+@dataclass(frozen=True)
+class DaqpBackend:
+    """DAQP (Arnstroem, Bemporad, Axehill 2022): dual active set, simple bounds handled natively.
+
+    The Hessian of the split form is only semi-definite (rank n), so DAQP's automatic proximal
+    regularisation is on (eps_prox < 0); `primal_tol` is tight so the flow row and the boxes hold
+    to ~1e-10 and the equality rows (always in the active set) to round-off.
+    """
+
+    name: str = "daqp"
+    primal_tol: float = 1e-10
+
+    def solve(self, m: QPMatrices, *, primal_start: FloatArray | None,
+              max_iterations: int) -> QPSolution:
+        if _daqp is None:
+            raise SolverError("daqp is not installed (pip install -r requirements.txt)")
+        nx = m.gradient.shape[0]
+        n_eq = m.a_eq.shape[0]
+        a = np.vstack([m.a_eq, m.c_ineq])
+        upper = np.concatenate([m.ub, m.b_eq, m.c_max])
+        lower = np.concatenate([m.lb, m.b_eq, np.full(m.c_max.shape[0], -1e30)])
+        sense = np.zeros(upper.shape[0], dtype=np.int32)
+        sense[nx:nx + n_eq] = 5  # equality rows
+        kwargs: dict[str, object] = {"eps_prox": -1.0, "primal_tol": self.primal_tol,
+                                     "iter_limit": max_iterations}
+        if primal_start is not None:
+            kwargs["primal_start"] = primal_start
+        try:
+            x, _, flag, info = _daqp.solve(m.hessian, m.gradient, a, upper, lower, sense, **kwargs)
+        except Exception as err:  # foreign errors stop here ("no abstraction leakage")
+            raise SolverError(f"daqp raised {type(err).__name__}: {err}") from err
+        if flag != 1:
+            raise SolverError(f"daqp exit flag {flag} (1 = optimal) after "
+                              f"{info.get('iterations')} iterations")
+        return QPSolution(x=np.asarray(x, dtype=np.float64), iterations=int(info["iterations"]))
+
+
+SOLVERS: Mapping[str, QPBackend] = {"daqp": DaqpBackend()}
+
+
+def _settings(model: ArmModel, params: ResolutionParams) -> OptimalConfig:
+    return params.optimal if params.optimal is not None else model.config.optimal
+
+
+def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
+                 previous: FloatArray | None = None, *, jacobian: FloatArray | None = None,
+                 rates: FlowRates | None = None) -> FlowProblem:
+    """The QP the `optimal` method solves at (q, xdot, previous), for inspection and tests."""
+    cfg = _settings(model, params)
+    return build_flow_problem(
+        model, q, xdot,
+        jacobian=task_jacobian(model, q) if jacobian is None else jacobian,
+        rates=FlowRates.at(model.cylinders, q) if rates is None else rates,
+        dt=params.dt, margin=cfg.joint_limit_margin, deceleration=cfg.limit_deceleration,
+        flow_budget=params.q_f - params.q_leak, flow_reference=cfg.flow_reference,
+        scale_weight=cfg.scale_weight, smoothness_weight=cfg.smoothness_weight,
+        previous=previous)
+
+
+@dataclass(frozen=True)
+class OptimalMethod:
+    """The registered `optimal` method; `backends` is injectable so tests can force a failure."""
+
+    name: str = "optimal"
+    fallback_method: str = FALLBACK_METHOD
+    backends: Mapping[str, QPBackend] = field(default_factory=lambda: SOLVERS)
+
+    def backend(self, cfg: OptimalConfig) -> QPBackend:
+        try:
+            return self.backends[cfg.solver]
+        except KeyError:
+            raise SolverError(f"unknown QP solver {cfg.solver!r} (optimal.solver); available: "
+                              f"{', '.join(sorted(self.backends))}") from None
+
+    def solve(self, model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
+              previous: FloatArray | None = None) -> Resolution:
+        start = time.perf_counter()
+        cfg = _settings(model, params)
+        jac = task_jacobian(model, q)
+        rates = FlowRates.at(model.cylinders, q)
+        inv = damped_pseudo_inverse(jac, params.manipulability_threshold, params.max_damping)
+        # demand_flow_before: the pseudo-inverse's (eq 14) demand Q_d, for reference.
+        reference = float(rates.joint_flows(inv.matrix @ xdot).sum()) + params.q_leak
+        x0, x1, x2 = xdot.tolist()
+        if math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) < params.idle_speed:
+            qdot, scale = np.zeros(model.n), 1.0  # hold, as every method does
+        else:
+            try:
+                problem = step_problem(model, q, xdot, params, previous, jacobian=jac,
+                                       rates=rates)
+                qdot, scale = self._optimum(problem, cfg)
+            except SolverError:
+                return self._fallback(model, q, xdot, params, previous, start)
+        flows = rates.joint_flows(qdot)
+        return Resolution(
+            method=self.name,
+            qdot=qdot,
+            joint_flows=flows,
+            demand_flow_before=reference,
+            demand_flow_after=float(flows.sum()) + params.q_leak,
+            k_n=scale,
+            scale=scale,
+            saturated=reference > params.q_max,
+            manipulability=inv.manipulability,
+            damped=False,
+            near_limit=near_limit(q, model.lower, model.upper, params.near_limit_fraction),
+            compute_time=time.perf_counter() - start,
+        )
+
+    def _optimum(self, problem: FlowProblem, cfg: OptimalConfig) -> tuple[FloatArray, float]:
+        """Solve, check and tidy one step's QP; SolverError when the answer cannot be used."""
+        backend = self.backend(cfg)
+        matrices = problem.matrices()
+        warm = problem.split(problem.previous, 1.0)
+        # CPU time of this thread: a solve that is slow counts, a thread the OS merely
+        # preempted does not (its answer is ready; falling back would only add latency).
+        t0 = time.thread_time()
+        sol = backend.solve(matrices, primal_start=warm, max_iterations=cfg.max_iterations)
+        elapsed = time.thread_time() - t0
+        if elapsed > cfg.time_budget:
+            raise SolverError(f"{backend.name} took {elapsed * 1e3:.3f} ms of CPU > time budget "
+                              f"{cfg.time_budget * 1e3:.3f} ms")
+        n = problem.n
+        x = sol.x
+        if x.shape != (problem.n_variables,) or not np.all(np.isfinite(x)):
+            raise SolverError(f"{backend.name} returned a non-finite or misshapen point")
+        qdot = x[:n] - x[n:2 * n]
+        scale = float(min(1.0, max(0.0, x[2 * n])))
+        if problem.violation(qdot, scale) > ACCEPT_VIOLATION:
+            raise SolverError(f"{backend.name} answer violates the constraints by "
+                              f"{problem.violation(qdot, scale):.3g}")
+        # Round-off outside the boxes (<= ACCEPT_VIOLATION) is clipped so limits hold exactly.
+        return np.minimum(np.maximum(qdot, problem.lower), problem.upper), scale
+
+    def _fallback(self, model: ArmModel, q: FloatArray, xdot: FloatArray,
+                  params: ResolutionParams, previous: FloatArray | None,
+                  start: float) -> Resolution:
+        result = get_method(self.fallback_method).solve(model, q, xdot, params, previous)
+        return replace(result, method=self.name, fallback=True,
+                       compute_time=time.perf_counter() - start)
+
+
+OPTIMAL = register(OptimalMethod())
+
+
+# --------------------------------------------------------------------------------------------
+# The instantaneous lower bound (issue 7's judge)
+
+
+@dataclass(frozen=True)
+class FlowBound:
+    """The least demand flow of any q_dot producing `scale` * xdot within the joint limits."""
+
+    demand_flow: float  # Q_d = sum_i Q_i + Q_l at the minimiser (eqs 17-19) [m^3/s]
+    qdot: FloatArray  # a minimiser [rad/s]
+    scale: float  # 1.0, or the largest reachable s < 1 when xdot itself is out of reach
+
+
+def flow_lower_bound_solution(model: ArmModel, q: object, xdot: object,
+                              params: ResolutionParams | None = None) -> FlowBound:
+    """Solve  min sum_i (G+_i u+_i + G-_i u-_i)  s.t.  J (u+ - u-) = xdot, boxes  exactly.
+
+    The boxes are the physical ones: joint speed limits and the Table 1 position limits reached
+    over one control period (no margin, no braking horizon, no flow cap, no smoothing), so no
+    instantaneous method that respects the limits can use less. If xdot is out of reach within the
+    boxes, the largest reachable scale s* is found first (a second LP) and the flow is minimised
+    at s*. Linear programs solved by HiGHS' simplex (scipy.optimize.linprog), independent of the
+    online solver.
+    """
+    qv, xv = as_vector(q, model.n, "q"), as_vector(xdot, 3, "xdot")
+    p = params if params is not None else ResolutionParams.from_config(model.config)
+    problem = build_flow_problem(
+        model, qv, xv, jacobian=task_jacobian(model, qv), rates=FlowRates.at(model.cylinders, qv),
+        dt=p.dt, margin=0.0, deceleration=math.inf, flow_budget=math.inf, flow_reference=1.0,
+        scale_weight=0.0, smoothness_weight=0.0, previous=None)
+    n = problem.n
+    cost = np.concatenate([problem.g_plus, problem.g_minus])
+    a_eq = np.hstack([problem.jacobian, -problem.jacobian])
+    bounds = list(zip(np.zeros(2 * n), np.concatenate([problem.upper, -problem.lower])))
+    scale = 1.0
+    res = linprog(cost, A_eq=a_eq, b_eq=xv, bounds=bounds, method="highs")
+    if res.status == 2:  # infeasible at s = 1: maximise s, then minimise the flow at s*
+        scale = _largest_scale(problem)
+        res = linprog(cost, A_eq=a_eq, b_eq=scale * xv, bounds=bounds, method="highs")
+    if res.status != 0:
+        raise SolverError(f"lower-bound LP failed: {res.message}")
+    qdot = res.x[:n] - res.x[n:]
+    return FlowBound(demand_flow=problem.flow(qdot) + p.q_leak, qdot=qdot, scale=scale)
+
+
+def _largest_scale(problem: FlowProblem) -> float:
+    """max s s.t. J q_dot = s xdot, boxes; shrunk by 1e-9 relative so the next LP is feasible."""
+    n = problem.n
+    cost = np.zeros(2 * n + 1)
+    cost[-1] = -1.0
+    a_eq = np.hstack([problem.jacobian, -problem.jacobian, -problem.xdot.reshape(3, 1)])
+    bounds = list(zip(np.zeros(2 * n + 1), np.concatenate([problem.upper, -problem.lower, [1.0]])))
+    res = linprog(cost, A_eq=a_eq, b_eq=np.zeros(3), bounds=bounds, method="highs")
+    if res.status != 0:
+        raise SolverError(f"largest-scale LP failed: {res.message}")
+    return max(0.0, float(res.x[-1]) * (1.0 - 1e-9))
+
+
+def flow_lower_bound(model: ArmModel, q: object, xdot: object,
+                     params: ResolutionParams | None = None) -> float:
+    """The instantaneous lower bound of issue 7: least demand flow Q_d [m^3/s] for xdot at q.
+
+    See `flow_lower_bound_solution` (which also returns the minimising q_dot and the scale).
+    """
+    return flow_lower_bound_solution(model, q, xdot, params).demand_flow
