@@ -191,6 +191,7 @@ def command(argv: Sequence[str] | None = None) -> int:
     log(f"hydroarm-experiments: {len(planned)} runs of "
         f"{', '.join(p.name for p in protocols)} -> {args.bags_dir}/")
     walls: dict[str, float] = {}
+    counters: dict[str, Mapping[str, int]] = {}
     if not args.skip_runs:
         try:
             records = run_job(planned, jobs=args.jobs, progress=log, timeout=args.timeout)
@@ -198,6 +199,7 @@ def command(argv: Sequence[str] | None = None) -> int:
             print(f"ERROR: {err}", file=sys.stderr)
             return 1
         walls = {r.planned.label: r.wall_time for r in records}
+        counters = {r.planned.label: r.plant for r in records}
     try:
         metrics, analyses, data = _analyse(planned, bound=not args.no_bound, log=log)
     except HydroarmError as err:
@@ -225,6 +227,7 @@ def command(argv: Sequence[str] | None = None) -> int:
         protocols=tuple(reports),
         command="hydroarm-experiments" + ("" if not argv else " " + shlex.join(list(argv))),
         quick=args.quick, wall_time=time.monotonic() - started, run_wall_times=walls,
+        run_counters=counters,
         assumptions=tuple(assumptions()), pid_assumed=tuple(pid_assumptions()),
         commit=_git_commit(),
         machine=f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")

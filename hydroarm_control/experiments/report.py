@@ -117,6 +117,7 @@ class JobReport:
     run_wall_times: Mapping[str, float]  # "protocol/run" -> [s]
     assumptions: tuple[Assumption, ...]
     pid_assumed: tuple[str, ...] = ()
+    run_counters: Mapping[str, Mapping[str, int]] = field(default_factory=dict)  # sim_plant's
     commit: str = ""
     machine: str = ""
     notes: tuple[str, ...] = ()
@@ -406,9 +407,17 @@ def render(job: JobReport) -> str:
     if job.notes:
         head += [f"- {n}" for n in job.notes] + [""]
     body = [_protocol_section(pr, job) for pr in job.protocols]
-    run_rows = [[k, f"{v:.1f}"] for k, v in job.run_wall_times.items()]
+    run_rows = []
+    for k, v in job.run_wall_times.items():
+        c = job.run_counters.get(k, {})
+        run_rows.append([k, f"{v:.1f}", str(c.get("steps", "?")), str(c.get("resends", "?")),
+                         str(c.get("timeouts", "?"))])
     tail = [_optimal_section(job), _differences_section(job), _assumptions_section(job),
-            "## Run times", "", _table(["run", "wall time [s]"], run_rows), ""]
+            "## Run times", "",
+            "Timeouts count plant steps taken without the chain's valve command (lock-step "
+            "broken: not reproducible); 0 means the bag depends only on the inputs.", "",
+            _table(["run", "wall time [s]", "plant steps", "re-sends", "timeouts"], run_rows),
+            ""]
     return "\n".join(head + body + tail)
 
 

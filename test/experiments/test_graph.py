@@ -1,0 +1,65 @@
+"""Every parameter the experiments pass to a node is one that node declares, with the protocol's
+values in the node's units."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import json
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from hydroarm_control.experiments.graph import ALL_NODES, RECORDER, launch_plan, node_parameters
+from hydroarm_control.experiments.protocol import load_protocols
+
+
+def _module(executable: str):
+    (ep,) = [e for e in importlib.metadata.entry_points(group="console_scripts")
+             if e.name == executable]
+    return importlib.import_module(ep.value.split(":")[0])
+
+
+def _declared(executable: str) -> set[str]:
+    mod = _module(executable)
+    if hasattr(mod, "parameter_specs"):
+        return {s.name for s in mod.parameter_specs()} | {"use_sim_time"}
+    # the recorder declares inline: p("name", ...) and a loop over ("method", "protocol", "run")
+    src = Path(mod.__file__).read_text()
+    names = set(re.findall(r'\bp\("([a-z_]+)"', src))
+    for group in re.findall(r'for k in \(([^)]*)\)', src):
+        names |= set(re.findall(r'"([a-z_]+)"', group))
+    return names | {"use_sim_time"}
+
+
+@pytest.mark.parametrize("node", ALL_NODES)
+def test_every_parameter_passed_is_declared_by_the_node(node: str, tmp_path: Path) -> None:
+    for protocol in load_protocols(quick=True):
+        for run in protocol.runs:
+            params = node_parameters(protocol, run, tmp_path / "bag")[node]
+            unknown = set(params) - _declared(node)
+            assert not unknown, f"{node} does not declare {sorted(unknown)}"
+
+
+def test_the_run_parameters_carry_the_protocol(tmp_path: Path) -> None:
+    p43 = [p for p in load_protocols() if p.name == "section_4_3"][0]
+    unlimited = [r for r in p43.runs if r.role == "unsaturated"][0]
+    params = node_parameters(p43, unlimited, tmp_path / "bag")
+    assert params["sim_plant"]["q_max_lpm"] == pytest.approx(62.0)
+    assert params["flow_optimizer"]["q_max_lpm"] == pytest.approx(62.0)
+    assert params["flow_optimizer"]["q_f_lpm"] == pytest.approx(15.0)
+    assert params["flow_optimizer"]["method"] == "pseudo_inverse"
+    assert params["sim_plant"]["supply_pressure_mpa"] == pytest.approx(12.0)
+    assert params["sim_plant"]["start_joints_deg"] == pytest.approx([0, -30, 0, 60, 0, 0, 0])
+    assert params["target_generator"]["start_time_s"] == 10.0
+    assert params["target_generator"]["duration_s"] == 30.0
+    assert params["sim_plant"]["duration_s"] >= 40.0
+    info = json.loads(params[RECORDER]["run_info"])
+    assert info["window"] == [10.0, 40.0] and info["reference"] == "section_4_2/pseudo_inverse"
+    assert all(v["use_sim_time"] is True for v in params.values())
+    plan = launch_plan(p43, unlimited, tmp_path / "bag", tmp_path / "log")
+    assert [n.executable for n in plan.nodes][0] == RECORDER  # recorder first
+    assert [n.executable for n in plan.nodes][-1] == "sim_plant"  # plant last
+    assert plan.timeout > p43.sim_end and math.isfinite(plan.timeout)
