@@ -368,9 +368,15 @@ class PathErrors:
 def path_errors(run: RunData, reference: RunData, window: Window, *,
                 velocity_filter: float = 0.05, min_speed: float = 0.01,
                 reference_window: Window | None = None) -> PathErrors:
-    """Figure 14: distance to the reference path curve and velocity-direction error."""
+    """Figure 14: distance to the reference path curve and velocity-direction error.
+
+    `velocity_filter` [s] mean-filters the endpoint velocity and the reference path used for the
+    tangents (not for the distances, so the filter cannot shrink the circle into an error).
+    """
     ref_mask = (reference_window or window).mask(reference.t_state)
-    ref_path = reference.endpoint[ref_mask][:, PLANE]
+    ref_plane = reference.endpoint[:, PLANE]
+    ref_smooth = m.mean_filter(ref_plane, m.samples_for(velocity_filter, reference.t_state))
+    ref_path = ref_plane[ref_mask]
     mask = window.mask(run.t_state)
     if ref_mask.sum() < 2 or mask.sum() < 2:
         raise BagError("not enough endpoint samples in the window for path errors")
@@ -380,7 +386,8 @@ def path_errors(run: RunData, reference: RunData, window: Window, *,
                             m.samples_for(velocity_filter, run.t_state))
     t = run.t_state[mask]
     try:
-        dist, tangent = m.nearest_on_path(plane[mask], ref_path)
+        dist, tangent = m.nearest_on_path(plane[mask], ref_path,
+                                          tangent_path=ref_smooth[ref_mask])
     except ValueError as err:
         raise BagError(f"reference {reference.name}: {err}") from err
     vel = vel_all[mask]
@@ -453,7 +460,7 @@ def lower_bound_average(run: RunData, model: ArmModel, window: Window, *, sample
 def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[str] | RunData
             | None = None, window: str | Window | tuple[float, float] | None = None, *,
             model: ArmModel | None = None, lower_bound: bool = True, bound_samples: int = 1500,
-            velocity_filter: float = 0.05, min_speed: float = 0.01,
+            velocity_filter: float | None = None, min_speed: float = 0.01,
             progress: ProgressFn | None = None) -> Analysis:
     """All metrics of one run (see the module docstring). `window` defaults to the run's
     `run_info["window"]` when the recorder was given one, else the whole run."""
@@ -462,6 +469,8 @@ def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[
     ref = (reference if isinstance(reference, RunData) or reference is None
            else load_run(reference, model, progress=progress))
     win = Window.parse(window) if window is not None else _default_window(data)
+    if velocity_filter is None:
+        velocity_filter = _run_number(data, "direction_filter_s", DEFAULT_VELOCITY_FILTER)
     notes: list[str] = []
     v: dict[str, float | None] = {}
 
@@ -542,6 +551,17 @@ def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[
     return Analysis(bag=data.path, name=data.name, method=data.method, window=win,
                     values=v, reference=ref.name if ref is not None else None,
                     run_info=data.run_info, notes=tuple(notes))
+
+
+DEFAULT_VELOCITY_FILTER = 0.05  # [s] mean filter for Figure 14's directions (run_info may say)
+
+
+def _run_number(run: RunData, key: str, default: float) -> float:
+    try:
+        value = float(run.run_info.get(key, default))
+    except (TypeError, ValueError):
+        return default
+    return value if math.isfinite(value) and value >= 0 else default
 
 
 def _default_window(run: RunData) -> Window:

@@ -35,7 +35,8 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     bar = _progress(args, "reading")
     try:
         result = analyse(args.bag, args.reference, args.window, lower_bound=not args.no_bound,
-                         bound_samples=args.bound_samples, progress=bar)
+                         bound_samples=args.bound_samples, velocity_filter=args.direction_filter,
+                         progress=bar)
     finally:
         bar.close()
     if args.json:
@@ -155,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the instantaneous flow lower bound (an LP per sampled step)")
     p.add_argument("--bound-samples", type=int, default=1500,
                    help="steps sampled for the lower bound (0 = every step; default 1500)")
+    p.add_argument("--direction-filter", type=float, metavar="S",
+                   help="mean filter [s] on velocities and reference tangents for the direction "
+                   "error (default: run_info direction_filter_s, else 0.05)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_analyse)
 

@@ -124,13 +124,16 @@ def densify(path: FloatArray, spacing: float) -> tuple[FloatArray, NDArray[np.in
 
 
 def nearest_on_path(points: FloatArray, path: FloatArray, *, spacing: float | None = None,
-                    candidates: int = 4) -> tuple[FloatArray, FloatArray]:
+                    candidates: int = 4, tangent_path: FloatArray | None = None
+                    ) -> tuple[FloatArray, FloatArray]:
     """Distance from each point to the polyline `path`, and the unit tangent of the path at the
     nearest point (oriented in the path's direction of travel).
 
     The tangent is interpolated along the segment between the vertex tangents (central
     differences of the vertices), so a sampled curve's tangent is not mistaken for its chord:
     for a circle sampled every 0.0127 rad the chord alone would be off by 0.36 degrees.
+    `tangent_path` (same length as `path`, e.g. a mean-filtered copy) supplies the vertex tangents
+    instead, so a ripple can be smoothed out of the directions without shrinking the distances.
 
     Exact point-to-segment distances on the segments next to the `candidates` nearest vertices of
     a densified copy of the path (vertex spacing `spacing`, default path length / 20000 but at
@@ -140,9 +143,12 @@ def nearest_on_path(points: FloatArray, path: FloatArray, *, spacing: float | No
     ref = np.asarray(path, float)
     if len(ref) < 2:
         raise ValueError("a reference path needs at least two points")
+    tref = ref if tangent_path is None else np.asarray(tangent_path, float)
+    if tref.shape != ref.shape:
+        raise ValueError("tangent_path must have the shape of path")
     # Drop repeated vertices (a resting arm) so every segment has a direction.
     keep = np.append(True, np.linalg.norm(np.diff(ref, axis=0), axis=1) > 1e-12)
-    ref = ref[keep]
+    ref, tref = ref[keep], tref[keep]
     if len(ref) < 2:
         raise ValueError("the reference path does not move")
     if spacing is None:
@@ -170,12 +176,14 @@ def nearest_on_path(points: FloatArray, path: FloatArray, *, spacing: float | No
             best[better] = dist[better]
             best_seg[better] = s[better]
             best_u[better] = u[better]
-    vertex_t = np.gradient(ref, axis=0, edge_order=2 if len(ref) > 2 else 1)
+    vertex_t = np.gradient(tref, axis=0, edge_order=2 if len(ref) > 2 else 1)
     # Second-order ends suit an evenly sampled curve; where they point against the end chord
     # (uneven spacing) use the chord.
     for end, chord_end in ((0, d_all[0]), (-1, d_all[-1])):
         if vertex_t[end] @ chord_end <= 0:
             vertex_t[end] = chord_end
+    vnorm = np.linalg.norm(vertex_t, axis=1)
+    vertex_t = np.where((vnorm > 1e-15)[:, None], vertex_t, np.vstack([d_all, d_all[-1:]]))
     vertex_t /= np.linalg.norm(vertex_t, axis=1)[:, None]
     tangents = ((1.0 - best_u)[:, None] * vertex_t[best_seg]
                 + best_u[:, None] * vertex_t[best_seg + 1])
