@@ -41,12 +41,18 @@ def directional_rates(rates: FlowRates) -> tuple[FloatArray, FloatArray]:
 def braking_speed(distance: FloatArray, deceleration: float, dt: float) -> FloatArray:
     """Largest speed [rad/s] from which a joint stops within `distance` [rad] at `deceleration`.
 
-    Discrete braking: slowing by a dt per step from v covers dt (v + (v - a dt) + ...) ~
-    v^2 / (2 a) + v dt / 2, so v_b = -a dt / 2 + sqrt((a dt / 2)^2 + 2 a d). A joint that rides
-    this bound decelerates by about a dt per step instead of stopping dead at the limit.
+    Braking by a dt per step from v = (m + theta) a dt (m whole, 0 <= theta < 1) covers
+    dt (v + (v - a dt) + ... + (v - m a dt)) = v^2 / (2 a) + v dt / 2 + a dt^2 theta (1 - theta) / 2,
+    at most v^2 / (2 a) + v dt / 2 + a dt^2 / 8. So with d' = d - a dt^2 / 8,
+
+        v_b = -a dt / 2 + sqrt((a dt / 2)^2 + 2 a d')
+
+    stops within d exactly. A joint that rides this bound slows by a dt per step instead of
+    stopping dead at the limit.
     """
     h = 0.5 * deceleration * dt
-    return -h + np.sqrt(h * h + 2.0 * deceleration * np.maximum(distance, 0.0))
+    d = np.maximum(distance - 0.125 * deceleration * dt * dt, 0.0)
+    return -h + np.sqrt(h * h + 2.0 * deceleration * d)
 
 
 def limit_velocity_bounds(model: ArmModel, q: FloatArray, dt: float, margin: float,
