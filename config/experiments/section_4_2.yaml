@@ -21,6 +21,14 @@ protocol:
   sim_end_s: 40.5                  # the plant runs a little past the stop, then exits
   # Metrics are taken over this window [s] (the paper's "from 10 s to 40 s").
   analysis_window_s: [10.0, 40.0]
+  # The endpoint motion of Figures 13-14 is mean filtered over this span [s] (the paper
+  # mean-filters Figure 13): the average endpoint speed is the mean filtered speed, and the
+  # velocity-direction error compares filtered velocities with the filtered reference path.
+  # 0.3 s is about four periods of the 12-14 Hz joint 2 velocity ripple of our simulated arm,
+  # which otherwise reverses the 10 ms path segments (>100 deg direction error for the reference
+  # against itself) and adds up to 40 % of path length; on the 4.9 s circle the filter shortens
+  # a smooth motion's speed by < 1 % and turns no direction. Path-length speeds are reported too.
+  motion_filter_s: 0.3
   # The endpoint path every position/direction error is measured against ("normal trajectory").
   reference: {protocol: section_4_2, run: pseudo_inverse}
   runs:

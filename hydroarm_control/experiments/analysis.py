@@ -56,25 +56,74 @@ def joint_extras(data: RunData, model: ArmModel, window: Window) -> dict[str, ob
             "limit_violation": violation, "min_limit_margin": margin}
 
 
+FILTERED_SPEED_KEY = "avg_filtered_speed_mm_s"  # added to the bag analysis' values [mm/s]
+RIPPLE_SPAN = 0.25  # [s] joint-velocity ripple = q_dot minus its moving average over this span
+
+
+def velocity_ripple(data: RunData, window: Window) -> tuple[float, str, float]:
+    """The largest joint-velocity ripple in the window: (rms of q_dot_i minus its 0.25 s moving
+    average [rad/s], that joint's name, the ripple's dominant frequency [Hz]). A smooth motion
+    has almost none; a joint oscillating around its setpoint shows up here."""
+    ms = window.mask(data.t_state)
+    t, qd = data.t_state[ms], data.qdot[ms]
+    if len(t) < 8:
+        return math.nan, "", math.nan
+    n = bm.samples_for(RIPPLE_SPAN, t)
+    hf = qd - bm.mean_filter(qd, n)
+    rms = np.sqrt(np.nanmean(hf ** 2, axis=0))
+    j = int(np.nanargmax(rms))
+    dt = float(np.median(np.diff(t)))
+    spectrum = np.abs(np.fft.rfft(np.nan_to_num(hf[:, j])))
+    freqs = np.fft.rfftfreq(len(t), dt)
+    freq = float(freqs[1:][np.argmax(spectrum[1:])]) if len(freqs) > 1 else math.nan
+    return float(rms[j]), data.joint_names[j], freq
+
+
+def filtered_speed(data: RunData, window: Window, span: float) -> float:
+    """Average endpoint speed [m/s] as Figure 13 shows it: the norm of the endpoint velocity
+    (central differences of the forward-kinematics path) after a `span` [s] mean filter,
+    time-averaged over the window."""
+    if len(data.t_state) < 3:
+        return math.nan
+    vel = bm.mean_filter(bm.velocities(data.t_state, data.endpoint),
+                         bm.samples_for(span, data.t_state))
+    ms = window.mask(data.t_state)
+    if ms.sum() < 2:
+        return math.nan
+    return bm.time_average(data.t_state[ms], np.linalg.norm(vel[ms], axis=1))
+
+
+def smoothed_reference(reference: RunData, span: float) -> RunData:
+    """The reference run with its endpoint path mean-filtered over `span` [s] (the "normal
+    trajectory" without the ripple), for Figure 14's errors."""
+    n = bm.samples_for(span, reference.t_state)
+    return replace(reference, endpoint=bm.mean_filter(reference.endpoint, n))
+
+
 def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, run: RunSpec,
                 model: ArmModel, *, bound: bool = True,
                 bound_samples: int = BOUND_SAMPLES) -> tuple[RunMetrics, Analysis]:
     """All figures of one run over the protocol's analysis window (SI, NaN when unavailable),
     and the bag analysis they come from (with the lower bound filled in when computed)."""
     window = Window.parse(protocol.analysis_window)
-    a = analyse(data, reference, window, model=model, lower_bound=False)
+    ref = None if reference is None else smoothed_reference(reference, protocol.motion_filter)
+    a = analyse(data, ref, window, model=model, lower_bound=False,
+                velocity_filter=protocol.motion_filter)
     lower = math.nan
     if bound:
         value, note = lower_bound_average(data, model, window, samples=bound_samples)
         lower = _f(value, LPM)
         a = replace(a, values={**a.values, "avg_flow_lower_bound_lpm": value},
                     notes=a.notes + ((note,) if note else ()))
+    speed = filtered_speed(data, window, protocol.motion_filter)
+    a = replace(a, values={**a.values, FILTERED_SPEED_KEY: speed * 1e3})
     v = a.values
     mh = window.mask(data.t_hps)
     cumulative = bm.integral(data.t_hps[mh], data.pump_flow[mh]) if mh.sum() > 1 else math.nan
     duration = _f(v.get("duration_s"))
     sat = _f(v.get("saturated_time_s"))
     extras = joint_extras(data, model, window)
+    ripple, ripple_joint, ripple_hz = velocity_ripple(data, window)
     metrics = RunMetrics(
         protocol=protocol.name, run=run.name, method=run.method,
         q_max=protocol.run_q_max(run), q_f=protocol.q_f, window=protocol.analysis_window,
@@ -87,7 +136,8 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
         energy=_f(v.get("energy_kj"), 1e3),
         mean_power=_f(v.get("avg_power_w")),
         cumulative_flow=cumulative,
-        mean_endpoint_speed=_f(v.get("avg_endpoint_speed_mm_s"), 1e-3),
+        mean_endpoint_speed=speed,
+        path_speed=_f(v.get("avg_endpoint_speed_mm_s"), 1e-3),
         max_position_error=_f(v.get("max_position_error_mm"), 1e-3),
         mean_position_error=_f(v.get("avg_position_error_mm"), 1e-3),
         max_direction_error=math.radians(_f(v.get("max_direction_error_deg"))),
@@ -99,6 +149,7 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
         max_velocity_step=extras["max_velocity_step"],  # type: ignore[arg-type]
         limit_violation=extras["limit_violation"],  # type: ignore[arg-type]
         min_limit_margin=extras["min_limit_margin"],  # type: ignore[arg-type]
+        ripple=ripple, ripple_joint=ripple_joint, ripple_hz=ripple_hz,
         role=run.role,
         fallback_steps=int(_f(v.get("fallback_steps")) if v.get("fallback_steps") is not None
                            else 0),

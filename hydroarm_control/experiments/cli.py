@@ -43,7 +43,7 @@ COMPARE_KEYS: Mapping[str, str] = {
     "mean_theoretical_flow": "avg_theoretical_joint_flow_lpm",
     "energy": "energy_kj",
     "mean_power_change": "avg_power_w",
-    "mean_endpoint_speed": "avg_endpoint_speed_mm_s",
+    "mean_endpoint_speed": "avg_filtered_speed_mm_s",
     "max_position_error": "max_position_error_mm",
     "mean_position_error": "avg_position_error_mm",
     "max_direction_error": "max_direction_error_deg",
@@ -158,7 +158,30 @@ def _compare_table(protocol: Protocol, metrics: Mapping[str, RunMetrics],
             won.append(None if not math.isfinite(w) else 100.0 * w)
     table = table_from_analyses([analyses[n] for n in names], baseline=baseline,
                                 speed_won_back=won)
+    table = _with_filtered_speed(table, protocol)
     return table.with_column("paper", paper_cells(protocol.name)).to_text()
+
+
+def _with_filtered_speed(table: object, protocol: Protocol) -> object:
+    """The table with the Figure 13 (mean-filtered) endpoint speed after the path-length one."""
+    from dataclasses import replace
+
+    from hydroarm_control.bags import metrics as bm
+    from hydroarm_control.bags.analysis import MetricSpec
+    from hydroarm_control.bags.compare import Row
+    from hydroarm_control.experiments.analysis import FILTERED_SPEED_KEY
+
+    spec = MetricSpec(FILTERED_SPEED_KEY,
+                      f"average endpoint speed, {protocol.motion_filter:g} s mean filter", "mm/s", 2)
+    values = tuple(a[FILTERED_SPEED_KEY] for a in table.analyses)
+    b = table.baseline
+    row = Row(spec, values, tuple(None if i == b else bm.percent_change(x, values[b])
+                                  for i, x in enumerate(values)))
+    rows = list(table.rows)
+    at = next((i + 1 for i, r in enumerate(rows) if r.spec.key == "avg_endpoint_speed_mm_s"),
+              len(rows))
+    rows.insert(at, row)
+    return replace(table, rows=tuple(rows))
 
 
 def _plots(planned: Sequence[PlannedRun], protocol: Protocol, data: Mapping[tuple[str, str],

@@ -30,7 +30,7 @@ class RunMetrics:
     energy: float  # eq 38 over the window [J]
     mean_power: float  # [W]
     cumulative_flow: float  # integral of the pump flow over the window [m^3]
-    mean_endpoint_speed: float  # [m/s] (Figure 13)
+    mean_endpoint_speed: float  # mean of the mean-filtered endpoint speed [m/s] (Figure 13)
     max_position_error: float  # against the reference path [m] (Figure 14)
     mean_position_error: float  # [m]
     max_direction_error: float  # [rad]
@@ -42,6 +42,10 @@ class RunMetrics:
     max_velocity_step: float  # largest |q_dot_cmd(k+1) - q_dot_cmd(k)| over joints [rad/s]
     limit_violation: float  # largest excursion of measured q past a joint limit [rad], 0 = none
     min_limit_margin: float  # smallest distance of measured q to a limit [rad]
+    path_speed: float = float("nan")  # path length / time [m/s] (`hydroarm-bag analyse`)
+    ripple: float = float("nan")  # largest joint-velocity ripple, rms [rad/s] (analysis.py)
+    ripple_joint: str = ""
+    ripple_hz: float = float("nan")  # its dominant frequency [Hz]
     role: str = "method"  # "unsaturated" for the unlimited-pump run (issue 7's v_unsaturated)
     fallback_steps: int = 0  # steps where the method fell back (optimal)
     steps: int = 0  # control steps in the window

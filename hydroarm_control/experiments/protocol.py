@@ -63,6 +63,7 @@ class Protocol:
     algorithm_end: float  # [s]
     sim_end: float  # [s] the plant stops here
     analysis_window: tuple[float, float]  # [s]
+    motion_filter: float  # [s] mean filter on velocities and the reference path (Figure 14)
     reference: RunRef
     runs: tuple[RunSpec, ...]
     quick_overrides: Mapping[str, object] = field(default_factory=dict, compare=False)
@@ -206,6 +207,7 @@ def parse_protocol(root: Section) -> Protocol:
         algorithm_end=sec.number("algorithm_end_s", lo=0.0),
         sim_end=sec.number("sim_end_s", lo=0.0, lo_open=True),
         analysis_window=_window(sec, "analysis_window_s"),
+        motion_filter=sec.number("motion_filter_s", lo=0.01, hi=2.0),
         reference=RunRef(ref.string("protocol"), ref.string("run")),
         runs=runs,
         quick_overrides=_parse_quick(sec),

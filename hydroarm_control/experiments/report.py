@@ -51,7 +51,12 @@ DISPLAY: Mapping[str, Display] = {
     "mean_power": Display("average power", "W", 1.0, 1, "flow"),
     "mean_power_change": Display("average power change", "W", 1.0, 1, "flow"),
     "cumulative_flow": Display("cumulative flow", "mL", 1e6, 1, "flow"),
-    "mean_endpoint_speed": Display("average endpoint speed", "mm/s", 1e3, 2, "speed"),
+    "mean_endpoint_speed": Display("average endpoint speed (mean filtered)", "mm/s", 1e3, 2,
+                                   "speed"),
+    "path_speed": Display("average endpoint speed (path length / time)", "mm/s", 1e3, 2,
+                          "speed"),
+    "ripple": Display("largest joint-velocity ripple (rms)", "deg/s", 180 / math.pi, 2,
+                      "joints"),
     "max_position_error": Display("max position error", "mm", 1e3, 2, "path"),
     "mean_position_error": Display("average position error", "mm", 1e3, 2, "path"),
     "max_direction_error": Display("max direction error", "deg", 180 / math.pi, 2, "path"),
@@ -218,13 +223,16 @@ def _change_rows(pr: ProtocolReport) -> list[list[str]]:
 
 def _runs_table(pr: ProtocolReport) -> str:
     keys = ("mean_system_flow", "peak_system_flow", "mean_demand_flow", "mean_theoretical_flow",
-            "energy", "mean_power", "mean_endpoint_speed", "max_position_error",
+            "energy", "mean_power", "mean_endpoint_speed", "path_speed", "max_position_error",
             "mean_position_error", "max_direction_error", "saturated_fraction",
-            "mean_compute_time", "p99_compute_time")
+            "mean_compute_time", "p99_compute_time", "ripple")
     names = list(pr.metrics)
     header = ["metric", "unit", *names]
     rows = [[DISPLAY[k].label, DISPLAY[k].unit, *(fmt(metric_value(pr.metrics[n], k), k)
                                                   for n in names)] for k in keys]
+    rows.append(["ripple: joint, dominant frequency", "Hz",
+                 *(f"{pr.metrics[n].ripple_joint} {pr.metrics[n].ripple_hz:.1f}"
+                   if pr.metrics[n].ripple_joint else "n/a" for n in names)])
     return _table(header, rows)
 
 
@@ -320,7 +328,9 @@ def _protocol_section(pr: ProtocolReport, job: JobReport) -> str:
            f"{p.supply_pressure / 1e6:.0f} MPa; circle eq 36 centre {tuple(p.center)} m, "
            f"R {p.radius} m, w {p.omega} rad/s; start {tuple(round(math.degrees(v)) for v in p.start_joints)} deg; "
            f"algorithm {p.algorithm_start:g}-{p.algorithm_end:g} s, metrics over "
-           f"{p.analysis_window[0]:g}-{p.analysis_window[1]:g} s; paths compared with `{ref}`. "
+           f"{p.analysis_window[0]:g}-{p.analysis_window[1]:g} s; paths compared with `{ref}`; "
+           f"endpoint speeds and directions after a {p.motion_filter:g} s mean filter "
+           "(`motion_filter_s`). "
            f"Source: {p.source}. Settings: `{Path(p.source_file).name}`.", ""]
     if pr.compare_table:
         out += ["### `hydroarm-bag compare`, with the paper's figures", "", "```",
@@ -371,6 +381,22 @@ def _differences_section(job: JobReport) -> str:
         out += [f"**{family}.** {CAUSES[family]}", ""]
         out += [f"- {i}" for i in items]
         out += [""]
+    ripples = [(m.ripple, pr.protocol.name, m) for pr in job.protocols for m in pr.metrics.values()
+               if math.isfinite(m.ripple)]
+    if ripples:
+        worst = max(ripples, key=lambda r: r[0])
+        calm = min(ripples, key=lambda r: r[0])
+        m = worst[2]
+        out += [f"**Joint-velocity ripple of the simulated arm.** The largest is "
+                f"{math.degrees(m.ripple):.1f} deg/s rms on {m.ripple_joint} at "
+                f"{m.ripple_hz:.1f} Hz in {worst[1]}/{m.run} (smallest: "
+                f"{math.degrees(calm[0]):.1f} deg/s rms in {calm[1]}/{calm[2].run}); ripple = "
+                "q_dot minus its 0.25 s moving average. A ripple of this size is an oscillation "
+                "of the joint around its setpoint in our plant (PID on the 10 ms lock-step with "
+                "the Table 3 gains, assumed valve sizes and masses), not something the paper "
+                "shows. It lengthens the endpoint path (compare the path-length and the filtered "
+                "speeds) and turns 10 ms velocity samples, which is why speeds and directions "
+                "are taken after the protocol's mean filter.", ""]
     out += ["**Kinematic versus real arm.** Our arm is the Table 1 DH model exactly, with rigid "
             "links and ideal encoders; the rig has link compliance, backlash and the hydraulic "
             "dynamics the paper cites for its own theory/measurement gap [26-28].", ""]
