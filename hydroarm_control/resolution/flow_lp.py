@@ -42,7 +42,8 @@ def braking_speed(distance: FloatArray, deceleration: float, dt: float) -> Float
     """Largest speed [rad/s] from which a joint stops within `distance` [rad] at `deceleration`.
 
     Braking by a dt per step from v = (m + theta) a dt (m whole, 0 <= theta < 1) covers
-    dt (v + (v - a dt) + ... + (v - m a dt)) = v^2 / (2 a) + v dt / 2 + a dt^2 theta (1 - theta) / 2,
+    dt (v + (v - a dt) + ... + (v - m a dt))
+        = v^2 / (2 a) + v dt / 2 + a dt^2 theta (1 - theta) / 2,
     at most v^2 / (2 a) + v dt / 2 + a dt^2 / 8. So with d' = d - a dt^2 / 8,
 
         v_b = -a dt / 2 + sqrt((a dt / 2)^2 + 2 a d')
