@@ -17,7 +17,9 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
+import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -272,7 +274,11 @@ def log_events(node: Node, events: list[str], *, warn: bool = False) -> None:
     """Print and clear a core's one-time event lines."""
     log = node.get_logger()
     for line in events:
-        (log.warning if warn else log.info)(line)
+        # rclpy's logger binds a severity to each call site: one call per severity.
+        if warn:
+            log.warning(line)
+        else:
+            log.info(line)
     events.clear()
 
 
@@ -306,11 +312,24 @@ class Finishable:
     exit_code: int = 0
 
 
+def make_executor(context: Any = None) -> Any:
+    """rclpy's C++ EventsExecutor (a fraction of the Python executor's per-callback cost, which
+    is most of a lock-step's wall time); HYDROARM_EXECUTOR=single selects the classic one."""
+    if os.environ.get("HYDROARM_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor(context=context)
+        except (ImportError, AttributeError):
+            pass
+    return SingleThreadedExecutor(context=context)
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin it until SIGINT/SIGTERM or until it finishes; 0 on a clean exit."""
     rclpy.init(args=args)  # also installs the SIGINT/SIGTERM handlers that end the spin
     node: Node | None = None
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     code = 0
     try:
         try:
@@ -319,8 +338,18 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             print(f"ERROR: {err}", file=sys.stderr)
             return 1
         executor.add_node(node)
+        errors = 0
         while rclpy.ok() and not getattr(node, "finished", False):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception:  # noqa: BLE001  a bug in one callback must not kill the node
+                errors += 1
+                if errors <= 5 or errors % 1000 == 0:
+                    node.get_logger().error(
+                        f"callback failed ({errors} so far); the node keeps running:\n"
+                        f"{traceback.format_exc()}")
         code = int(getattr(node, "exit_code", 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0

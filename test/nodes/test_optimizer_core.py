@@ -1,0 +1,202 @@
+"""Flow optimizer core: setpoint integration, joint limits, pause, method switch, pairing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hydroarm_control.chain.optimizer_core import OptimizerCore, OptimizerSettings
+from hydroarm_control.chain.stamps import StampPolicy
+from hydroarm_control.model import LPM
+from hydroarm_control.resolution import ResolutionParams, UnknownMethodError, methods
+from hydroarm_msgs_py.convert import EndpointVelocity, JointSample
+from hydroarm_msgs_py.status import Status
+from test.nodes.reference import fd_jacobian
+
+MS = 1_000_000
+T = 10 * MS
+PERIOD = 0.01
+
+
+def _core(arm, method: str = "pseudo_inverse", **settings) -> OptimizerCore:  # noqa: ANN001
+    base = dict(period=PERIOD, resync_threshold=math.radians(10.0),
+                limit_margin=math.radians(0.5), halt_manipulability=1e-4,
+                joint_state_timeout_ns=50 * MS, command_timeout_ns=200 * MS,
+                stamps=StampPolicy(500 * MS, 1000 * MS))
+    base.update(settings)
+    return OptimizerCore(arm, method, ResolutionParams.from_config(arm.config),
+                         OptimizerSettings(**base))
+
+
+def _step(core: OptimizerCore, arm, t: int, q: np.ndarray, xdot, now: int | None = None):  # noqa: ANN001, ANN202
+    now = t if now is None else now
+    assert core.on_joint_state(JointSample(t, arm.joint_names, q, np.zeros(arm.n)), now) is None
+    return core.on_command(EndpointVelocity(t, xdot), now)
+
+
+def test_setpoint_velocity_realises_the_commanded_endpoint_velocity(arm) -> None:  # noqa: ANN001
+    # J(q) q_dot = xdot (eq 13), with J from finite differences of the DH product (eqs 1-3).
+    rng = np.random.default_rng(13)
+    core = _core(arm)
+    checked = 0
+    for k in range(1, 40):
+        q = arm.random_configuration(rng, margin=0.3)
+        xdot = rng.normal(0.0, 0.05, 3)
+        core.pause(True)
+        core.pause(False)  # re-synchronise to this q
+        out = _step(core, arm, k * T, q, xdot)
+        if out.status in (Status.JOINT_NEAR_LIMIT, Status.APPROACHING_SINGULARITY):
+            continue
+        np.testing.assert_allclose(fd_jacobian(arm.config, q) @ out.setpoint.velocity, xdot,
+                                   atol=1e-6)
+        checked += 1
+    assert checked >= 10
+
+
+def test_the_position_setpoint_is_integrated_from_the_previous_setpoint(arm) -> None:  # noqa: ANN001
+    core = _core(arm, "flow_optimization")
+    q = np.array(arm.config.planner.start_joints)
+    measured = q.copy()
+    q_set = q.copy()  # initialised from the measured position
+    for k in range(1, 30):
+        out = _step(core, arm, k * T, measured, [0.0, 0.05, 0.05])
+        np.testing.assert_allclose(out.setpoint.position, q_set + out.setpoint.velocity * PERIOD,
+                                   atol=1e-15)
+        q_set = np.array(out.setpoint.position)
+        # The arm lags its setpoint by less than the resync threshold: no re-synchronisation.
+        measured = q_set - 0.5 * out.setpoint.velocity * PERIOD
+    assert core.counters["resyncs"] == 0
+
+
+def test_the_setpoint_resynchronises_to_the_measured_position_when_they_diverge(arm) -> None:  # noqa: ANN001
+    core = _core(arm)
+    q = np.array(arm.config.planner.start_joints)
+    _step(core, arm, T, q, [0.0, 0.0, 0.0])
+    moved = q + np.radians([0, 0, 0, 12.0, 0, 0, 0])  # pushed 12 deg away (> 10)
+    out = _step(core, arm, 2 * T, moved, [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(out.setpoint.position, moved)
+    assert core.counters["resyncs"] == 1 and core.events
+
+
+@pytest.mark.parametrize("method", sorted(methods()))
+def test_no_setpoint_ever_passes_a_joint_limit_over_many_random_commands(arm, method) -> None:  # noqa: ANN001
+    rng = np.random.default_rng(hash(method) % 2**32)
+    core = _core(arm, method)
+    margin = math.radians(0.5)
+    lo, hi = arm.lower + margin, arm.upper - margin
+    q = np.array(arm.config.planner.start_joints)
+    for k in range(1, 150):
+        xdot = rng.normal(0.0, 1.0, 3)  # fast, often saturating, pushing anywhere
+        out = _step(core, arm, k * T, q, xdot)
+        sp = out.setpoint
+        assert np.all(np.isfinite(sp.position)) and np.all(np.isfinite(sp.velocity))
+        assert np.all(sp.position >= lo - 1e-12) and np.all(sp.position <= hi + 1e-12)
+        assert np.all(np.abs(sp.velocity) <= arm.velocity_limits + 1e-12)
+        q = np.array(sp.position)  # the arm follows exactly: drive it into the limits
+
+
+def test_flow_estimate_reports_the_flows_of_the_commanded_velocities(arm) -> None:  # noqa: ANN001
+    core = _core(arm, "flow_optimization")
+    q = np.array(arm.config.planner.start_joints)
+    out = _step(core, arm, T, q, [0.0, 0.2, 0.1])
+    e = out.estimate
+    assert e.method == "flow_optimization" and e.stamp_ns == T
+    np.testing.assert_allclose(e.joint_flows, arm.joint_flows(q, out.setpoint.velocity))
+    assert e.demand_flow_after == pytest.approx(float(np.sum(e.joint_flows)) + e.q_leak)
+    p = ResolutionParams.from_config(arm.config)
+    assert (e.q_f, e.q_max, e.q_leak) == (p.q_f, p.q_max, p.q_leak)
+
+
+def test_anti_saturation_caps_the_demand_at_q_f_plus_leakage_and_reports_saturation(arm) -> None:  # noqa: ANN001
+    core = _core(arm, "anti_saturation")
+    core.set_supply(q_f=5.0 * LPM, q_max=6.0 * LPM)
+    q = np.array(arm.config.planner.start_joints)
+    out = _step(core, arm, T, q, [0.0, 0.6, 0.6])
+    e = out.estimate
+    assert e.saturated and e.k_n < 1.0
+    assert e.demand_flow_after == pytest.approx(5.0 * LPM + e.q_leak, rel=1e-9)  # eq 23
+    assert out.status >= Status.FLOW_SATURATED
+
+
+def test_pause_holds_and_resume_restarts_from_the_measured_position(arm) -> None:  # noqa: ANN001
+    core = _core(arm)
+    q = np.array(arm.config.planner.start_joints)
+    _step(core, arm, T, q, [0.0, 0.1, 0.0])
+    assert core.pause(True) == "paused"
+    out = _step(core, arm, 2 * T, q, [0.0, 0.1, 0.0])
+    assert out.setpoint.hold and out.status is Status.PAUSED
+    np.testing.assert_array_equal(out.setpoint.velocity, np.zeros(arm.n))
+    assert out.estimate.demand_flow_after == pytest.approx(out.estimate.q_leak)
+    assert core.idle_status(2 * T) is Status.PAUSED
+    assert core.pause(False) == "resumed"
+    moved = q + 0.01
+    out = _step(core, arm, 3 * T, moved, [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(out.setpoint.position, moved)
+
+
+def test_the_method_changes_at_run_time_and_unknown_names_list_the_available(arm) -> None:  # noqa: ANN001
+    core = _core(arm, "pseudo_inverse")
+    q = np.array(arm.config.planner.start_joints)
+    xdot = [0.0, 0.2, 0.1]
+    a = _step(core, arm, T, q, xdot).estimate
+    core.set_method("flow_optimization")
+    b = _step(core, arm, 2 * T, q, xdot).estimate
+    assert (a.method, b.method) == ("pseudo_inverse", "flow_optimization")
+    assert b.demand_flow_before < a.demand_flow_before  # eq 34 lowers the demand (Section 4.2)
+    with pytest.raises(UnknownMethodError) as err:
+        core.set_method("fastest")
+    assert "pseudo_inverse" in str(err.value)
+    assert core.method == "flow_optimization"
+
+
+def test_commands_pair_with_the_joint_state_of_their_stamp_in_either_order(arm) -> None:  # noqa: ANN001
+    core = _core(arm)
+    q = np.array(arm.config.planner.start_joints)
+    names = arm.joint_names
+    assert core.on_command(EndpointVelocity(T, [0.0, 0.1, 0.0]), T) is None  # state not yet in
+    out = core.on_joint_state(JointSample(T, names, q, np.zeros(7)), T)
+    assert out is not None and out.setpoint.stamp_ns == T
+    # A command whose state never came is dropped when a newer state arrives.
+    assert core.on_command(EndpointVelocity(3 * T, [0.0, 0.1, 0.0]), 3 * T) is None
+    assert core.on_joint_state(JointSample(4 * T, names, q, np.zeros(7)), 4 * T) is None
+    assert core.counters["unpaired_commands"] == 1
+    # A re-sent command is answered from the cache.
+    again = core.on_command(EndpointVelocity(T, [0.0, 0.1, 0.0]), 4 * T)
+    assert again is None or again.setpoint.stamp_ns == T
+
+
+def test_a_stale_joint_state_gives_zero_velocity_and_says_why(arm) -> None:  # noqa: ANN001
+    core = _core(arm)
+    q = np.array(arm.config.planner.start_joints)
+    out = _step(core, arm, T, q, [0.0, 0.3, 0.0], now=T + 80 * MS)
+    assert out.status is Status.STALE_JOINT_STATE
+    np.testing.assert_array_equal(out.setpoint.velocity, np.zeros(arm.n))
+    assert core.counters["stale_joint_states"] == 1
+
+
+def test_stale_commands_show_in_the_idle_status(arm) -> None:  # noqa: ANN001
+    core = _core(arm)
+    q = np.array(arm.config.planner.start_joints)
+    _step(core, arm, T, q, [0.0, 0.0, 0.0])
+    assert core.idle_status(T + 100 * MS) is None
+    assert core.idle_status(T + 300 * MS) is Status.STALE_COMMAND
+
+
+def test_a_rejected_input_shows_in_the_next_status(arm) -> None:  # noqa: ANN001
+    from hydroarm_msgs_py.convert import ConversionError
+
+    core = _core(arm)
+    q = np.array(arm.config.planner.start_joints)
+    core.reject("ee_velocity_cmd", ConversionError("non_finite", "nan"))
+    assert _step(core, arm, T, q, [0.0, 0.0, 0.0]).status is Status.INPUT_REJECTED
+    assert _step(core, arm, 2 * T, q, [0.0, 0.0, 0.0]).status is Status.OK
+
+
+def test_halted_at_a_singularity_commands_zero_velocity(arm) -> None:  # noqa: ANN001
+    core = _core(arm, halt_manipulability=1e9)  # everything counts as singular
+    q = np.array(arm.config.planner.start_joints)
+    out = _step(core, arm, T, q, [0.0, 0.2, 0.0])
+    assert out.status is Status.HALTED_AT_SINGULARITY
+    np.testing.assert_array_equal(out.setpoint.velocity, np.zeros(arm.n))

@@ -1,0 +1,133 @@
+"""Planner core (eq 37, teleop, target schedule) driven directly, without ROS."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hydroarm_control.chain.planner_core import PlannerCore, PlannerSettings
+from hydroarm_control.chain.stamps import StampPolicy
+from hydroarm_msgs_py.convert import (
+    EndpointVelocity,
+    JointSample,
+    TargetPoint,
+    TargetSchedule,
+)
+from test.nodes.reference import dh_tool_position, eq37
+
+MS = 1_000_000
+T = 10 * MS
+
+
+@pytest.fixture
+def core(arm) -> PlannerCore:  # noqa: ANN001
+    return PlannerCore(arm, PlannerSettings(
+        k_v=1.5, max_speed=0.8, teleop_timeout_ns=200 * MS, target_timeout_ns=30 * MS,
+        stamps=StampPolicy(500 * MS, 1000 * MS)))
+
+
+def _js(arm, stamp: int, q: np.ndarray | None = None) -> JointSample:  # noqa: ANN001
+    q = np.array(arm.config.planner.start_joints) if q is None else q
+    return JointSample(stamp, arm.joint_names, q, np.zeros(arm.n))
+
+
+def test_eq37_velocity_from_the_measured_joints_over_many_random_states(arm, core) -> None:  # noqa: ANN001
+    rng = np.random.default_rng(37)
+    for k in range(1, 60):
+        q = arm.random_configuration(rng, margin=0.05)
+        target = dh_tool_position(arm.config, q) + rng.normal(0.0, 0.4, 3)
+        t = k * T
+        assert core.on_target(TargetPoint(t, target), t) is None
+        out = core.on_joint_state(_js(arm, t, q), t)
+        assert out is not None and out.source == "target"
+        expected = eq37(1.5, 0.8, target, dh_tool_position(arm.config, q))
+        np.testing.assert_allclose(out.command.linear, expected, atol=1e-9)
+        assert out.command.stamp_ns == t  # stamped with the joint state's stamp
+        assert np.linalg.norm(out.command.linear) <= 0.8 + 1e-12
+
+
+def test_without_a_target_the_planner_commands_zero_velocity(arm, core) -> None:  # noqa: ANN001
+    out = core.on_joint_state(_js(arm, T), T)
+    assert out is not None and out.source == "idle"
+    np.testing.assert_array_equal(out.command.linear, np.zeros(3))
+
+
+def test_without_a_schedule_a_stale_target_is_not_used(arm, core) -> None:  # noqa: ANN001
+    core.on_target(TargetPoint(T, [0.0, 1.5, 1.5]), T)
+    assert core.on_joint_state(_js(arm, 2 * T), 2 * T).source == "target"  # 10 ms old: fresh
+    assert core.on_joint_state(_js(arm, 5 * T), 5 * T).source == "idle"  # 40 ms old: stale
+
+
+def test_inside_the_schedule_a_step_waits_for_its_own_target(arm, core) -> None:  # noqa: ANN001
+    core.on_schedule(TargetSchedule(0, 3 * T, 5 * T))
+    # Before the window: zero velocity, no waiting.
+    assert core.on_joint_state(_js(arm, 2 * T), 2 * T).source == "idle"
+    # In the window the joint state arrives first; the output follows the target.
+    assert core.on_joint_state(_js(arm, 3 * T), 3 * T) is None and core.waiting
+    target = [0.0, 1.6, 1.3]
+    assert core.on_target(TargetPoint(2 * T, target), 3 * T) is None  # another stamp: no
+    out = core.on_target(TargetPoint(3 * T, target), 3 * T)
+    assert out is not None and out.command.stamp_ns == 3 * T and not core.waiting
+    q0 = np.array(arm.config.planner.start_joints)
+    np.testing.assert_allclose(out.command.linear,
+                               eq37(1.5, 0.8, target, dh_tool_position(arm.config, q0)),
+                               atol=1e-9)
+    # A target that arrived first is used at once.
+    core.on_target(TargetPoint(4 * T, target), 4 * T)
+    assert core.on_joint_state(_js(arm, 4 * T), 4 * T).source == "target"
+    # A lost target: the wait times out with zero velocity, counted and said once.
+    assert core.on_joint_state(_js(arm, 5 * T), 5 * T) is None
+    out = core.on_wait_timeout()
+    assert out is not None and out.source == "wait_timeout"
+    np.testing.assert_array_equal(out.command.linear, np.zeros(3))
+    assert core.counters["target_wait_timeouts"] == 1 and len(core.events) == 1
+    # After the window: zero velocity again without waiting.
+    assert core.on_joint_state(_js(arm, 6 * T), 6 * T).source == "idle"
+
+
+def test_a_repeated_joint_state_is_answered_from_the_cache(arm, core) -> None:  # noqa: ANN001
+    core.on_target(TargetPoint(T, [0.0, 1.5, 1.5]), T)
+    first = core.on_joint_state(_js(arm, T), T)
+    again = core.on_joint_state(_js(arm, T), T)
+    assert again is first
+    assert core.counters["steps"] == 1
+
+
+def test_teleop_overrides_the_target_and_times_out_to_zero_saying_so_once(arm, core) -> None:  # noqa: ANN001
+    core.on_target(TargetPoint(T, [0.0, 1.5, 1.5]), T)
+    core.on_teleop(EndpointVelocity(T, [0.0, 0.0, 0.1]), T, stamped=True)
+    out = core.on_joint_state(_js(arm, T), T)
+    assert out.source == "teleop"
+    np.testing.assert_array_equal(out.command.linear, [0.0, 0.0, 0.1])
+    # A twist faster than max_speed is clipped to it, direction kept.
+    core.on_teleop(EndpointVelocity(2 * T, [3.0, 0.0, 4.0]), 2 * T, stamped=False)
+    out = core.on_joint_state(_js(arm, 3 * T), 3 * T)
+    np.testing.assert_allclose(out.command.linear, [0.48, 0.0, 0.64])
+    core.events.clear()
+    # 200 ms after the last twist it is still active, just after it is not.
+    assert core.on_joint_state(_js(arm, 22 * T), 22 * T).source == "teleop"
+    out = core.on_joint_state(_js(arm, 23 * T), 23 * T)
+    assert out.source == "idle"
+    np.testing.assert_array_equal(out.command.linear, np.zeros(3))
+    assert len(core.events) == 1 and "timed out" in core.events[0]
+    assert core.on_joint_state(_js(arm, 24 * T), 24 * T).source == "idle"
+    assert len(core.events) == 1 and core.counters["teleop_timeouts"] == 1
+
+
+def test_stamped_teleop_from_the_past_or_future_is_rejected(arm, core) -> None:  # noqa: ANN001
+    now = 10_000 * MS
+    core.on_teleop(EndpointVelocity(now - 5000 * MS, [0.1, 0.0, 0.0]), now, stamped=True)
+    core.on_teleop(EndpointVelocity(now + 5000 * MS, [0.1, 0.0, 0.0]), now, stamped=True)
+    assert core.counters["rejected/cmd_twist/stamp_past"] == 1
+    assert core.counters["rejected/cmd_twist/stamp_future"] == 1
+    assert core.on_joint_state(_js(arm, now), now).source == "idle"
+
+
+def test_joint_states_from_the_past_or_future_are_rejected_and_counted(arm, core) -> None:  # noqa: ANN001
+    now = 10_000 * MS
+    assert core.on_joint_state(_js(arm, now), now) is not None
+    assert core.on_joint_state(_js(arm, now - T), now) is None
+    assert core.on_joint_state(_js(arm, now + 10_000 * MS), now) is None
+    assert core.counters["rejected/joint_states/stamp_past"] == 1
+    assert core.counters["rejected/joint_states/stamp_future"] == 1
+    assert core.counters["steps"] == 1
