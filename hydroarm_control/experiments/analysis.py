@@ -83,14 +83,16 @@ def filtered_speed(data: RunData, window: Window, span: float) -> float:
     """Average endpoint speed [m/s] as Figure 13 shows it: the norm of the endpoint velocity
     (central differences of the forward-kinematics path) after a `span` [s] mean filter,
     time-averaged over the window."""
-    if len(data.t_state) < 3:
+    # The plant re-sends step 0 until the chain answers: keep one sample per stamp (the last).
+    t, keep = np.unique(data.t_state[::-1], return_index=True)
+    pos = data.endpoint[::-1][keep]
+    if len(t) < 3:
         return math.nan
-    vel = bm.mean_filter(bm.velocities(data.t_state, data.endpoint),
-                         bm.samples_for(span, data.t_state))
-    ms = window.mask(data.t_state)
+    vel = bm.mean_filter(bm.velocities(t, pos), bm.samples_for(span, t))
+    ms = window.mask(t)
     if ms.sum() < 2:
         return math.nan
-    return bm.time_average(data.t_state[ms], np.linalg.norm(vel[ms], axis=1))
+    return bm.time_average(t[ms], np.linalg.norm(vel[ms], axis=1))
 
 
 def smoothed_reference(reference: RunData, span: float) -> RunData:
