@@ -39,7 +39,7 @@ from hydroarm_msgs_py import topics as contract
 
 RATE_HZ = 100
 GOAL_RATIO = 2.0
-REPS = 5
+REPS = 3
 SHORT_MINUTES = 2.0
 LPM = 1e-3 / 60
 JOINTS = tuple(f"joint{i}" for i in range(1, 8))

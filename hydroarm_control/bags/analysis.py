@@ -10,8 +10,9 @@ What is measured, and from which topic (times are header stamps, sim time when i
   average (time-weighted) and peak [L/min];
 - demand flow Q_kn (demand_flow_after of flow_estimate, eq 22) and the unsaturated demand Q_d
   before eqs 20-21 (demand_flow_before, eq 17) [L/min];
-- energy E_c = integral p Q dt (eq 38) with p = supply_pressure and Q = pump_flow [kJ], and the
-  average power E_c / T [W];
+- energy E_c = integral p Q dt (eq 38) with p the system pressure setting (pressure_setpoint,
+  12 MPa: the paper's 80.128 kJ is 12 MPa x 6677.3 mL) and Q = pump_flow [kJ], the average power
+  E_c / T [W], and the same integral at the measured outlet pressure (supply_pressure) [kJ];
 - theoretical joint flow, eq 18 summed over joints from the desired joint velocities of
   joint_setpoint (Figure 8; joint_states if no setpoints were recorded) [L/min];
 - average endpoint speed: path length of the forward kinematics (eq 3) of the recorded joint
@@ -158,7 +159,8 @@ class RunData:
     qdot_setpoint: FloatArray
     t_hps: FloatArray
     pump_flow: FloatArray  # [m^3/s]
-    supply_pressure: FloatArray  # [Pa]
+    supply_pressure: FloatArray  # [Pa] measured at the pump outlet
+    pressure_setpoint: FloatArray  # [Pa] the system pressure setting (eq 38's p)
     hps_q_max: FloatArray  # [m^3/s]
     hps_energy: FloatArray  # plant's running E_c [J]
     t_flow: FloatArray
@@ -257,6 +259,7 @@ def _load(bag: Bag, model: ArmModel | None, prefix: str | None,
         t_hps=t(hps.time_ns if hps else None),
         pump_flow=hps.floats("pump_flow") if hps else np.zeros(0),
         supply_pressure=hps.floats("supply_pressure") if hps else np.zeros(0),
+        pressure_setpoint=hps.floats("pressure_setpoint") if hps else np.zeros(0),
         hps_q_max=hps.floats("q_max") if hps else np.zeros(0),
         hps_energy=hps.floats("energy") if hps else np.zeros(0),
         t_flow=t(fe.time_ns if fe else None),
@@ -283,10 +286,11 @@ class MetricSpec:
     label: str
     unit: str
     digits: int = 2
+    relative: bool = True  # a % difference between runs means something (not for shares)
 
 
 METRICS: tuple[MetricSpec, ...] = (
-    MetricSpec("duration_s", "analysed time", "s", 2),
+    MetricSpec("duration_s", "analysed time", "s", 2, relative=False),
     MetricSpec("avg_system_flow_lpm", "average system flow", "L/min", 3),
     MetricSpec("peak_system_flow_lpm", "peak system flow", "L/min", 3),
     MetricSpec("avg_demand_flow_lpm", "average demand flow", "L/min", 3),
@@ -296,6 +300,7 @@ METRICS: tuple[MetricSpec, ...] = (
     MetricSpec("avg_theoretical_joint_flow_lpm", "theoretical joint flow (eq 18)", "L/min", 3),
     MetricSpec("energy_kj", "energy E_c (eq 38)", "kJ", 3),
     MetricSpec("avg_power_w", "average power", "W", 1),
+    MetricSpec("energy_measured_kj", "energy at the measured pressure", "kJ", 3),
     MetricSpec("avg_endpoint_speed_mm_s", "average endpoint speed", "mm/s", 2),
     MetricSpec("max_position_error_mm", "max position error", "mm", 2),
     MetricSpec("avg_position_error_mm", "average position error", "mm", 2),
@@ -303,9 +308,10 @@ METRICS: tuple[MetricSpec, ...] = (
     MetricSpec("saturated_time_s", "time saturated", "s", 2),
     MetricSpec("compute_time_mean_ms", "compute time per step, mean", "ms", 3),
     MetricSpec("compute_time_p99_ms", "compute time per step, p99", "ms", 3),
-    MetricSpec("fallback_steps", "fallback steps", "", 0),
+    MetricSpec("fallback_steps", "fallback steps", "", 0, relative=False),
     MetricSpec("avg_flow_lower_bound_lpm", "instantaneous flow lower bound", "L/min", 3),
-    MetricSpec("possible_reduction_share_pct", "share of possible reduction", "%", 1),
+    MetricSpec("possible_reduction_share_pct", "share of possible reduction", "%", 1,
+               relative=False),
 )
 METRIC_SPECS: Mapping[str, MetricSpec] = {s.key: s for s in METRICS}
 
@@ -481,12 +487,18 @@ def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[
     mh = win.mask(data.t_hps)
     v["avg_system_flow_lpm"], v["peak_system_flow_lpm"] = _avg_peak(data.t_hps, data.pump_flow, mh)
     if mh.sum() > 1:
-        e = m.energy(data.t_hps[mh], data.supply_pressure[mh], data.pump_flow[mh])
+        # Eq 38 as the paper evaluates it: the system pressure p (the 12 MPa setting) times the
+        # measured flow; the plant's measured outlet pressure sags when the pump saturates.
+        p_set = data.pressure_setpoint[mh] if np.isfinite(data.pressure_setpoint[mh]).all() \
+            else data.supply_pressure[mh]
+        e = m.energy(data.t_hps[mh], p_set, data.pump_flow[mh])
         span = float(data.t_hps[mh][-1] - data.t_hps[mh][0])
         v["energy_kj"] = e / 1e3
         v["avg_power_w"] = e / span if span > 0 else None
+        v["energy_measured_kj"] = m.energy(data.t_hps[mh], data.supply_pressure[mh],
+                                           data.pump_flow[mh]) / 1e3
     else:
-        v["energy_kj"] = v["avg_power_w"] = None
+        v["energy_kj"] = v["avg_power_w"] = v["energy_measured_kj"] = None
         notes.append("no hps_state in the window: system flow and energy unavailable")
 
     mf = win.mask(data.t_flow)

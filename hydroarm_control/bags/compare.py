@@ -32,7 +32,8 @@ from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.reader import ProgressFn
 from hydroarm_control.model.arm import ArmModel
 
-SPEED_WON_BACK = MetricSpec("speed_won_back_pct", "speed lost to saturation won back", "%", 1)
+SPEED_WON_BACK = MetricSpec("speed_won_back_pct", "speed lost to saturation won back", "%", 1,
+                            relative=False)
 
 
 @dataclass(frozen=True)
@@ -151,7 +152,7 @@ def table_from_analyses(analyses: Sequence[Analysis], *, baseline: int | str = 0
             values = tuple(a[spec.key] for a in analyses)
         if not keep_empty and all(x is None for x in values):
             continue
-        pct = tuple(None if i == b else m.percent_change(x, values[b])
+        pct = tuple(None if i == b or not spec.relative else m.percent_change(x, values[b])
                     for i, x in enumerate(values))
         rows.append(Row(spec, values, pct))
     return ComparisonTable(runs, methods, b, analyses[0].window, tuple(rows),

@@ -72,6 +72,7 @@ class Run:
     qdot: np.ndarray
     pump_flow: np.ndarray | None = None  # [m^3/s]
     pressure: float = 12e6
+    measured_pressure: np.ndarray | None = None  # supply_pressure when it differs from the setting
     demand_after: np.ndarray | None = None
     demand_before: np.ndarray | None = None
     saturated: np.ndarray | None = None
@@ -103,7 +104,8 @@ def write_run(path: Path, run: Run) -> Path:
                         joint_state(t_ns, sq, run.setpoint_qdot[i]))
             if run.pump_flow is not None:
                 w.write(ch("hps_state", "diagnostic_msgs/msg/DiagnosticArray"), t_ns, diagnostic(
-                    t_ns, "hps", {"supply_pressure": run.pressure, "pressure_setpoint":
+                    t_ns, "hps", {"supply_pressure": run.pressure if run.measured_pressure is None
+                                  else run.measured_pressure[i], "pressure_setpoint":
                                   run.pressure, "pump_flow": run.pump_flow[i],
                                   "relief_flow": 0.0, "energy": 0.0, "q_max": 26.5 * LPM}))
             if run.demand_after is not None:

@@ -34,8 +34,9 @@ def test_flow_energy_power_over_the_window(tmp_path):
     sat = (t >= 12 - 1e-9) & (t < 15 - 1e-9)
     ct = np.full(len(t), 2e-3)
     ct[np.flatnonzero(inside)[:5]] = 50e-3
+    sagging = np.where(sat, 6e6, 12e6)  # the outlet pressure halves while saturated
     run = syn.still_run(t, pump_flow=flow, demand_after=demand, demand_before=demand * 1.5,
-                        saturated=sat, compute_time=ct)
+                        saturated=sat, compute_time=ct, measured_pressure=sagging)
     bag = syn.write_run(tmp_path / "flow", run)
     a = analyse(bag, window="10:40", lower_bound=False)
     assert a["duration_s"] == pytest.approx(30.0)
@@ -43,6 +44,8 @@ def test_flow_energy_power_over_the_window(tmp_path):
     assert a["peak_system_flow_lpm"] == pytest.approx(10.0)
     assert a["energy_kj"] == pytest.approx(60.0)  # 12 MPa * 10 L/min * 30 s
     assert a["avg_power_w"] == pytest.approx(2000.0)
+    # At the measured pressure the 3 s at 6 MPa count half: 60 - 3 s * 1000 W = 57 kJ.
+    assert a["energy_measured_kj"] == pytest.approx(57.0)
     # The one 14 L/min sample spans two 10 ms intervals of the trapezoid: +3 * 0.01 / 30.
     assert a["avg_demand_flow_lpm"] == pytest.approx(11.0 + 3.0 * DT / 30.0)
     assert a["peak_demand_flow_lpm"] == pytest.approx(14.0)
