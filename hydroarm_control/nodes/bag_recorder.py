@@ -23,6 +23,7 @@ path, disk full) is logged as FATAL and the node exits with status 1. After kill
 from __future__ import annotations
 
 import importlib
+import sys
 import time
 from typing import Any
 
@@ -42,11 +43,8 @@ from hydroarm_control.bags.recording import (
     subscription_qos,
 )
 from hydroarm_control.bags.schemas import QosProfile
+from hydroarm_control.nodes.common import make_executor
 from hydroarm_msgs_py import topics as contract
-
-
-class RecorderFailed(Exception):
-    """Writing the bag failed; the message is the BagWriteError's."""
 
 
 def message_class(msgtype: str) -> Any:
@@ -147,16 +145,25 @@ class BagRecorder(Node):
             self.get_logger().info(f"recording {topic} ({types[0]})")
 
     def _on_message(self, topic: str, data: bytes) -> None:
+        if self.failure is not None:
+            return
         try:
             self.recording.record(topic, data, self.get_clock().now().nanoseconds)
         except BagWriteError as err:
-            raise RecorderFailed(str(err)) from err
+            self._fail(err)
 
     def _tick(self) -> None:
+        if self.failure is not None:
+            return
         try:
             self.recording.tick()
         except BagWriteError as err:
-            raise RecorderFailed(str(err)) from err
+            self._fail(err)
+
+    def _fail(self, err: BagWriteError) -> None:
+        """Stop recording loudly: FATAL log now, exit status 1 from main()."""
+        self.failure = err
+        self.get_logger().fatal(f"recording stopped: {err}")
 
     def _report(self) -> None:
         s = self.recording.stats
@@ -176,24 +183,28 @@ class BagRecorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    rclpy.init(args=args)  # installs the SIGINT/SIGTERM handlers that end the spin
     node: BagRecorder | None = None
+    # The C++ EventsExecutor: a fraction of the Python executor's cost per message, so the
+    # recorder keeps up with a faster-than-real-time run on a loaded 2-core machine.
+    executor = make_executor()
     code = 0
     try:
         node = BagRecorder()
-        rclpy.spin(node)
+        executor.add_node(node)
+        while rclpy.ok() and node.failure is None:
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RecorderFailed as err:
-        if node is not None:
-            node.get_logger().fatal(f"recording stopped: {err}")
-        code = 1
     except BagError as err:
-        rclpy.logging.get_logger("bag_recorder").fatal(str(err))
+        print(f"ERROR: {err}", file=sys.stderr)
         code = 1
     finally:
+        executor.shutdown(timeout_sec=1.0)
         if node is not None:
             code = node.close() or code
+            if node.failure is not None:
+                code = 1
             node.destroy_node()
         rclpy.try_shutdown()
     return code
