@@ -34,7 +34,12 @@ N_STATES = 1000
 
 @pytest.fixture(scope="module")
 def params(arm) -> ResolutionParams:
-    return ResolutionParams.from_config(arm.config)
+    """The shipped settings with a time budget no CPU hiccup of a loaded CI machine reaches
+    (a fallback would be correct behaviour, but not the behaviour these tests look at); the
+    budget itself is tested in test_iteration_cap_and_time_budget_fall_back_and_are_counted."""
+    shipped = ResolutionParams.from_config(arm.config)
+    return dataclasses.replace(
+        shipped, optimal=dataclasses.replace(shipped.optimal, time_budget=1.0))
 
 
 def with_optimal(params: ResolutionParams, **changes) -> ResolutionParams:
@@ -367,7 +372,7 @@ def test_circle_keeps_joint_limits_and_cuts_flow_20_percent_below_pinv(arm, para
 # ---- config ------------------------------------------------------------------------------------
 
 
-def test_optimal_config_is_parsed_in_si_and_rejects_bad_values(tmp_path) -> None:
+def test_optimal_config_is_parsed_in_si_and_rejects_bad_values() -> None:
     cfg = load_config().optimal
     assert cfg.flow_reference == pytest.approx(25.0 * LPM)
     assert cfg.joint_limit_margin == pytest.approx(math.radians(1.0))
