@@ -36,6 +36,8 @@ fake_target:
     peer_address: 127.0.0.1      # the bridge
     peer_port: 25001
     period_s: 0.01               # control and state period of the target (the paper's 10 ms)
+    trigger: period              # period: a state every period; command: also one in reply to
+                                 # every accepted command (host-triggered targets, the benchmark)
     command_timeout_s: 0.1       # the target's own watchdog: no valid command -> valves null
     max_command_age_s: 0.05
     clock: relative

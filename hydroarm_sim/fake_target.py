@@ -10,8 +10,11 @@ so `hardware_bridge` can be tested and users can rehearse before touching a real
     fake_target                                  # config/bridge.yaml, section fake_target
     fake_target --drop 0.05 --jitter 0.02 --seed 1 --duration 30 --stats /tmp/target.json
 
-Every period (default 10 ms, the paper's sampling time) it applies the newest valid command,
-advances the plant one period and sends the state (real time: the plant runs at wall speed).
+Every period (default 10 ms, the paper's sampling time) it sends the plant's state; a valve
+command acts the moment it arrives (the plant is integrated in whole sub-steps up to that moment
+with the previous one), as a real target's servo amplifier follows its input within its fast
+inner period; in setpoint mode the PID runs once per period on the state just sent. The plant
+runs at wall speed (real time).
 It hardens its inbound side exactly as the bridge does (`InboundFilter`: peer address and port,
 codec checks, sequence, age) and has its own watchdog: no valid command for `command_timeout`
 puts the valves to null and sets COMMAND_TIMEOUT in the status word. In setpoint mode (SETPOINT
@@ -131,11 +134,16 @@ class FakeTarget:
         self._command: ValveCommand | Setpoint | None = None
         self._command_ns: int | None = None
         self._last_ack = 0
+        self._reply_pending = False
         self._timed_out = True
         self._sequence = 0
         self._lock = threading.Lock()
         self.stats = TargetStats()
         self.state = plant.reset(None if q0 is None else np.asarray(q0, dtype=np.float64))
+        self._u = np.zeros(N_JOINTS)
+        self._plant_ns: int | None = None  # target clock of self.state (set at the first tick)
+        self._substep_ns = max(1, int(round(float(getattr(plant, "substep", 2.5e-4)) * NS)))
+        self._max_substeps = max(1, NS // self._substep_ns)  # at most 1 s per plant.step call
         imp = config.impairments
         root = np.random.SeedSequence(imp.seed)
         rng_state, rng_cmd = (np.random.default_rng(s) for s in root.spawn(2))
@@ -147,10 +155,34 @@ class FakeTarget:
             self._in = ImpairedSender(lambda data, src: self.handle(data, src), imp, rng_cmd)
         self.on_tick: Callable[[FakeTarget, FloatArray], object] | None = None
 
+    # ---------------------------------------------------------------- the plant
+
+    def _advance(self, to_ns: int) -> None:
+        """Integrate the plant up to `to_ns` with the valves as they are (whole sub-steps)."""
+        if self._plant_ns is None:
+            self._plant_ns = to_ns
+            return
+        n = (to_ns - self._plant_ns) // self._substep_ns
+        while n > 0:
+            k = min(n, self._max_substeps)
+            self.state = self.plant.step(self._u, k * self._substep_ns / NS)
+            self._plant_ns += k * self._substep_ns
+            n -= k
+
+    def _set_valves(self, u: FloatArray) -> None:
+        self._u = np.array(u, dtype=np.float64)
+        self.stats.max_abs_valve = max(self.stats.max_abs_valve, float(np.max(np.abs(u))))
+        self.stats.last_valves = [float(v) for v in u]
+
     # ---------------------------------------------------------------- inbound
 
     def handle(self, data: bytes, source: tuple[str, int], now_ns: int | None = None) -> bool:
-        """Filter one command datagram; True when it was accepted as the newest command."""
+        """Filter one command datagram; True when it was accepted as the newest command.
+
+        A valve command acts at once (the plant is integrated up to now with the previous one),
+        as the servo amplifier of a real target follows its input within a fast inner period;
+        a setpoint is taken by the PID at the next tick.
+        """
         with self._lock:
             now = self._now() if now_ns is None else now_ns
             result = self.filter.filter(data, source, now)
@@ -158,16 +190,21 @@ class FakeTarget:
                 return False
             msg = result.message
             assert isinstance(msg, (ValveCommand, Setpoint))
-            if isinstance(msg, Setpoint) and not isinstance(self._command, Setpoint):
+            if isinstance(msg, Setpoint) and (self._timed_out
+                                              or not isinstance(self._command, Setpoint)):
                 self._reset_pid()
+            self._advance(now)
             self._command = msg
             self._command_ns = now
+            self._timed_out = False
             self._last_ack = msg.sequence
+            self._reply_pending = self.config.trigger == "command"
             self.stats.commands_accepted += 1
             if isinstance(msg, Setpoint):
                 self.stats.setpoints += 1
             else:
                 self.stats.valve_commands += 1
+                self._set_valves(np.array(msg.valves))
             return True
 
     def _reset_pid(self) -> None:
@@ -192,22 +229,21 @@ class FakeTarget:
 
     # ---------------------------------------------------------------- one period
 
-    def _valves(self, now: int) -> tuple[FloatArray, TargetStatus]:
-        cmd = self._command
-        status = TargetStatus.RELIEF_FLOW_MEASURED
-        if cmd is None or self._command_ns is None or now - self._command_ns > self._timeout_ns:
-            if not self._timed_out:
-                self.stats.command_timeouts += 1
-            self._timed_out = True
-            self.stats.timeout_ticks += 1
-            if self._pid is not None:
-                self._pid.reset()
-            return np.zeros(N_JOINTS), status | TargetStatus.COMMAND_TIMEOUT
-        self._timed_out = False
-        status |= TargetStatus.ENABLED
-        if isinstance(cmd, ValveCommand):
-            return np.array(cmd.valves), status
-        status |= TargetStatus.SETPOINT_MODE
+    def _watchdog(self, now: int) -> None:
+        """No valid command for `command_timeout`: valves to null from the moment it expired."""
+        if self._timed_out or self._command_ns is None:
+            return
+        expiry = self._command_ns + self._timeout_ns
+        if now <= expiry:
+            return
+        self._advance(expiry)
+        self._set_valves(np.zeros(N_JOINTS))
+        self._timed_out = True
+        self.stats.command_timeouts += 1
+        if self._pid is not None:
+            self._pid.reset()
+
+    def _pid_valves(self, cmd: Setpoint) -> FloatArray:
         if self._pid is None:
             self._reset_pid()
         if self._pid is None:
@@ -217,8 +253,8 @@ class FakeTarget:
                                   _vec(meas.q), _vec(meas.qdot), self.config.period))
         if u.shape != (N_JOINTS,) or not np.all(np.isfinite(u)):
             self.stats.nonfinite_pid += 1
-            return np.zeros(N_JOINTS), status
-        return np.clip(u, -1.0, 1.0), status
+            return np.zeros(N_JOINTS)
+        return np.clip(u, -1.0, 1.0)
 
     def _state_message(self, now: int, status: TargetStatus) -> TargetState:
         s = self.state
@@ -235,10 +271,22 @@ class FakeTarget:
             status=status, ack_sequence=self._last_ack)
 
     def tick(self, now_ns: int | None = None) -> TargetState:
-        """One period: send the current state, apply the newest command, advance the plant."""
+        """One period: apply the watchdog, bring the plant to now, send its state, and in
+        setpoint mode run the PID on it (its output holds until the next tick)."""
         with self._lock:
             now = self._now() if now_ns is None else now_ns
-            u, status = self._valves(now)
+            self._reply_pending = False
+            self._watchdog(now)
+            self._advance(now)
+            status = TargetStatus.RELIEF_FLOW_MEASURED
+            cmd = self._command
+            if self._timed_out:
+                status |= TargetStatus.COMMAND_TIMEOUT
+                self.stats.timeout_ticks += 1
+            else:
+                status |= TargetStatus.ENABLED
+                if isinstance(cmd, Setpoint):
+                    status |= TargetStatus.SETPOINT_MODE
             msg = self._state_message(now, status)
             data = encode(msg)
             if self._out is not None:
@@ -246,10 +294,10 @@ class FakeTarget:
             else:
                 self.endpoint.send(data)
             self.stats.states_sent += 1
-            self.state = self.plant.step(u, self.config.period)
+            if not self._timed_out and isinstance(cmd, Setpoint):
+                self._set_valves(self._pid_valves(cmd))
             self.stats.ticks += 1
-            self.stats.max_abs_valve = max(self.stats.max_abs_valve, float(np.max(np.abs(u))))
-            self.stats.last_valves = [float(v) for v in u]
+            u = self._u.copy()
         if self.on_tick is not None:
             self.on_tick(self, u)
         return msg
@@ -267,7 +315,10 @@ class FakeTarget:
     # ---------------------------------------------------------------- real-time loop
 
     def run(self, stop: threading.Event | None = None, duration: float | None = None) -> None:
-        """Tick every period in real time until `stop` is set or `duration` [s] has passed."""
+        """Tick every period in real time until `stop` is set or `duration` [s] has passed.
+
+        With `trigger: command` an accepted command is answered by a tick at once, and the
+        periodic tick resumes one period after it (a keep-alive while no command comes)."""
         stop = stop if stop is not None else threading.Event()
         start = self._now()
         end = None if duration is None else start + int(duration * NS)
@@ -290,6 +341,10 @@ class FakeTarget:
             now_s = self._now() / NS
             self.receive(now_s)
             self.flush(now_s)
+            if self._reply_pending:
+                now = self._now()
+                self.tick(now)
+                next_tick = now + self._period_ns
 
     def finish(self) -> TargetStats:
         """Final counters (drops, impairments, final joints); closes the socket."""
@@ -331,6 +386,8 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("--seed", type=int)
     i.add_argument("--impair", choices=("both", "state", "command"),
                    help="which direction the faults hit")
+    g.add_argument("--trigger", choices=("period", "command"),
+                   help="command: also send a state in reply to every accepted command")
     p.add_argument("--start-joints-deg", type=float, nargs=N_JOINTS, metavar="Q",
                    help="initial joint positions [deg] (default: planner.start_joints_deg)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
@@ -359,6 +416,7 @@ def config_from_args(args: argparse.Namespace) -> FakeTargetConfig:
     cfg = dataclasses.replace(
         cfg, link=link, impairments=imp,
         period=cfg.period if args.period is None else args.period,
+        trigger=cfg.trigger if args.trigger is None else args.trigger,
         command_timeout=cfg.command_timeout if args.command_timeout is None
         else args.command_timeout)
     _revalidate(cfg)
@@ -377,6 +435,7 @@ def _revalidate(cfg: FakeTargetConfig) -> None:
         "max_command_age_s": link.max_age, "clock": link.clock,
         "clock_window_s": link.clock_window, "resync_after_s": link.resync_after,
         "period_s": cfg.period, "command_timeout_s": cfg.command_timeout,
+        "trigger": cfg.trigger,
         "impairments": {"direction": imp.direction, "drop": imp.drop,
                         "duplicate": imp.duplicate, "reorder": imp.reorder,
                         "corrupt": imp.corrupt, "delay_s": imp.delay, "jitter_s": imp.jitter,

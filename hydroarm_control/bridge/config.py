@@ -20,6 +20,7 @@ from hydroarm_control.model.config import Section, config_dir, read_yaml
 BridgeMode = Literal["valve", "setpoint"]
 ClockMode = Literal["relative", "synchronized"]
 ImpairDirection = Literal["both", "state", "command"]
+TargetTrigger = Literal["period", "command"]
 
 BRIDGE_NODE = "hardware_bridge"
 FAKE_TARGET = "fake_target"
@@ -160,6 +161,7 @@ class FakeTargetConfig:
     period: float  # [s] control and state period
     command_timeout: float  # [s] the target's own watchdog
     impairments: ImpairmentConfig
+    trigger: TargetTrigger = "period"  # "command": also a state in reply to every command
     source: str = field(default="", compare=False)
 
 
@@ -170,6 +172,7 @@ def parse_fake_target_config(sec: Section) -> FakeTargetConfig:
         period=sec.number("period_s", lo=1e-4, hi=1.0),
         command_timeout=sec.number("command_timeout_s", lo=0.0, lo_open=True, hi=10.0),
         impairments=parse_impairments(imp),
+        trigger=sec.string("trigger", "period", choices=("period", "command")),  # type: ignore[arg-type]
         source=sec.source,
     )
 

@@ -86,6 +86,7 @@ class BridgeStatus:
     command_timeouts: int = 0
     send_errors: int = 0
     resyncs: int = 0
+    callback_errors: int = 0
     last_round_trip: float | None = None  # command sent -> state acking it [s]
 
     @property
@@ -149,6 +150,8 @@ class BridgeCore:
         self._held = 0
         self._state_timeouts = 0
         self._command_timeouts = 0
+        self._callback_errors = 0
+        self.last_callback_error = ""
 
     # ---------------------------------------------------------------- plumbing
 
@@ -305,10 +308,20 @@ class BridgeCore:
         deadline, hand each accepted one to `on_state`, apply the timeouts; until `stop` is set."""
         while not stop.is_set():
             for accepted in self.poll(self.seconds_to_next_deadline()):
-                on_state(accepted)
+                self._call(on_state, accepted)
             events = self.check_timeouts()
             if on_events is not None and (events.state_went_stale or events.commands_went_stale):
-                on_events(events)
+                self._call(on_events, events)
+
+    def _call(self, callback: Callable[[object], object], arg: object) -> None:
+        """A failing callback (e.g. publishing while ROS shuts down) must not end the loop that
+        applies the timeouts: it is counted and remembered, and the loop goes on."""
+        try:
+            callback(arg)
+        except Exception as err:  # noqa: BLE001  (the watchdog loop must survive)
+            with self._lock:
+                self._callback_errors += 1
+                self.last_callback_error = f"{type(err).__name__}: {err}"
 
     def seconds_to_next_deadline(self) -> float:
         """Time until a timeout could fire, bounded by the watchdog period [s]."""
@@ -361,5 +374,6 @@ class BridgeCore:
                 command_timeouts=self._command_timeouts,
                 send_errors=self._endpoint.send_errors,
                 resyncs=f.resyncs,
+                callback_errors=self._callback_errors,
                 last_round_trip=None if self._last_rtt_ns is None else self._last_rtt_ns / NS,
             )

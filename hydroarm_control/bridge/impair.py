@@ -4,8 +4,9 @@ Used by `fake_target` on the states it sends and the commands it receives, so th
 and the control loop can be exercised under a bad network, reproducibly (same seed, same faults).
 Per datagram, in this order: lost with probability `drop`; one byte XOR-ed with a random non-zero
 value with probability `corrupt`; sent twice with probability `duplicate`; each copy released
-after `delay + U(0, jitter)`; with probability `reorder` held back and released just after the
-next datagram (an explicit swap, on top of whatever reordering the jitter causes).
+after `delay + U(0, jitter)` but never before the datagram sent ahead of it (jitter on one network
+path varies the delay, it does not reorder); with probability `reorder` held back and released
+just after the next datagram (the explicit reordering fault).
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ class ImpairedSender:
         self._queue: list[_Pending] = []
         self._order = itertools.count()
         self._held: _Pending | None = None
+        self._last_release = -float("inf")
         self.counts = ImpairmentCounts()
 
     def _corrupt(self, data: bytes) -> bytes:
@@ -87,7 +89,9 @@ class ImpairedSender:
         items = []
         for _ in range(copies):
             jitter = rng.uniform(0.0, c.jitter) if c.jitter else 0.0
-            items.append(_Pending(now + c.delay + jitter, next(self._order), data, meta))
+            release = max(now + c.delay + jitter, self._last_release)  # first in, first out
+            self._last_release = release
+            items.append(_Pending(release, next(self._order), data, meta))
         if self._held is not None:  # release the held one just behind this datagram
             last = max(p.release for p in items)
             held = self._held

@@ -217,12 +217,16 @@ class HardwareBridgeNode(Node):
         except ConversionError as err:  # cannot happen for a decoded state; never crash on it
             self.get_logger().error(f"target state not publishable: {err}")
             return
+        if not self.context.ok():  # shutting down (SIGINT): nothing to publish to
+            return
         self._pub_js.publish(js.to_msg())
         self._pub_cp.publish(cp.to_msg())
         self._pub_hps.publish(hps.to_msg())
 
     def _on_events(self, events: TimeoutEvents) -> None:
         """Runs in the UDP thread: say it once, and publish the health at once."""
+        if not self.context.ok():
+            return
         if events.state_went_stale:
             self.get_logger().error(self.core.status().message)
         elif events.commands_went_stale:
@@ -266,6 +270,7 @@ def diagnostic_values(s: BridgeStatus, energy_gaps: int = 0) -> Mapping[str, obj
         "nulls_sent": s.nulls_sent, "held_for_stale_state": s.held_for_stale_state,
         "state_timeouts": s.state_timeouts, "command_timeouts": s.command_timeouts,
         "send_errors": s.send_errors, "resyncs": s.resyncs,
+        "callback_errors": s.callback_errors,
         "round_trip": opt(s.last_round_trip), "energy_gaps": energy_gaps,
         "dropped": sum(s.drops.values()), "rejected": sum(s.rejected.values()),
     }

@@ -87,3 +87,14 @@ def peer():
     p = Peer()
     yield p
     p.close()
+
+
+def fake_target_config(peer_port: int, local_port: int = 0, **changes: object):
+    """The shipped fake_target section on loopback with the given ports (and changes)."""
+    from hydroarm_control.bridge import load_fake_target_config
+
+    cfg = load_fake_target_config()
+    link_changes = {k: changes.pop(k) for k in list(changes) if k in LinkConfig.__dataclass_fields__}
+    lk = dataclasses.replace(cfg.link, local_address=LOOPBACK, local_port=local_port,
+                             peer_address=LOOPBACK, peer_port=peer_port, **link_changes)
+    return dataclasses.replace(cfg, link=lk, **changes)

@@ -1,0 +1,196 @@
+"""Round trip command -> state through BridgeCore and fake_target on loopback, at 100 Hz.
+
+In the same run, two child processes on 127.0.0.1 answer a 100 Hz stream of datagrams:
+
+- baseline: a raw UDP echo (recvfrom -> sendto of the same bytes, nothing decoded), sent a
+  datagram of the STATE size (296 bytes) - the floor set by Python sockets and the kernel;
+- bridge: `FakeTarget` with `trigger: command` (it answers every accepted command with a state)
+  around the simulated plant; the host side is `BridgeCore`: `submit_valves` (checks, encode,
+  CRC) -> target (filter, decode, plant integration up to now, encode) -> `poll` (filter,
+  decode) until the state whose ack_sequence is that command's.
+
+Round trip = host clock from before `submit_valves` to the accepted acking state. Medians and
+p99 of both are printed; goal: bridge p99 < 1 ms at 100 Hz.
+
+    python -m bench bridge
+    python -m bench.bench_bridge --seconds 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import socket
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+RATE_HZ = 100
+GOAL_P99_MS = 1.0
+LOOPBACK = "127.0.0.1"
+DEFAULT_SECONDS = 5.0
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((LOOPBACK, 0))
+        return int(s.getsockname()[1])
+
+
+def _echo(port: int, ready: mp.synchronize.Event, stop: mp.synchronize.Event) -> None:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind((LOOPBACK, port))
+    sock.settimeout(0.1)
+    ready.set()
+    while not stop.is_set():
+        try:
+            data, addr = sock.recvfrom(4096)
+        except TimeoutError:
+            continue
+        sock.sendto(data, addr)
+    sock.close()
+
+
+def _target(port: int, peer_port: int, ready: mp.synchronize.Event,
+            stop: mp.synchronize.Event) -> None:
+    import dataclasses
+    import threading
+
+    from hydroarm_control.bridge import load_fake_target_config
+    from hydroarm_sim.fake_target import FakeTarget
+    from hydroarm_sim.plant import HydraulicArmPlant
+
+    cfg = load_fake_target_config()
+    cfg = dataclasses.replace(cfg, trigger="command", link=dataclasses.replace(
+        cfg.link, local_address=LOOPBACK, local_port=port, peer_address=LOOPBACK,
+        peer_port=peer_port))
+    target = FakeTarget(cfg, HydraulicArmPlant.from_config())
+    halt = threading.Event()
+    threading.Thread(target=lambda: (stop.wait(), halt.set()), daemon=True).start()
+    ready.set()
+    try:
+        target.run(halt)
+    finally:
+        target.finish()
+
+
+def _pace(k: int, start: float) -> None:
+    delay = start + k / RATE_HZ - time.perf_counter()
+    if delay > 0:
+        time.sleep(delay)
+
+
+def measure_echo(n: int) -> np.ndarray:
+    port = _free_port()
+    ready, stop = mp.Event(), mp.Event()
+    proc = mp.Process(target=_echo, args=(port, ready, stop), daemon=True)
+    proc.start()
+    ready.wait(10.0)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind((LOOPBACK, 0))
+    sock.settimeout(0.5)
+    payload = bytes(296)
+    out = []
+    start = time.perf_counter()
+    try:
+        for k in range(n + 20):
+            _pace(k, start)
+            t0 = time.perf_counter_ns()
+            sock.sendto(payload, (LOOPBACK, port))
+            sock.recvfrom(4096)
+            if k >= 20:  # warm-up
+                out.append(time.perf_counter_ns() - t0)
+    finally:
+        stop.set()
+        proc.join(5.0)
+        sock.close()
+    return np.array(out) * 1e-6
+
+
+def measure_bridge(n: int) -> tuple[np.ndarray, dict[str, int]]:
+    import dataclasses
+
+    from hydroarm_control.bridge import BridgeCore, CommandLimits, load_bridge_config
+    from hydroarm_control.model import load_config
+    from hydroarm_msgs_py.udp_codec import TargetState
+
+    host_port, target_port = _free_port(), _free_port()
+    cfg = load_bridge_config()
+    cfg = dataclasses.replace(cfg, link=dataclasses.replace(
+        cfg.link, local_address=LOOPBACK, local_port=host_port, peer_address=LOOPBACK,
+        peer_port=target_port))
+    core = BridgeCore(cfg, CommandLimits.from_config(load_config()),
+                      clock_ns=time.perf_counter_ns)
+    ready, stop = mp.Event(), mp.Event()
+    proc = mp.Process(target=_target, args=(target_port, host_port, ready, stop), daemon=True)
+    proc.start()
+    ready.wait(30.0)
+    out = []
+    missed = 0
+    try:
+        deadline = time.monotonic() + 10.0  # first state: the link is up
+        while not core.state_fresh and time.monotonic() < deadline:
+            core.poll(0.05)
+        start = time.perf_counter()
+        for k in range(n + 20):
+            _pace(k, start)
+            core.poll(0.0)  # periodic keep-alive states, if any
+            t0 = time.perf_counter_ns()
+            sent = core.submit_valves((0.0,) * 7)
+            if sent.sent is None or not sent.forwarded:
+                missed += 1
+                continue
+            got = None
+            wait_end = t0 + 50_000_000
+            while got is None and time.perf_counter_ns() < wait_end:
+                for acc in core.poll(0.05):
+                    msg = acc.message
+                    if isinstance(msg, TargetState) and msg.ack_sequence == sent.sent.sequence:
+                        got = acc.received_ns
+            if got is None:
+                missed += 1
+            elif k >= 20:
+                out.append(got - t0)
+        status = core.status()
+    finally:
+        stop.set()
+        proc.join(5.0)
+        core.close()
+    drops = {k: v for k, v in status.drops.items() if v}
+    return np.array(out) * 1e-6, {"missed": missed, **drops}
+
+
+def _describe(ms: np.ndarray) -> str:
+    if ms.size == 0:
+        return "no samples"
+    return (f"median {np.median(ms):7.3f} ms  p99 {np.percentile(ms, 99):7.3f} ms  "
+            f"max {ms.max():7.3f} ms  (n={ms.size})")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench_bridge", description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=DEFAULT_SECONDS,
+                        help=f"length of each measurement at {RATE_HZ} Hz")
+    args = parser.parse_args([] if argv is None else argv)  # the runner calls main()
+    n = max(10, int(args.seconds * RATE_HZ))
+    echo = measure_echo(n)
+    bridge, extra = measure_bridge(n)
+    print(f"  baseline raw UDP echo  : {_describe(echo)}")
+    print(f"  bridge + fake_target   : {_describe(bridge)}")
+    if extra:
+        print(f"  bridge misses / drops  : {extra}")
+    if bridge.size == 0:
+        print("  ERROR: no round trip completed")
+        return 1
+    p99 = float(np.percentile(bridge, 99))
+    over = np.median(bridge) - np.median(echo)
+    print(f"  bridge overhead over the raw echo (medians): {over:.3f} ms")
+    verdict = "met" if p99 < GOAL_P99_MS else "NOT met"
+    print(f"  goal p99 < {GOAL_P99_MS} ms at {RATE_HZ} Hz: {verdict} (p99 {p99:.3f} ms)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

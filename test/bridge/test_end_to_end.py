@@ -1,0 +1,179 @@
+"""End to end on loopback: the node graph closes through hardware_bridge + fake_target.
+
+The same executables (target_generator, planner, flow_optimizer, valve_controller) run once
+against sim_plant (lock-step, sim time: the reference) and then against hardware_bridge +
+fake_target (wall time, real time), each as its own process on a fresh loopback domain.
+
+Measure: the tool's distance from the circle the chain converges to. The planner of eq 37 is a
+first-order follower of the eq 36 target, so after settling an ideal arm runs on the circle of
+radius r = R k_v / sqrt(k_v^2 + w^2) in the plane x = x0 (lagging the target); the deviation
+d = sqrt((x - x0)^2 + (rho - r)^2), rho the distance from the centre in that plane, is what the
+plant interface (bridge, network, target) adds. Bounds, over the window SETTLE..DURATION:
+
+- nominal: rms(d) <= rms_sim + NOMINAL_RMS and max(d) <= max_sim + NOMINAL_MAX;
+- 5 % loss and 20 ms jitter on both directions (fake_target, seeded): rms(d) <= rms_sim +
+  LOSSY_RMS, max(d) <= max_sim + LOSSY_MAX, no growth (last third no worse than the first third
+  by more than LOSSY_GROWTH) and joint speeds within their limits: the loop stays stable.
+
+The margins absorb the one-way delays and scheduling of a real-time run on a shared 2-core
+machine (docs/hardware_bridge.md gives measured figures).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import TwistStamped
+from sensor_msgs.msg import JointState
+
+from hydroarm_control.model import ArmModel, load_config
+from hydroarm_msgs_py import topics
+from test.bridge.conftest import free_udp_port
+from test.nodes.harness import Chain, ros_session
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+DURATION = 11.0  # [s] of circle after the planner's first command
+SETTLE = 5.0  # [s] the eq 37 follower's transient (k_v = 1/s) is over
+NOMINAL_RMS, NOMINAL_MAX = 0.025, 0.060  # [m] over sim_plant's
+LOSSY_RMS, LOSSY_MAX, LOSSY_GROWTH = 0.060, 0.150, 0.040  # [m]
+CHAIN = ("target_generator", "planner", "flow_optimizer", "valve_controller")
+
+
+@dataclass(frozen=True)
+class Deviation:
+    rms: float  # [m]
+    max: float  # [m]
+    n: int
+    first_rms: float  # first third of the window [m]
+    last_rms: float  # last third [m]
+    max_speed_ratio: float  # max |q_dot_i| / velocity limit_i
+
+
+def deviation(samples: list[tuple[float, np.ndarray, np.ndarray]]) -> Deviation:
+    """Deviation from the follower's steady circle over [SETTLE, DURATION] (module docstring)."""
+    cfg = load_config()
+    arm = ArmModel(cfg)
+    c = cfg.planner.circle
+    k_v = cfg.planner.k_v
+    r = c.radius * k_v / math.sqrt(k_v**2 + c.omega**2)
+    limits = np.array([j.velocity_limit for j in cfg.joints])
+    window = [(t, q, qd) for t, q, qd in samples if SETTLE <= t <= DURATION]
+    assert len(window) > 100, f"only {len(window)} joint states in the window"
+    ds, ts, speed = [], [], 0.0
+    for t, q, qd in window:
+        x = arm.tool_position(q)
+        rho = math.hypot(x[1] - c.center[1], x[2] - c.center[2])
+        ds.append(math.hypot(x[0] - c.center[0], rho - r))
+        ts.append(t)
+        speed = max(speed, float(np.max(np.abs(qd) / limits)))
+    d, tt = np.array(ds), np.array(ts)
+    third = (DURATION - SETTLE) / 3
+    first = d[tt < SETTLE + third]
+    last = d[tt > DURATION - third]
+    return Deviation(float(np.sqrt(np.mean(d**2))), float(d.max()), len(d),
+                     float(np.sqrt(np.mean(first**2))), float(np.sqrt(np.mean(last**2))), speed)
+
+
+def _sample(msg: JointState) -> tuple[np.ndarray, np.ndarray]:
+    return np.array(msg.position), np.array(msg.velocity)
+
+
+@pytest.fixture(scope="module")
+def sim_reference(tmp_path_factory: pytest.TempPathFactory) -> Deviation:
+    """The chain through sim_plant (lock-step): the reference the bridge is compared with."""
+    logs = tmp_path_factory.mktemp("sim_chain")
+    ch = Chain(logs)
+    try:
+        for name in CHAIN:
+            ch.start(name, {"use_sim_time": True})
+        with ros_session(ch.domain) as session:
+            probe = session.probe()
+            js = probe.subscribe(topics.JOINT_STATES, JointState)
+            # 3 chain nodes + this probe subscribe joint_states before step 0
+            ch.start("sim_plant", {"use_sim_time": True, "duration_s": DURATION + 0.05,
+                                   "wait_for_subscribers": 4})
+            assert ch.wait("sim_plant", 120.0) == 0, ch.logs()
+            msgs = probe.get(js)
+    finally:
+        ch.stop_all()
+    samples = [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, *_sample(m)) for m in msgs]
+    return deviation(samples)
+
+
+@dataclass(frozen=True)
+class BridgeRun:
+    deviation: Deviation
+    target: dict  # fake_target's --stats
+    log: str
+
+
+def run_through_bridge(tmp: Path, faults: list[str]) -> BridgeRun:
+    host_port, target_port = free_udp_port(), free_udp_port()
+    ch = Chain(tmp)
+    stats = tmp / "fake_target.json"
+    target_log = open(tmp / "fake_target.log", "wb")  # noqa: SIM115
+    target = subprocess.Popen(
+        [sys.executable, "-m", "hydroarm_sim.fake_target", "--local-port", str(target_port),
+         "--peer-port", str(host_port), "--stats", str(stats), *faults],
+        env=ch.env, stdout=target_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    target_log.close()
+    try:
+        ch.start("hardware_bridge", {"local_port": host_port, "peer_port": target_port})
+        for name in CHAIN:
+            ch.start(name)
+        with ros_session(ch.domain) as session:
+            probe = session.probe()
+            js = probe.subscribe(topics.JOINT_STATES, JointState)
+            cmd = probe.subscribe(topics.EE_VELOCITY_CMD, TwistStamped)
+            probe.wait_until(lambda: bool(probe.timed(cmd)), 60.0,
+                             f"the planner's first command\n{ch.logs()}")
+            t0 = probe.timed(cmd)[0][0]
+            time.sleep(max(0.0, t0 + DURATION + 0.1 - time.monotonic()))
+            msgs = probe.timed(js)
+        alive = {k: ch.alive(k) for k in ch.procs}
+        assert all(alive.values()), f"a process died: {alive}\n{ch.logs()}"
+    finally:
+        ch.stop_all()
+        target.terminate()
+        target.wait(10.0)
+    log = ch.logs() + "\n--- fake_target ---\n" + (tmp / "fake_target.log").read_text()
+    samples = [(t - t0, *_sample(m)) for t, m in msgs]
+    return BridgeRun(deviation(samples), json.loads(stats.read_text()), log)
+
+
+def test_the_circle_closes_through_the_bridge_as_well_as_through_sim_plant(
+        sim_reference: Deviation, tmp_path: Path) -> None:
+    run = run_through_bridge(tmp_path, [])
+    d, ref = run.deviation, sim_reference
+    report = f"bridge {d}\nsim_plant {ref}\n{run.log[-4000:]}"
+    assert d.rms <= ref.rms + NOMINAL_RMS, report
+    assert d.max <= ref.max + NOMINAL_MAX, report
+    assert d.max_speed_ratio <= 1.0, report
+    assert d.n >= 0.7 * 100 * (DURATION - SETTLE), report  # joint states at ~100 Hz
+    drops = {k: v for k, v in run.target["drops"].items() if v}
+    assert set(drops) <= {"stale"}, report  # a clean link: at most late commands on a busy box
+
+
+def test_under_5_percent_loss_and_20_ms_jitter_the_loop_stays_stable(
+        sim_reference: Deviation, tmp_path: Path) -> None:
+    run = run_through_bridge(tmp_path, ["--drop", "0.05", "--jitter", "0.02", "--seed", "1"])
+    d, ref = run.deviation, sim_reference
+    report = f"bridge {d}\nsim_plant {ref}\n{run.log[-4000:]}"
+    assert d.rms <= ref.rms + LOSSY_RMS, report
+    assert d.max <= ref.max + LOSSY_MAX, report
+    assert d.last_rms <= d.first_rms + LOSSY_GROWTH, report  # not drifting away
+    assert d.max_speed_ratio <= 1.0, report
+    imp = run.target["impairments"]
+    for direction in ("state", "command"):
+        counts = imp[direction]
+        rate = counts["dropped"] / max(1, counts["submitted"])
+        assert 0.03 < rate < 0.07, (direction, counts)  # the faults were really injected
