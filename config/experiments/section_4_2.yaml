@@ -29,6 +29,11 @@ protocol:
   # against itself) and adds up to 40 % of path length; on the 4.9 s circle the filter shortens
   # a smooth motion's speed by < 1 % and turns no direction. Path-length speeds are reported too.
   motion_filter_s: 0.3
+  # Figures 11 and 14 compare paths "in the same stable period": position and direction errors
+  # are taken from 15 s, once the eq 37 lag (k_v = 1/s) has settled the endpoint onto its circle
+  # (the approach from the start pose crosses the circle and would be matched against the wrong
+  # part of the reference path), to 39.5 s, one filter span before the algorithm stops.
+  path_window_s: [15.0, 39.5]
   # The endpoint path every position/direction error is measured against ("normal trajectory").
   reference: {protocol: section_4_2, run: pseudo_inverse}
   runs:
@@ -36,10 +41,11 @@ protocol:
     - {name: flow_optimization, method: flow_optimization}      # eq 34
     - {name: optimal, method: optimal, beyond_paper: true}      # issue 7
   # A shortened variant (`hydroarm-experiments --quick`, used by CI): the algorithm starts at 1 s
-  # and runs 6 s, long enough for the arm to reach the circle and go most of the way round it
-  # (omega 1.27 rad/s: one lap is 4.9 s).
+  # and runs 8 s: the endpoint settles onto its circle by about 5 s and then goes most of a lap
+  # (omega 1.27 rad/s: one lap is 4.9 s), which the path errors use.
   quick:
     algorithm_start_s: 1.0
-    algorithm_end_s: 7.0
-    sim_end_s: 7.2
-    analysis_window_s: [2.5, 7.0]
+    algorithm_end_s: 9.0
+    sim_end_s: 9.2
+    analysis_window_s: [1.0, 9.0]
+    path_window_s: [5.5, 8.5]

@@ -26,6 +26,11 @@ protocol:
   # against itself) and adds up to 40 % of path length; on the 4.9 s circle the filter shortens
   # a smooth motion's speed by < 1 % and turns no direction. Path-length speeds are reported too.
   motion_filter_s: 0.3
+  # Figures 11 and 14 compare paths "in the same stable period": position and direction errors
+  # are taken from 15 s, once the eq 37 lag (k_v = 1/s) has settled the endpoint onto its circle
+  # (the approach from the start pose crosses the circle and would be matched against the wrong
+  # part of the reference path), to 39.5 s, one filter span before the algorithm stops.
+  path_window_s: [15.0, 39.5]
   # Figure 11 and Figure 14 compare against the Section 4.2 pseudo-inverse run, the "normal
   # trajectory" (issue 6).
   reference: {protocol: section_4_2, run: pseudo_inverse}
@@ -41,6 +46,7 @@ protocol:
        role: unsaturated, beyond_paper: true}
   quick:
     algorithm_start_s: 1.0
-    algorithm_end_s: 7.0
-    sim_end_s: 7.2
-    analysis_window_s: [2.5, 7.0]
+    algorithm_end_s: 9.0
+    sim_end_s: 9.2
+    analysis_window_s: [1.0, 9.0]
+    path_window_s: [5.5, 8.5]

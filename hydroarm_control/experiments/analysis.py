@@ -56,6 +56,7 @@ def joint_extras(data: RunData, model: ArmModel, window: Window) -> dict[str, ob
             "limit_violation": violation, "min_limit_margin": margin}
 
 
+PATH_KEYS = ("max_position_error_mm", "avg_position_error_mm", "max_direction_error_deg")
 FILTERED_SPEED_KEY = "avg_filtered_speed_mm_s"  # added to the bag analysis' values [mm/s]
 RIPPLE_SPAN = 0.25  # [s] joint-velocity ripple = q_dot minus its moving average over this span
 
@@ -111,6 +112,10 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
     ref = None if reference is None else smoothed_reference(reference, protocol.motion_filter)
     a = analyse(data, ref, window, model=model, lower_bound=False,
                 velocity_filter=protocol.motion_filter)
+    if ref is not None:  # Figures 11 and 14: the errors over the stable period only
+        path = analyse(data, ref, Window.parse(protocol.path_window), model=model,
+                       lower_bound=False, velocity_filter=protocol.motion_filter)
+        a = replace(a, values={**a.values, **{k: path.values.get(k) for k in PATH_KEYS}})
     lower = math.nan
     if bound:
         value, note = lower_bound_average(data, model, window, samples=bound_samples)

@@ -64,6 +64,7 @@ class Protocol:
     sim_end: float  # [s] the plant stops here
     analysis_window: tuple[float, float]  # [s]
     motion_filter: float  # [s] mean filter on velocities and the reference path (Figure 14)
+    path_window: tuple[float, float]  # [s] the "stable period" of Figures 11 and 14
     reference: RunRef
     runs: tuple[RunSpec, ...]
     quick_overrides: Mapping[str, object] = field(default_factory=dict, compare=False)
@@ -98,6 +99,7 @@ class Protocol:
             return self
         q = self.quick_overrides
         window = q.get("analysis_window", self.analysis_window)
+        path_window = q.get("path_window", self.path_window)
         out = replace(
             self,
             name=self.name + QUICK_SUFFIX,
@@ -105,6 +107,7 @@ class Protocol:
             algorithm_end=float(q.get("algorithm_end", self.algorithm_end)),  # type: ignore[arg-type]
             sim_end=float(q.get("sim_end", self.sim_end)),  # type: ignore[arg-type]
             analysis_window=window,  # type: ignore[arg-type]
+            path_window=path_window,  # type: ignore[arg-type]
             reference=RunRef(self.reference.protocol + QUICK_SUFFIX, self.reference.run),
             is_quick=True,
         )
@@ -208,6 +211,7 @@ def parse_protocol(root: Section) -> Protocol:
         sim_end=sec.number("sim_end_s", lo=0.0, lo_open=True),
         analysis_window=_window(sec, "analysis_window_s"),
         motion_filter=sec.number("motion_filter_s", lo=0.01, hi=2.0),
+        path_window=_window(sec, "path_window_s"),
         reference=RunRef(ref.string("protocol"), ref.string("run")),
         runs=runs,
         quick_overrides=_parse_quick(sec),
@@ -250,13 +254,14 @@ def _parse_quick(sec: Section) -> dict[str, object]:
     for key in ("algorithm_start_s", "algorithm_end_s", "sim_end_s"):
         if q.has(key):
             out[key[:-2]] = q.number(key, lo=0.0)
-    if q.has("analysis_window_s"):
-        out["analysis_window"] = _window(q, "analysis_window_s")
-    unknown = set(q.data) - {"algorithm_start_s", "algorithm_end_s", "sim_end_s",
-                             "analysis_window_s"}
+    for key in ("analysis_window_s", "path_window_s"):
+        if q.has(key):
+            out[key[:-2]] = _window(q, key)
+    allowed = ("algorithm_start_s", "algorithm_end_s", "sim_end_s", "analysis_window_s",
+               "path_window_s")
+    unknown = sorted(set(q.data) - set(allowed))
     if unknown:
-        raise q.error(sorted(unknown)[0], q.data[sorted(unknown)[0]],
-                      "one of algorithm_start_s, algorithm_end_s, sim_end_s, analysis_window_s")
+        raise q.error(unknown[0], q.data[unknown[0]], f"one of {', '.join(allowed)}")
     return out
 
 
@@ -281,7 +286,7 @@ def _check_times(p: Protocol, sec: Section) -> None:
                         f"a time after algorithm_start_s ({p.algorithm_start})")
     if p.sim_end < p.algorithm_end:
         raise sec.error("sim_end_s", p.sim_end, f"at least algorithm_end_s ({p.algorithm_end})")
-    lo, hi = p.analysis_window
-    if lo < p.algorithm_start or hi > p.sim_end:
-        raise sec.error("analysis_window_s", list(p.analysis_window),
-                        f"a window inside [{p.algorithm_start}, {p.sim_end}]")
+    for key, (lo, hi) in (("analysis_window_s", p.analysis_window),
+                          ("path_window_s", p.path_window)):
+        if lo < p.algorithm_start or hi > p.sim_end:
+            raise sec.error(key, [lo, hi], f"a window inside [{p.algorithm_start}, {p.sim_end}]")

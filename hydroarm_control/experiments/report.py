@@ -328,7 +328,8 @@ def _protocol_section(pr: ProtocolReport, job: JobReport) -> str:
            f"{p.supply_pressure / 1e6:.0f} MPa; circle eq 36 centre {tuple(p.center)} m, "
            f"R {p.radius} m, w {p.omega} rad/s; start {tuple(round(math.degrees(v)) for v in p.start_joints)} deg; "
            f"algorithm {p.algorithm_start:g}-{p.algorithm_end:g} s, metrics over "
-           f"{p.analysis_window[0]:g}-{p.analysis_window[1]:g} s; paths compared with `{ref}`; "
+           f"{p.analysis_window[0]:g}-{p.analysis_window[1]:g} s; paths compared with `{ref}` over "
+           f"the stable period {p.path_window[0]:g}-{p.path_window[1]:g} s; "
            f"endpoint speeds and directions after a {p.motion_filter:g} s mean filter "
            "(`motion_filter_s`). "
            f"Source: {p.source}. Settings: `{Path(p.source_file).name}`.", ""]

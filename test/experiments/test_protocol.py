@@ -23,6 +23,8 @@ def test_section_4_2_holds_the_papers_settings() -> None:
     assert p.start_joints == pytest.approx(tuple(math.radians(d) for d in (0, -30, 0, 60, 0, 0, 0)))
     assert (p.algorithm_start, p.algorithm_end) == (10.0, 40.0)
     assert p.analysis_window == (10.0, 40.0)
+    # the stable period of Figures 11/14 starts after the approach and ends before the stop
+    assert 10.0 < p.path_window[0] < p.path_window[1] < 40.0
     assert [r.method for r in p.runs] == ["pseudo_inverse", "flow_optimization", "optimal"]
 
 
@@ -54,6 +56,8 @@ def test_quick_variants_shorten_time_but_keep_everything_else() -> None:
         assert q.q_max == f.q_max and q.q_f == f.q_f and q.runs == f.runs
         assert q.reference.protocol == f.reference.protocol + "_quick"
         assert q.algorithm_start <= q.analysis_window[0] < q.analysis_window[1] <= q.sim_end
+        assert q.algorithm_start <= q.path_window[0] < q.path_window[1] <= q.algorithm_end
+        assert q.path_window[1] - q.path_window[0] >= 2.0  # enough of a lap to compare paths
 
 
 def test_references_are_ordered_first_and_brought_along_when_not_asked_for() -> None:
@@ -81,6 +85,8 @@ def _write(tmp_path: Path, text: str) -> Path:
     ("radius_m: 0.4=>radius_m: zero", "protocol.circle.radius_m"),
     ("analysis_window_s: [10.0, 40.0]=>analysis_window_s: [40.0, 10.0]",
      "protocol.analysis_window_s"),
+    ("path_window_s: [15.0, 39.5]=>path_window_s: [5.0, 39.5]", "protocol.path_window_s"),
+    ("motion_filter_s: 0.3=>motion_filter_s: 0", "protocol.motion_filter_s"),
 ])
 def test_bad_protocol_files_name_the_key(tmp_path: Path, edit: str, key: str) -> None:
     path = _write(tmp_path, edit)

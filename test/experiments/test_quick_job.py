@@ -82,7 +82,7 @@ def _errors(job: dict, protocol: str, name: str) -> dict:
     p = job["protocols"][protocol]
     ref = job["runs"][("section_4_2", p.reference.run)]
     a = analyse(job["runs"][(protocol, name)], smoothed_reference(ref, p.motion_filter),
-                _window(job, protocol), model=job["model"], lower_bound=False,
+                Window.parse(p.path_window), model=job["model"], lower_bound=False,
                 velocity_filter=p.motion_filter)
     return a.values
 
