@@ -22,10 +22,10 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from hydroarm_control.nodes.common import make_executor
 from hydroarm_msgs_py import qos, topics
 from test.ros_env import fresh_domain_environment
 
@@ -96,12 +96,14 @@ class Probe:
 
 
 class RosSession:
-    """rclpy on a private Context, spun by a background MultiThreadedExecutor."""
+    """rclpy on a private Context, spun by an executor in a background thread."""
 
     def __init__(self, domain_id: int | None = None) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        # The nodes' own executor (rclpy's C++ EventsExecutor): a Python executor falls behind
+        # a 100 Hz loop with a probe on five topics.
+        self.executor = make_executor(self.context)
         self.nodes: list[Node] = []
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()

@@ -1,0 +1,44 @@
+"""config/nodes.yaml is a valid rcl params file whose every key is a declared parameter of its
+node, and every node starts on it (values as written)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
+from hydroarm_control.nodes.planner import PlannerNode
+from hydroarm_control.nodes.target_generator import TargetGeneratorNode
+from hydroarm_control.nodes.valve_controller import ValveControllerNode
+from hydroarm_sim.node import SimPlantNode
+from test.nodes.harness import ros_session
+
+pytestmark = pytest.mark.ros
+
+PARAMS = Path(__file__).resolve().parents[2] / "config" / "nodes.yaml"
+NODES = {"target_generator": TargetGeneratorNode, "planner": PlannerNode,
+         "flow_optimizer": FlowOptimizerNode, "valve_controller": ValveControllerNode,
+         "sim_plant": SimPlantNode}
+
+
+def test_every_node_starts_on_the_params_file_and_knows_every_key() -> None:
+    data = yaml.safe_load(PARAMS.read_text())
+    common = data["/**"]["ros__parameters"]
+    assert set(data) == {"/**", *NODES}
+    with ros_session() as ros:
+        for name, cls in NODES.items():
+            node = cls(context=ros.context,
+                       cli_args=["--ros-args", "--params-file", str(PARAMS)])
+            try:
+                for key, value in {**common, **data[name]["ros__parameters"]}.items():
+                    assert node.has_parameter(key), f"{name}: {key} is not a parameter"
+                    got = node.get_parameter(key).value
+                    if isinstance(value, float):
+                        assert math.isclose(got, value), (name, key, got, value)
+                    else:
+                        assert got == value, (name, key, got, value)
+            finally:
+                node.destroy_node()
