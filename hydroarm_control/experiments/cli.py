@@ -142,7 +142,7 @@ def _analyse(planned: Sequence[PlannedRun], *, bound: bool, log: Log) -> tuple[
     return metrics, analyses, data
 
 
-def _compare_table(protocol: Protocol, metrics: Mapping[str, RunMetrics],
+def compare_table_text(protocol: Protocol, metrics: Mapping[str, RunMetrics],
                    analyses: Mapping[str, object]) -> str:
     from hydroarm_control.bags.compare import table_from_analyses
 
@@ -236,7 +236,7 @@ def command(argv: Sequence[str] | None = None) -> int:
     for p in protocols:
         runs = metrics.get(p.name, {})
         checks = protocol_checks(p.base_name, p.name, runs)
-        table = _compare_table(p, runs, analyses.get(p.name, {}))
+        table = compare_table_text(p, runs, analyses.get(p.name, {}))
         log("")
         log(f"== {p.title}" + (" (quick)" if p.is_quick else ""))
         log(table)

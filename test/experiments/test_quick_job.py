@@ -190,3 +190,28 @@ def test_the_printed_tables_and_the_report_state_every_check(job: dict) -> None:
             assert f"figures/{p.name}/{name}" in report
     # every paper direction passes (the test above asserts each from the bags)
     assert not [c for c in checks if c.startswith("FAIL") and "optimal:" not in c]
+
+
+def test_a_run_made_again_alone_gives_the_same_bag(job: dict, tmp_path: Path) -> None:
+    """Lock-step on sim time: the job ran two runs at a time; the same run made again on its own
+    (another domain, another load) records the same states, bit for bit. Only the number of
+    step-0 messages the plant re-sends while the chain starts up may differ."""
+    from hydroarm_control.experiments.job import plan_job, run_job
+
+    protocol = job["protocols"]["section_4_3"]
+    planned = [pr for pr in plan_job([protocol], tmp_path)
+               if pr.run.name == "anti_saturation_flow_optimization"]
+    (record,) = run_job(planned, progress=lambda s: None)
+    assert record.deterministic is True  # no plant step without the chain's command
+    again = load_run(planned[0].bag_dir, job["model"])
+    first = job["runs"][("section_4_3", "anti_saturation_flow_optimization")]
+
+    def unique(t: np.ndarray, *cols: np.ndarray) -> list[np.ndarray]:
+        _, idx = np.unique(t, return_index=True)
+        return [t[idx], *(c[idx] for c in cols)]
+
+    for a, b in ((unique(first.t_state, first.q, first.qdot), unique(again.t_state, again.q,
+                                                                     again.qdot)),
+                 (unique(first.t_hps, first.pump_flow), unique(again.t_hps, again.pump_flow))):
+        for x, y in zip(a, b):
+            assert np.array_equal(x, y)
