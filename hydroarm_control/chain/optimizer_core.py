@@ -8,9 +8,9 @@ publishes, stamped t:
 - a joint setpoint: velocity q_dot [rad/s] and the position integrated over one control step,
   q_set(t + T) = q_set(t) + q_dot T, from the optimizer's own previous setpoint (so the PID gets
   a smooth reference rather than the noisy measurement). The setpoint is initialised from the
-  measured position and re-synchronised to it after a pause, a method change or when the two
-  differ by more than `resync_threshold` on some joint. q_dot is clipped by
-  `joint_velocity_bounds` so q_set never passes a joint limit (less `limit_margin`);
+  measured position and re-synchronised to it after a pause or when the two differ by more
+  than `resync_threshold` on some joint (a method change keeps integrating). q_dot is clipped
+  by `joint_velocity_bounds` so q_set never passes a joint limit (less `limit_margin`);
 - a flow estimate (per-joint flows, eq 19; demand before/after eqs 20-22; Q_f, Q_max, Q_l, k_n,
   saturated, method, compute time);
 - a status code (`hydroarm_msgs_py.status.Status`, the most severe that holds).
@@ -100,8 +100,7 @@ class OptimizerCore:
     def set_method(self, name: str) -> None:
         """Switch the resolution method (UnknownMethodError lists the available ones)."""
         self.resolver.method = name
-        self.resolver.reset()
-        self._q_set = None  # re-synchronise: a new method, a fresh reference
+        self.resolver.reset()  # no warm start across methods; the setpoint integrates on
         self.events.append(f"method set to {name}")
 
     def set_supply(self, *, q_f: float | None = None, q_max: float | None = None) -> None:
