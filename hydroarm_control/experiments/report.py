@@ -181,7 +181,10 @@ def _paper_rows(pr: ProtocolReport) -> list[list[str]]:
         d = DISPLAY.get(key)
         paper_si = f.value / d.factor if d else f.value
         diff = _pct(ours, paper_si)
-        rows.append([f.run, d.label if d else f.metric, f"{fmt(ours, key)}",
+        label = f.run
+        if f.metric == "unsaturated_peak_flow" and unsat is not None:
+            label = f"{f.run} ({unsat.run}: pump flow peak)"
+        rows.append([label, d.label if d else f.metric, f"{fmt(ours, key)}",
                      f"{f.value:g}", f.unit, _p(diff), f.source])
     return rows
 
