@@ -9,7 +9,9 @@ sampled step, solved offline).
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -19,8 +21,11 @@ from hydroarm_control.bags.analysis import (
     RunData,
     Window,
     analyse,
+    load_run,
     lower_bound_average,
 )
+from hydroarm_control.bags.errors import BagError
+from hydroarm_control.experiments.job import PlannedRun
 from hydroarm_control.experiments.metrics import RunMetrics
 from hydroarm_control.experiments.protocol import Protocol, RunSpec
 from hydroarm_control.model.arm import ArmModel
@@ -164,3 +169,38 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
         bag=data.path,
     )
     return metrics, a
+
+
+@dataclass(frozen=True)
+class JobAnalysis:
+    """Every run of a job: metrics and bag analyses by protocol then run, loaded runs by
+    (protocol, run)."""
+
+    metrics: Mapping[str, Mapping[str, RunMetrics]]
+    analyses: Mapping[str, Mapping[str, Analysis]]
+    data: Mapping[tuple[str, str], RunData]
+
+
+def analyse_job(planned: Sequence[PlannedRun], model: ArmModel, *, bound: bool = True,
+                log: Callable[[str], None] = print) -> JobAnalysis:
+    """RunMetrics and bag analyses of every run, by protocol then run name, and the loaded
+    runs by (protocol, run)."""
+    data: dict[tuple[str, str], RunData] = {}
+    for pr in planned:
+        data[(pr.protocol.name, pr.run.name)] = load_run(pr.bag_dir, model)
+    metrics: dict[str, dict[str, RunMetrics]] = {}
+    analyses: dict[str, dict[str, Analysis]] = {}
+    for pr in planned:
+        ref_key = (pr.protocol.reference.protocol, pr.protocol.reference.run)
+        ref = data.get(ref_key)
+        if ref is None:
+            raise BagError(f"{pr.label}: reference run {'/'.join(ref_key)} has no bag")
+        t0 = time.monotonic()
+        m, a = run_metrics(data[(pr.protocol.name, pr.run.name)], ref, pr.protocol, pr.run,
+                           model, bound=bound)
+        metrics.setdefault(pr.protocol.name, {})[pr.run.name] = m
+        analyses.setdefault(pr.protocol.name, {})[pr.run.name] = a
+        log(f"  analysed {pr.label} in {time.monotonic() - t0:.1f} s")
+    return JobAnalysis(metrics, analyses, data)
+
+

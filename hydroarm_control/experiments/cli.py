@@ -16,7 +16,6 @@ run failed, 2 on a bad protocol file, 3 with --strict when a check FAILs).
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import shlex
@@ -24,43 +23,26 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from hydroarm_control.experiments.checks import Check, protocol_checks, speed_won_back
+from hydroarm_control.experiments.analysis import analyse_job
+from hydroarm_control.experiments.assumptions import assumptions, pid_assumptions
+from hydroarm_control.experiments.checks import protocol_checks
 from hydroarm_control.experiments.job import PlannedRun, plan_job, run_job
 from hydroarm_control.experiments.launch import RunFailed
-from hydroarm_control.experiments.metrics import RunMetrics
 from hydroarm_control.experiments.protocol import Protocol, load_protocols
-from hydroarm_control.experiments.reference import figures_for
+from hydroarm_control.experiments.report import JobReport, ProtocolReport, write_report
+from hydroarm_control.experiments.tables import compare_table_text
+from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.errors import HydroarmError
+
+if TYPE_CHECKING:
+    from hydroarm_control.bags.analysis import RunData
 
 Log = Callable[[str], None]
 # Runs are latency-bound (DDS round trips between six processes), so two share two cores well.
 DEFAULT_JOBS = min(2, os.cpu_count() or 1)
-
-# The paper's figures shown in the compare table: our metric key -> `hydroarm-bag` metric key.
-COMPARE_KEYS: Mapping[str, str] = {
-    "mean_system_flow": "avg_system_flow_lpm",
-    "mean_theoretical_flow": "avg_theoretical_joint_flow_lpm",
-    "energy": "energy_kj",
-    "mean_power_change": "avg_power_w",
-    "mean_endpoint_speed": "avg_filtered_speed_mm_s",
-    "max_position_error": "max_position_error_mm",
-    "mean_position_error": "avg_position_error_mm",
-    "max_direction_error": "max_direction_error_deg",
-    "unsaturated_peak_flow": "peak_unsaturated_demand_lpm",
-    "mean_compute_time": "compute_time_mean_ms",
-}
-
-
-@dataclass(frozen=True)
-class ProtocolOutcome:
-    protocol: Protocol
-    metrics: dict[str, RunMetrics]
-    checks: list[Check]
-    table_text: str
-    figures: tuple[str, ...]
 
 
 def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -105,91 +87,8 @@ def _git_commit() -> str:
     return out.stdout.strip() if out.returncode == 0 else ""
 
 
-def paper_cells(protocol: str) -> dict[str, str]:
-    """The compare table's `paper` column: hydroarm-bag metric key -> the paper's figures."""
-    cells: dict[str, list[str]] = {}
-    for f in figures_for(protocol):
-        key = COMPARE_KEYS.get(f.metric)
-        if key is None:
-            continue
-        text = f"{f.run} {f.value:g}" + (" (change)" if f.metric == "mean_power_change" else "")
-        cells.setdefault(key, []).append(text)
-    return {k: "; ".join(v) for k, v in cells.items()}
-
-
-def _analyse(planned: Sequence[PlannedRun], *, bound: bool, log: Log) -> tuple[
-        dict[str, dict[str, RunMetrics]], dict[str, dict[str, object]], dict[tuple[str, str],
-                                                                              object]]:
-    """RunMetrics and bag analyses of every run, by protocol then run name, and the loaded
-    runs by (protocol, run)."""
-    from hydroarm_control.bags.analysis import load_run
-    from hydroarm_control.experiments.analysis import run_metrics
-    from hydroarm_control.model.arm import ArmModel
-
-    model = ArmModel.from_config()
-    data = {}
-    for pr in planned:
-        data[(pr.protocol.name, pr.run.name)] = load_run(pr.bag_dir, model)
-    metrics: dict[str, dict[str, RunMetrics]] = {}
-    analyses: dict[str, dict[str, object]] = {}
-    for pr in planned:
-        ref_key = (pr.protocol.reference.protocol, pr.protocol.reference.run)
-        ref = data.get(ref_key)
-        if ref is None:
-            raise HydroarmError(f"{pr.label}: reference run {'/'.join(ref_key)} has no bag")
-        t0 = time.monotonic()
-        m, a = run_metrics(data[(pr.protocol.name, pr.run.name)], ref, pr.protocol, pr.run,
-                           model, bound=bound)
-        metrics.setdefault(pr.protocol.name, {})[pr.run.name] = m
-        analyses.setdefault(pr.protocol.name, {})[pr.run.name] = a
-        log(f"  analysed {pr.label} in {time.monotonic() - t0:.1f} s")
-    return metrics, analyses, data
-
-
-def compare_table_text(protocol: Protocol, metrics: Mapping[str, RunMetrics],
-                   analyses: Mapping[str, object]) -> str:
-    from hydroarm_control.bags.compare import table_from_analyses
-
-    names = list(analyses)
-    baseline = "pseudo_inverse" if "pseudo_inverse" in names else 0
-    won = None
-    aso = metrics.get("anti_saturation")
-    unl = next((m for m in metrics.values() if m.role == "unsaturated"), None)
-    if aso is not None and unl is not None:
-        won = []
-        for n in names:
-            w = speed_won_back(metrics[n], aso, unl)
-            won.append(None if not math.isfinite(w) else 100.0 * w)
-    table = table_from_analyses([analyses[n] for n in names], baseline=baseline,
-                                speed_won_back=won)
-    table = _with_filtered_speed(table, protocol)
-    return table.with_column("paper", paper_cells(protocol.name)).to_text()
-
-
-def _with_filtered_speed(table: object, protocol: Protocol) -> object:
-    """The table with the Figure 13 (mean-filtered) endpoint speed after the path-length one."""
-    from dataclasses import replace
-
-    from hydroarm_control.bags import metrics as bm
-    from hydroarm_control.bags.analysis import MetricSpec
-    from hydroarm_control.bags.compare import Row
-    from hydroarm_control.experiments.analysis import FILTERED_SPEED_KEY
-
-    spec = MetricSpec(FILTERED_SPEED_KEY,
-                      f"average endpoint speed, {protocol.motion_filter:g} s mean filter", "mm/s", 2)
-    values = tuple(a[FILTERED_SPEED_KEY] for a in table.analyses)
-    b = table.baseline
-    row = Row(spec, values, tuple(None if i == b else bm.percent_change(x, values[b])
-                                  for i, x in enumerate(values)))
-    rows = list(table.rows)
-    at = next((i + 1 for i, r in enumerate(rows) if r.spec.key == "avg_endpoint_speed_mm_s"),
-              len(rows))
-    rows.insert(at, row)
-    return replace(table, rows=tuple(rows))
-
-
-def _plots(planned: Sequence[PlannedRun], protocol: Protocol, data: Mapping[tuple[str, str],
-           object], out_dir: Path, log: Log) -> tuple[str, ...]:
+def _plots(planned: Sequence[PlannedRun], protocol: Protocol,
+           data: Mapping[tuple[str, str], RunData], out_dir: Path, log: Log) -> tuple[str, ...]:
     """The plot command's figures of one protocol, under out_dir/figures/<protocol>/."""
     from hydroarm_control.bags.plots import plot_runs
 
@@ -228,25 +127,23 @@ def command(argv: Sequence[str] | None = None) -> int:
         walls = {r.planned.label: r.wall_time for r in records}
         counters = {r.planned.label: r.plant for r in records}
     try:
-        metrics, analyses, data = _analyse(planned, bound=not args.no_bound, log=log)
+        result = analyse_job(planned, ArmModel.from_config(), bound=not args.no_bound, log=log)
     except HydroarmError as err:
         print(f"ERROR: {err}", file=sys.stderr)
         return 1
-    from hydroarm_control.experiments.assumptions import assumptions, pid_assumptions
-    from hydroarm_control.experiments.report import JobReport, ProtocolReport, write_report
 
     out_dir = args.out.parent
     reports = []
     for p in protocols:
-        runs = metrics.get(p.name, {})
+        runs = dict(result.metrics.get(p.name, {}))
         checks = protocol_checks(p.base_name, p.name, runs)
-        table = compare_table_text(p, runs, analyses.get(p.name, {}))
+        table = compare_table_text(p, runs, result.analyses.get(p.name, {}))
         log("")
         log(f"== {p.title}" + (" (quick)" if p.is_quick else ""))
         log(table)
         for c in checks:
             log(c.line)
-        figures = () if args.no_plots else _plots(planned, p, data, out_dir, log)
+        figures = () if args.no_plots else _plots(planned, p, result.data, out_dir, log)
         reports.append(ProtocolReport(p, runs, tuple(checks), table, figures,
                                       {pr.run.name: str(pr.bag_dir) for pr in planned
                                        if pr.protocol.name == p.name}))
