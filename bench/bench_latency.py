@@ -14,7 +14,6 @@ Goal (issue 4): p99 < 2 ms at 100 Hz.
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
@@ -30,14 +29,38 @@ RATES = ((100.0, 600), (500.0, 1500))  # (Hz, samples)
 WARMUP = 100
 
 
-def _env() -> dict[str, str]:
+def _env(domain: int) -> dict[str, str]:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
-    env["ROS_DOMAIN_ID"] = str(1 + (os.getpid() * 11 + 57) % 100)
+    env["ROS_DOMAIN_ID"] = str(domain)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+def _quiet_domain() -> int:
+    """A ROS_DOMAIN_ID in 1..100 where nobody else on this machine talks (loopback only)."""
+    import rclpy  # noqa: TID251
+    from rclpy.context import Context
+    from rclpy.node import Node  # noqa: TID251
+
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    start = os.getpid() * 11
+    for k in range(20):
+        domain = 1 + (start + 37 * k) % 100
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        try:
+            node = Node("bench_domain_probe", context=ctx)
+            time.sleep(0.7)
+            busy = [n for n in node.get_node_names() if n != "bench_domain_probe"]
+            node.destroy_node()
+        finally:
+            ctx.try_shutdown()
+        if not busy:
+            return domain
+    return 1 + start % 100
 
 
 def _stats(ms: np.ndarray) -> str:
@@ -84,6 +107,10 @@ class _Client:
         self.node.create_subscription(JointState, topics.VALVE_COMMAND.resolve(p), self._reply,
                                       qos.RELIABLE)
         self.node.create_subscription(JointState, "/bench/echo_out", self._reply, qos.RELIABLE)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.health: dict[str, dict[str, str]] = {}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._health, qos.RELIABLE)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -101,6 +128,22 @@ class _Client:
         stamp = self._stamp_to_ns(msg.header.stamp)
         with self._lock:
             self.got.setdefault(stamp, now)
+
+    def _health(self, msg) -> None:  # type: ignore[no-untyped-def]
+        with self._lock:
+            for st in msg.status:
+                self.health[st.name] = {kv.key: kv.value for kv in st.values}
+
+    def counters(self) -> str:
+        """The chain nodes' non-zero event counters (why samples were lost, if they were)."""
+        with self._lock:
+            parts = []
+            for name in ("planner", "flow_optimizer", "valve_controller"):
+                values = self.health.get(name, {})
+                events = {k: v for k, v in values.items() if v.isdigit() and int(v) > 0
+                          and k not in ("steps",) and not k.startswith(("source/", "status/"))}
+                parts.append(f"{name}: {events or 'none'}")
+            return "; ".join(parts)
 
     def ready(self, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
@@ -150,12 +193,13 @@ class _Client:
 
 
 def main() -> int:
-    env = _env()
+    env = _env(_quiet_domain())
     bin_dir = Path(sys.executable).parent
     root = Path(__file__).resolve().parents[1]
     procs: list[subprocess.Popen[bytes]] = []
     client = None
-    log_dir = Path(os.environ.get("BENCH_LOG_DIR", "/tmp")) / f"hydroarm_bench_latency_{os.getpid()}"
+    log_dir = Path(os.environ.get("BENCH_LOG_DIR", "/tmp")) / \
+        f"hydroarm_bench_latency_{os.getpid()}"
     log_dir.mkdir(parents=True, exist_ok=True)
     try:
         for exe in ("planner", "flow_optimizer", "valve_controller"):
@@ -174,6 +218,8 @@ def main() -> int:
             return 1
         print("joint_states -> valve_command through planner, flow_optimizer, valve_controller "
               "(3 processes, 4 hops); baseline: bare echo node (2 hops)")
+        print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
+              f"on {os.cpu_count()} cores (other work inflates the tails)")
         ok = True
         for rate, samples in RATES:
             base = client.run(rate, samples, echo=True)
@@ -185,6 +231,8 @@ def main() -> int:
                 print(f"         {lost} of {samples} chain samples got no valve command")
             if chain.size < 0.9 * samples:
                 ok = False
+                time.sleep(1.1)  # the nodes' 1 Hz health
+                print(f"         counters: {client.counters()}")
             if rate == 100.0 and chain.size:
                 p99 = float(np.percentile(chain, 99))
                 verdict = "met" if p99 < GOAL_P99_MS else "NOT met"
@@ -203,7 +251,6 @@ def main() -> int:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
-        _ = math
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from test.ros_env import fresh_domain_environment
+from test.nodes.harness import quiet_domain_environment
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV_BIN = Path(sys.executable).parent
@@ -42,7 +42,7 @@ def _setup_py_executables() -> set[str]:
 def install(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, str]]:
     """colcon build --symlink-install into a temp dir; the environment after sourcing it."""
     base = tmp_path_factory.mktemp("colcon")
-    env = fresh_domain_environment()
+    env = quiet_domain_environment()
     result = subprocess.run(
         [str(VENV_BIN / "colcon"), "--log-base", str(base / "log"), "build", "--symlink-install",
          "--base-paths", str(ROOT), "--build-base", str(base / "build"),

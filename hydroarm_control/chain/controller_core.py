@@ -69,7 +69,7 @@ class ControllerCore:
         self._states: StampBuffer[JointSample] = StampBuffer(64)
         self._js_guard = StampGuard(settings.stamps)
         self._sp_guard = StampGuard(settings.stamps)
-        self._pending: JointSetpoint | None = None
+        self._pending: StampBuffer[JointSetpoint] = StampBuffer(64)  # waiting for their state
         self._last: ControllerOutput | None = None
         self._last_step_ns: int | None = None
         self._last_js_ns: int | None = None  # node clock at the newest joint state
@@ -91,16 +91,11 @@ class ControllerCore:
             return None
         self._states.put(sample.stamp_ns, sample)
         self._last_js_ns = now_ns
-        pending = self._pending
-        if pending is None:
+        if not len(self._pending):
             return None
-        if pending.stamp_ns == sample.stamp_ns:
-            self._pending = None
-            return self._step(pending, sample, now_ns)
-        if pending.stamp_ns < sample.stamp_ns:
-            self._pending = None
-            self.counters.inc("unpaired_setpoints")
-        return None
+        self.counters.inc("unpaired_setpoints", self._pending.drop_older_than(sample.stamp_ns))
+        setpoint = self._pending.pop(sample.stamp_ns)
+        return None if setpoint is None else self._step(setpoint, sample, now_ns)
 
     def on_setpoint(self, setpoint: JointSetpoint, now_ns: int | None
                     ) -> ControllerOutput | None:
@@ -121,7 +116,7 @@ class ControllerCore:
         if latest is not None and latest[0] > setpoint.stamp_ns:
             self.counters.inc("unpaired_setpoints")
             return None
-        self._pending = setpoint
+        self._pending.put(setpoint.stamp_ns, setpoint)
         return None
 
     def check_stale(self, now_ns: int | None) -> ControllerOutput | None:

@@ -83,7 +83,8 @@ class OptimizerCore:
         self._states: StampBuffer[JointSample] = StampBuffer(64)
         self._js_guard = StampGuard(settings.stamps)
         self._cmd_guard = StampGuard(settings.stamps)
-        self._pending: EndpointVelocity | None = None
+        # Commands whose joint state has not arrived yet (one in lock-step; a few under load).
+        self._pending: StampBuffer[EndpointVelocity] = StampBuffer(64)
         self._q_set: np.ndarray | None = None
         self._paused = False
         self._last: OptimizerOutput | None = None
@@ -136,16 +137,13 @@ class OptimizerCore:
             self.reject("joint_states", err)
             return None
         self._states.put(sample.stamp_ns, sample)
-        pending = self._pending
-        if pending is None:
+        if not len(self._pending):
             return None
-        if pending.stamp_ns == sample.stamp_ns:
-            self._pending = None
-            return self._step(pending, sample, now_ns)
-        if pending.stamp_ns < sample.stamp_ns:  # its joint state never came
-            self._pending = None
-            self.counters.inc("unpaired_commands")
-        return None
+        # Joint states arrive in stamp order: a pending command older than this one never
+        # gets its state.
+        self.counters.inc("unpaired_commands", self._pending.drop_older_than(sample.stamp_ns))
+        command = self._pending.pop(sample.stamp_ns)
+        return None if command is None else self._step(command, sample, now_ns)
 
     def on_command(self, command: EndpointVelocity, now_ns: int | None
                    ) -> OptimizerOutput | None:
@@ -166,7 +164,7 @@ class OptimizerCore:
         if latest is not None and latest[0] > command.stamp_ns:
             self.counters.inc("unpaired_commands")
             return None
-        self._pending = command  # its joint state is still on the way
+        self._pending.put(command.stamp_ns, command)  # its joint state is still on the way
         return None
 
     def idle_status(self, now_ns: int | None) -> Status | None:

@@ -92,6 +92,16 @@ class StampBuffer(Generic[T]):
     def get(self, stamp_ns: int) -> T | None:
         return self._items.get(stamp_ns)
 
+    def pop(self, stamp_ns: int) -> T | None:
+        return self._items.pop(stamp_ns, None)
+
+    def drop_older_than(self, stamp_ns: int) -> int:
+        """Remove every item stamped before `stamp_ns`; returns how many."""
+        old = [s for s in self._items if s < stamp_ns]
+        for s in old:
+            del self._items[s]
+        return len(old)
+
     def latest(self) -> tuple[int, T] | None:
         if not self._items:
             return None

@@ -99,6 +99,9 @@ class RosSession:
     """rclpy on a private Context, spun by an executor in a background thread."""
 
     def __init__(self, domain_id: int | None = None) -> None:
+        if domain_id is None:  # a domain of its own, so nothing else on the machine interferes
+            domain_id = int(quiet_domain_environment()["ROS_DOMAIN_ID"])
+        self.domain_id = domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         # The nodes' own executor (rclpy's C++ EventsExecutor): a Python executor falls behind
@@ -161,11 +164,31 @@ def param_arg(value: Any) -> str:
     return str(value)
 
 
+def quiet_domain_environment(tries: int = 10, listen: float = 0.7) -> dict[str, str]:
+    """`fresh_domain_environment()`, skipping domains where other participants already talk
+    (other test processes on this machine pick domains from the same 1..100)."""
+    env = fresh_domain_environment()
+    for _ in range(tries):
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
+        try:
+            node = Node("domain_probe", context=ctx)
+            time.sleep(listen)
+            others = [n for n in node.get_node_names() if n != "domain_probe"]
+            node.destroy_node()
+        finally:
+            ctx.try_shutdown()
+        if not others:
+            return env
+        env = fresh_domain_environment()
+    return env
+
+
 class Chain:
-    """Executables as subprocesses on one fresh loopback domain."""
+    """Executables as subprocesses on one fresh, quiet loopback domain."""
 
     def __init__(self, log_dir: Path, env: Mapping[str, str] | None = None) -> None:
-        self.env = dict(env) if env is not None else fresh_domain_environment()
+        self.env = dict(env) if env is not None else quiet_domain_environment()
         self.env["PYTHONUNBUFFERED"] = "1"
         self.log_dir = log_dir
         self.procs: dict[str, subprocess.Popen[bytes]] = {}

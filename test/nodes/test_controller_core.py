@@ -136,3 +136,12 @@ def test_the_real_pid_through_the_core_stays_in_range_over_random_inputs(arm) ->
                                              rng.normal(0, 1, 7)), t)
         u = out.command.opening
         assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0)
+
+
+def test_setpoints_waiting_for_their_states_are_answered_and_orphans_counted() -> None:
+    core = _core(RecordingPid())
+    for k in (1, 2, 3):
+        assert core.on_setpoint(_sp(k * T), k * T) is None
+    assert core.on_joint_state(_js(2 * T), 3 * T).command.stamp_ns == 2 * T  # 1 never came
+    assert core.on_joint_state(_js(3 * T), 3 * T).command.stamp_ns == 3 * T
+    assert core.counters["unpaired_setpoints"] == 1

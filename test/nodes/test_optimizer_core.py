@@ -200,3 +200,16 @@ def test_halted_at_a_singularity_commands_zero_velocity(arm) -> None:  # noqa: A
     out = _step(core, arm, T, q, [0.0, 0.2, 0.0])
     assert out.status is Status.HALTED_AT_SINGULARITY
     np.testing.assert_array_equal(out.setpoint.velocity, np.zeros(arm.n))
+
+
+def test_several_commands_waiting_for_their_states_are_all_answered_in_order(arm) -> None:  # noqa: ANN001
+    # Under load the command queue can run ahead of the joint-state queue.
+    core = _core(arm)
+    q = np.array(arm.config.planner.start_joints)
+    names = arm.joint_names
+    for k in (1, 2, 3):
+        assert core.on_command(EndpointVelocity(k * T, [0.0, 0.1, 0.0]), k * T) is None
+    outs = [core.on_joint_state(JointSample(k * T, names, q, np.zeros(7)), 3 * T)
+            for k in (1, 2, 3)]
+    assert [o.setpoint.stamp_ns for o in outs] == [T, 2 * T, 3 * T]
+    assert core.counters["unpaired_commands"] == 0

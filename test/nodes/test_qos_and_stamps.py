@@ -99,3 +99,12 @@ def test_counters_count_rejections_by_topic_and_reason() -> None:
     c.reject("cmd_vel", "non_finite")
     assert c["rejected"] == 3 and c["rejected/joint_states/non_finite"] == 2
     assert c["never"] == 0
+
+
+def test_stamp_buffer_pops_and_drops_older_items() -> None:
+    b: StampBuffer[str] = StampBuffer(8)
+    for t in (1, 2, 3, 5):
+        b.put(t, f"s{t}")
+    assert b.pop(2) == "s2" and b.pop(2) is None
+    assert b.drop_older_than(4) == 2  # 1 and 3
+    assert b.latest() == (5, "s5") and len(b) == 1
