@@ -62,7 +62,8 @@ def parameter_specs() -> list[ParamSpec]:
     available = sorted(methods())
     return [
         PREFIX_SPEC,
-        ParamSpec("method", r.method, "Redundancy resolution method (changeable at run time).",
+        ParamSpec("method", r.method,
+                  "Redundancy resolution method (the hydroarm_control.resolution registry).",
                   choices=available, read_only=False),
         ParamSpec("q_f_lpm", h.q_f / LPM, "Eq 20 flow threshold Q_f [L/min].", lo=0.01,
                   hi=1000.0),

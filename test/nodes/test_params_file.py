@@ -42,3 +42,15 @@ def test_every_node_starts_on_the_params_file_and_knows_every_key() -> None:
                         assert got == value, (name, key, got, value)
             finally:
                 node.destroy_node()
+
+
+def test_docs_list_every_parameter_of_every_node() -> None:
+    import importlib
+
+    text = (PARAMS.parents[1] / "docs" / "nodes.md").read_text()
+    sections = text.split("#### ")
+    for name, cls in NODES.items():
+        section = next(s for s in sections if s.startswith(name + "\n"))
+        specs = importlib.import_module(cls.__module__).parameter_specs()
+        missing = [s.name for s in specs if f"`{s.name}`" not in section]
+        assert not missing, f"docs/nodes.md, {name}: {missing} not documented"
