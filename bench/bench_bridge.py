@@ -12,6 +12,10 @@ In the same run, two child processes on 127.0.0.1 answer a 100 Hz stream of data
 Round trip = host clock from before `submit_valves` to the accepted acking state. Medians and
 p99 of both are printed; goal: bridge p99 < 1 ms at 100 Hz.
 
+Also timed (not a goal, the figures docs/hardware_bridge.md quotes): how late after its timeout
+the core's receive loop declares the state stale when the target goes silent, and sends null
+valves when commands stop (`TRIALS` trials each, against a raw loopback peer).
+
     python -m bench bridge
     python -m bench.bench_bridge --seconds 10
 """
@@ -162,6 +166,90 @@ def measure_bridge(n: int) -> tuple[np.ndarray, dict[str, int]]:
     return np.array(out) * 1e-6, {"missed": missed, **drops}
 
 
+TRIALS = 20
+
+
+def measure_timeouts(trials: int = TRIALS) -> tuple[np.ndarray, np.ndarray]:
+    """Lateness [ms] past the timeout of the stale status and of the first null valve."""
+    import dataclasses
+    import threading
+
+    from hydroarm_control.bridge import BridgeCore, CommandLimits, load_bridge_config
+    from hydroarm_control.model import load_config
+    from hydroarm_msgs_py import udp_codec as c
+
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.bind((LOOPBACK, 0))
+    peer.settimeout(1.0)
+    cfg = load_bridge_config()
+    cfg = dataclasses.replace(cfg, link=dataclasses.replace(
+        cfg.link, local_address=LOOPBACK, local_port=0, peer_address=LOOPBACK,
+        peer_port=int(peer.getsockname()[1])))
+    core = BridgeCore(cfg, CommandLimits.from_config(load_config()))
+    stale_late: list[float] = []
+    null_late: list[float] = []
+    went_stale = threading.Event()
+    stop = threading.Event()
+    seq = [c.initial_sequence(time.time_ns())]
+
+    def send_state() -> None:
+        seq[0] += 1
+        peer.sendto(c.encode(c.TargetState(
+            seq[0], time.monotonic_ns(), (0.0,) * 7, (0.0,) * 7, 1.2e7, 1e-4, 0.0, 1.2e7,
+            4.4e-4, ((6e6, 6e6),) * 7, c.TargetStatus.ENABLED, 0)), core.local)
+
+    stale_at: list[int] = []
+
+    def on_events(ev: object) -> None:
+        if getattr(ev, "state_went_stale", False):
+            stale_at.append(time.monotonic_ns())
+            went_stale.set()
+
+    loop = threading.Thread(target=core.run, args=(stop, lambda a: None, on_events), daemon=True)
+    loop.start()
+    try:
+        for _ in range(trials):  # the target goes silent
+            went_stale.clear()
+            for _ in range(5):
+                send_state()
+                time.sleep(0.01)
+            time.sleep(0.002)
+            last = core._last_state_ns  # noqa: SLF001  (the core's own receive time)
+            if went_stale.wait(1.0) and last is not None:
+                stale_late.append((stale_at[-1] - last) * 1e-6 - cfg.state_timeout * 1e3)
+        stream = threading.Event()
+
+        def keep_fresh() -> None:
+            while not stream.is_set():
+                send_state()
+                time.sleep(0.01)
+
+        feeder = threading.Thread(target=keep_fresh, daemon=True)
+        feeder.start()
+        time.sleep(0.05)
+        for _ in range(trials):  # ROS commands stop
+            for _ in range(5):
+                core.submit_valves((0.1,) * 7)
+                time.sleep(0.01)
+            last_cmd = core.last_command_ns
+            while True:
+                data, _ = peer.recvfrom(4096)
+                msg = c.decode(data)
+                if isinstance(msg, c.ValveCommand) and msg.valves == (0.0,) * 7 and \
+                        msg.stamp_ns > (last_cmd or 0):
+                    null_late.append((time.monotonic_ns() - (last_cmd or 0)) * 1e-6
+                                     - cfg.command_timeout * 1e3)
+                    break
+        stream.set()
+        feeder.join(1.0)
+    finally:
+        stop.set()
+        loop.join(2.0)
+        core.close()
+        peer.close()
+    return np.array(stale_late), np.array(null_late)
+
+
 def _describe(ms: np.ndarray) -> str:
     if ms.size == 0:
         return "no samples"
@@ -184,6 +272,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if bridge.size == 0:
         print("  ERROR: no round trip completed")
         return 1
+    from hydroarm_control.bridge import load_bridge_config
+
+    cfg = load_bridge_config()
+    stale, null = measure_timeouts()
+    print(f"  stale status, past its {cfg.state_timeout * 1e3:g} ms timeout  : "
+          f"{_describe(stale)}")
+    print(f"  null valves, past its {cfg.command_timeout * 1e3:g} ms timeout : "
+          f"{_describe(null)}")
     p99 = float(np.percentile(bridge, 99))
     over = np.median(bridge) - np.median(echo)
     print(f"  bridge overhead over the raw echo (medians): {over:.3f} ms")

@@ -13,7 +13,8 @@ Every datagram, protocol version 1, little-endian::
     4      1    uint8    protocol version (1)
     5      1    uint8    message type (MessageType)
     6      2    uint16   payload length [bytes] (fixed per type, checked)
-    8      4    uint32   sequence number (per sender, +1 per datagram, wraps at 2^32)
+    8      4    uint32   sequence number (per sender, +1 per datagram, wraps at 2^32; starts at
+                         the sender's wall clock in ms mod 2^32, see `initial_sequence`)
     12     8    int64    sender timestamp [ns] (sender's clock; see hydroarm_control.bridge)
     20     n    payload  (float64 values in SI units, then uint32 fields)
     20+n   4    uint32   CRC-32 (zlib.crc32, IEEE 802.3) of bytes [0, 20+n)
@@ -366,6 +367,16 @@ def decode(data: bytes) -> Message:
         raise NonFiniteValue(str(err)) from None
     except EncodeError as err:
         raise OutOfRangeValue(str(err)) from None
+
+
+def initial_sequence(wall_ns: int) -> int:
+    """A sender's first sequence number: its wall clock in milliseconds, modulo 2^32.
+
+    A restarted sender then always continues *after* its previous run as long as it sent fewer
+    than one datagram per millisecond (100 Hz here) and restarts within 24 days, so the receiver
+    accepts it at once instead of dropping it as a replay until its resync silence has passed.
+    """
+    return (wall_ns // 1_000_000) % SEQUENCE_MODULO
 
 
 def sequence_newer(seq: int, last: int) -> bool:

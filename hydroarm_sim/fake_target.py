@@ -64,6 +64,7 @@ from hydroarm_msgs_py.udp_codec import (
     TargetStatus,
     ValveCommand,
     encode,
+    initial_sequence,
 )
 
 FloatArray = NDArray[np.float64]
@@ -136,7 +137,7 @@ class FakeTarget:
         self._last_ack = 0
         self._reply_pending = False
         self._timed_out = True
-        self._sequence = 0
+        self._sequence = initial_sequence(time.time_ns())
         self._lock = threading.Lock()
         self.stats = TargetStats()
         self.state = plant.reset(None if q0 is None else np.asarray(q0, dtype=np.float64))

@@ -41,6 +41,7 @@ from hydroarm_msgs_py.udp_codec import (
     TargetStatus,
     ValveCommand,
     encode,
+    initial_sequence,
 )
 
 _RTT_MEMORY = 256  # outbound send times remembered for the ack round trip
@@ -132,7 +133,7 @@ class BridgeCore:
                                                                            config.link.peer)
         self._filter = InboundFilter(config.link, frozenset({MessageType.STATE}))
         self._lock = threading.Lock()
-        self._sequence = 0
+        self._sequence = initial_sequence(time.time_ns())
         self._state_timeout = int(config.state_timeout * NS)
         self._command_timeout = int(config.command_timeout * NS)
         self._null_period = int(config.null_period * NS)

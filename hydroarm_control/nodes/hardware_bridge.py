@@ -50,6 +50,7 @@ from hydroarm_control.model.cylinders import CylinderGeometry
 from hydroarm_control.nodes.common import (
     PREFIX_SPEC,
     Health,
+    ParameterError,
     ParamSpec,
     declare_parameters,
     run_node,
@@ -126,6 +127,10 @@ class HardwareBridgeNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         params = declare_parameters(self, parameter_specs())
+        if self.get_parameter("use_sim_time").value:
+            raise ParameterError(NODE_NAME, "use_sim_time", True,
+                                 "false: the bridge runs on wall time, it has no /clock to follow "
+                                 "(run the chain without use_sim_time against a real arm)")
         self.config: BridgeConfig = parse_bridge_config(
             Section(params, NODE_NAME, f"node {NODE_NAME} parameters"))
         arm = load_config(params["arm_config"] or None)

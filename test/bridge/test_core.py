@@ -16,6 +16,7 @@ from hydroarm_msgs_py import udp_codec as c
 from test.bridge.conftest import LOOPBACK, Peer, bridge_config, free_udp_port
 
 NULL = (0.0,) * 7
+SLACK = 0.1  # [s] scheduling slack on timing bounds (other test processes share 2 cores)
 
 
 class Target:
@@ -211,7 +212,7 @@ def test_commands_stopping_yields_null_valves_within_the_timeout(setup) -> None:
                 break
         assert first_null is not None
         # within command timeout + watchdog period (+ scheduling slack of a loaded 2-core box)
-        assert first_null - last_cmd <= 0.1 + core.config.watchdog_period + 0.05
+        assert first_null - last_cmd <= 0.1 + core.config.watchdog_period + SLACK
         assert first_null - last_cmd >= 0.1 - 0.005
         # and it keeps sending nulls, about every null_period
         time.sleep(0.1)
@@ -231,7 +232,7 @@ def test_a_silent_target_yields_the_stale_status_within_the_timeout(setup) -> No
         while not loop.events and time.monotonic() < deadline:
             time.sleep(0.001)
         assert loop.events and loop.events[0][1].state_went_stale
-        assert loop.events[0][0] - last_state <= 0.05 + core.config.watchdog_period + 0.05
+        assert loop.events[0][0] - last_state <= 0.05 + core.config.watchdog_period + SLACK
         assert not core.state_fresh
         s = core.status()
         assert s.level == "ERROR" and "stale" in s.message and s.state_timeouts == 1
@@ -263,3 +264,25 @@ def test_the_status_level_follows_the_freshness(setup) -> None:
     assert core.status().level == "WARN"  # no ROS command yet: holding null
     core.submit_valves(NULL)
     assert core.status().level == "OK"
+
+
+def test_a_restarted_bridge_is_accepted_by_the_target_at_once(peer: Peer, limits) -> None:
+    """Sequence numbers start at the wall clock in ms: a restart continues after the old run."""
+    from hydroarm_control.bridge import InboundFilter
+    from test.bridge.conftest import link
+
+    port = free_udp_port()
+    target_filter = InboundFilter(link(port), frozenset({c.MessageType.VALVE_COMMAND}))
+    for _run in range(2):
+        core = BridgeCore(bridge_config(peer.port, local_port=port), limits)
+        try:
+            for _ in range(10):  # commands at 100 Hz, below the one per millisecond it needs
+                time.sleep(0.01)
+                core.submit_valves(NULL)
+                data = peer.recv(1.0)
+                assert data is not None
+                result = target_filter.filter(data, (LOOPBACK, port), time.monotonic_ns())
+                assert result.__class__.__name__ == "Accepted", result
+        finally:
+            core.close()
+    assert target_filter.resyncs == 0

@@ -183,3 +183,14 @@ def test_sequence_order_wraps_around_uint32() -> None:
         step = int(rng.integers(1, 2**31))
         assert c.sequence_newer((last + step) % 2**32, last)
         assert not c.sequence_newer((last - step) % 2**32, last)
+
+
+def test_initial_sequence_of_a_later_start_is_newer() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(1000):
+        t = int(rng.integers(0, 2**62))
+        sent = int(rng.integers(0, 10_000))  # datagrams of the first run, at <= 1 per ms
+        gap_ms = sent + int(rng.integers(1, 10**9))  # restarted later than its last datagram
+        first = c.initial_sequence(t)
+        last = (first + sent) % 2**32
+        assert c.sequence_newer(c.initial_sequence(t + gap_ms * 1_000_000), last)
