@@ -129,8 +129,8 @@ def test_section_4_3_pseudo_inverse_is_pinned_at_q_max_and_leaves_the_path(job: 
     direction = {n: _errors(job, "section_4_3", n)["max_direction_error_deg"]
                  for n in ("pseudo_inverse", "anti_saturation",
                            "anti_saturation_flow_optimization")}
-    assert direction["pseudo_inverse"] > direction["anti_saturation"]
-    assert direction["pseudo_inverse"] > direction["anti_saturation_flow_optimization"]
+    assert direction["pseudo_inverse"] > direction["anti_saturation"], direction
+    assert direction["pseudo_inverse"] > direction["anti_saturation_flow_optimization"], direction
 
 
 def test_section_4_3_anti_saturation_slows_and_flow_optimisation_wins_speed_and_path(
@@ -139,18 +139,19 @@ def test_section_4_3_anti_saturation_slows_and_flow_optimisation_wins_speed_and_
     run = {n: job["runs"][("section_4_3", n)] for n in
            ("anti_saturation", "anti_saturation_flow_optimization", "pseudo_inverse_unlimited")}
     v = {n: _speed(job, r, w, "section_4_3") for n, r in run.items()}
-    assert v["anti_saturation"] < v["pseudo_inverse_unlimited"]
-    assert v["anti_saturation_flow_optimization"] > v["anti_saturation"]
+    assert v["anti_saturation"] < v["pseudo_inverse_unlimited"], v
+    assert v["anti_saturation_flow_optimization"] > v["anti_saturation"], v
     err = {n: _errors(job, "section_4_3", n)["avg_position_error_mm"] for n in
            ("anti_saturation", "anti_saturation_flow_optimization")}
-    assert err["anti_saturation_flow_optimization"] < err["anti_saturation"]
-    assert _energy(run["anti_saturation_flow_optimization"], w) < \
-        _energy(run["anti_saturation"], w)
+    assert err["anti_saturation_flow_optimization"] < err["anti_saturation"], err
+    energy = {n: _energy(r, w) for n, r in run.items()}
+    assert energy["anti_saturation_flow_optimization"] < energy["anti_saturation"], energy
     # the anti-saturation methods hold the flow at the cap: Q_f + Q_l at most (eq 23)
     q_f = job["protocols"]["section_4_3"].q_f
     for n in ("anti_saturation", "anti_saturation_flow_optimization"):
         r = run[n]
-        assert np.nanmax(r.demand_after[w.mask(r.t_flow)]) <= q_f + 0.5 * LPM + 1e-9
+        peak = float(np.nanmax(r.demand_after[w.mask(r.t_flow)]))
+        assert peak <= q_f + 0.5 * LPM + 1e-9, (n, peak / LPM)
 
 
 def test_optimal_keeps_the_joint_limits_and_is_no_jumpier_than_the_pseudo_inverse(
