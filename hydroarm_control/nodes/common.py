@@ -207,10 +207,6 @@ def _short(err: Exception) -> str:
     return text[-1] if text else type(err).__name__
 
 
-def topic_name(prefix: str, topic: topics.Topic) -> str:
-    return topic.resolve(prefix)
-
-
 def validate_prefix(value: Any) -> str:
     if not isinstance(value, str) or not value.startswith("/") or " " in value:
         raise ValueError("a topic namespace starting with '/', e.g. /hydroarm")
@@ -305,13 +301,6 @@ class ClockMismatchWarner:
 # main()
 
 
-class Finishable:
-    """Mixin: a node sets `self.finished = True` (and `exit_code`) to end `run_node`."""
-
-    finished: bool = False
-    exit_code: int = 0
-
-
 def make_executor(context: Any = None) -> Any:
     """rclpy's C++ EventsExecutor (a fraction of the Python executor's per-callback cost, which
     is most of a lock-step's wall time); HYDROARM_EXECUTOR=single selects the classic one."""
@@ -326,7 +315,12 @@ def make_executor(context: Any = None) -> Any:
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Create the node, spin it until SIGINT/SIGTERM or until it finishes; 0 on a clean exit."""
+    """Create the node, spin it until SIGINT/SIGTERM or until it finishes; 0 on a clean exit.
+
+    A node ends the spin by setting `finished = True` (and `exit_code`); `close()`, if it has
+    one, runs before `destroy_node()`. A HydroarmError while building the node (a bad
+    parameter) prints `ERROR: ...` and returns 1.
+    """
     rclpy.init(args=args)  # also installs the SIGINT/SIGTERM handlers that end the spin
     node: Node | None = None
     executor = make_executor()
