@@ -66,10 +66,10 @@ class ControllerCore:
         self.counters = Counters("steps", "rejected", "null_commands", "stale_joint_states",
                                  "stale_setpoints", "unpaired_setpoints", "non_finite_outputs")
         self.events: list[str] = []
-        self._states: StampBuffer[JointSample] = StampBuffer(64)
+        self._states: StampBuffer[JointSample] = StampBuffer(256)
         self._js_guard = StampGuard(settings.stamps)
         self._sp_guard = StampGuard(settings.stamps)
-        self._pending: StampBuffer[JointSetpoint] = StampBuffer(64)  # waiting for their state
+        self._pending: StampBuffer[JointSetpoint] = StampBuffer(256)  # waiting for their state
         self._last: ControllerOutput | None = None
         self._last_step_ns: int | None = None
         self._last_js_ns: int | None = None  # node clock at the newest joint state

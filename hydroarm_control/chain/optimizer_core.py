@@ -80,11 +80,11 @@ class OptimizerCore:
         self.counters = Counters("steps", "rejected", "resyncs", "unpaired_commands",
                                  "stale_joint_states", "limit_clips")
         self.events: list[str] = []
-        self._states: StampBuffer[JointSample] = StampBuffer(64)
+        self._states: StampBuffer[JointSample] = StampBuffer(256)
         self._js_guard = StampGuard(settings.stamps)
         self._cmd_guard = StampGuard(settings.stamps)
         # Commands whose joint state has not arrived yet (one in lock-step; a few under load).
-        self._pending: StampBuffer[EndpointVelocity] = StampBuffer(64)
+        self._pending: StampBuffer[EndpointVelocity] = StampBuffer(256)
         self._q_set: np.ndarray | None = None
         self._paused = False
         self._last: OptimizerOutput | None = None
