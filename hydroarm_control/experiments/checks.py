@@ -161,7 +161,10 @@ def section_4_3_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> list[Ch
         _check(out, protocol, "anti_saturation slows the endpoint",
                aso.mean_endpoint_speed < unl.mean_endpoint_speed,
                f"{aso.mean_endpoint_speed * 1e3:.2f} mm/s vs {unl.mean_endpoint_speed * 1e3:.2f} "
-               "mm/s unsaturated (paper 267.48 vs 308.05)", "Section 4.3, Figure 13")
+               "mm/s with the unlimited pump"
+               + (f", {pi.mean_endpoint_speed * 1e3:.2f} mm/s for the saturated pseudo-inverse"
+                  if pi is not None else "") + " (paper 267.48 vs 308.05)",
+               "Section 4.3, Figure 13")
     if aso is not None and asfo is not None:
         _check(out, protocol, "anti_saturation_flow_optimization is faster than anti_saturation",
                asfo.mean_endpoint_speed > aso.mean_endpoint_speed,

@@ -77,7 +77,10 @@ CAUSES: Mapping[str, str] = {
     "flow": (
         "Absolute flows and energy scale with how fast the endpoint actually moves (the eq 37 gain "
         "k_v and its speed cap are not in the paper), with the joint distribution the PID loops "
-        "realise, and with Q_l and valve leakage (assumed). The rig's measured system flow also "
+        "realise, and with Q_l and valve leakage (assumed). How much flow optimisation saves "
+        "depends on the eq 30 gain k and the eq 34 gain k_m, which the paper does not give "
+        "(ours were chosen once on the kinematic circle loop, see the parameters below), and on "
+        "the assumed joint speed limits. The rig's measured system flow also "
         "carries pump and valve dynamics the paper itself blames for the gap between its 12.12 % "
         "theoretical and 9.85 % measured reduction; our plant's valves are ideal critical-centre "
         "orifices with an assumed 40 Hz spool, so measured and theoretical flow stay closer."),
@@ -264,7 +267,10 @@ def _optimal_section(job: JobReport) -> str:
             "instantaneous method could use for that step's endpoint velocity within the joint "
             "limits (the optimal method's problem without smoothing, solved to optimality "
             "offline by the bag analysis). Share = (Q_pseudo_inverse - Q_method) / "
-            "(Q_pseudo_inverse - Q_bound), average demand flows over the window.", "",
+            "(Q_pseudo_inverse - Q_bound), average demand flows over the window, the bound "
+            "averaged along the protocol's pseudo-inverse run. It measures flow optimisation "
+            "without saturation; under saturation a method that slows the endpoint uses less "
+            "than the full-speed bound, so shares there can pass 100 %.", "",
             _table(["protocol", "run", "avg demand [L/min]", "avg bound [L/min]", "share"], rows),
             ""]
     rows = []
@@ -377,8 +383,11 @@ def _differences_section(job: JobReport) -> str:
                     f"{pr.protocol.name}/{f.run} {d.label}: {fmt(ours, key)} vs {f.value:g} "
                     f"{f.unit} ({_p(diff)})")
     out = ["## Where the magnitudes differ, by how much and why", "",
-           "Figures more than 10 % away from the paper's, grouped by cause. None of the "
-           "parameters below was tuned toward the paper's numbers.", ""]
+           "Figures more than 10 % away from the paper's, grouped by cause. No parameter was "
+           "tuned toward the effects the paper reports (flow reductions, speed gains, errors); "
+           "where an input was set from a figure of the paper, its reason in the parameters table "
+           "says so (k_v: the paper's normal endpoint speed), and it is the same for every "
+           "method.", ""]
     if not families:
         out += ["_All figures are within 10 % of the paper's._", ""]
     for family, items in families.items():
@@ -432,8 +441,10 @@ def render(job: JobReport) -> str:
         "flow_optimizer, valve_controller, sim_plant, bag_recorder) talking over DDS on "
         "loopback, in lock-step on sim time (sim_plant owns /clock), one bag per run. The "
         "metrics are those of `hydroarm-bag analyse` on those bags. The physics is the simulator "
-        "of `hydroarm_sim` (pump station, servo valves, cylinders, Pinocchio dynamics); no "
-        "parameter was tuned toward the paper's numbers.", ""]
+        "of `hydroarm_sim` (pump station, servo valves, cylinders, Pinocchio dynamics); the "
+        "parameters the paper does not give were chosen once, the same for every method (listed "
+        "with their reasons at the end), and none was tuned toward the effects checked here.",
+        ""]
     if job.notes:
         head += [f"- {n}" for n in job.notes] + [""]
     body = [_protocol_section(pr, job) for pr in job.protocols]
@@ -442,6 +453,8 @@ def render(job: JobReport) -> str:
         c = job.run_counters.get(k, {})
         run_rows.append([k, f"{v:.1f}", str(c.get("steps", "?")), str(c.get("resends", "?")),
                          str(c.get("timeouts", "?"))])
+    if not run_rows:
+        run_rows = [["(no runs made: the bags were re-analysed)", "", "", "", ""]]
     tail = [_optimal_section(job), _differences_section(job), _assumptions_section(job),
             "## Run times", "",
             "Timeouts count plant steps taken without the chain's valve command (lock-step "
