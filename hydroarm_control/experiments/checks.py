@@ -125,11 +125,12 @@ def section_4_2_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> list[Ch
                f"{_lpm(pi.mean_demand_flow)} -> {_lpm(opt.mean_demand_flow)} "
                f"({-100 * cut:+.2f} %)", "issue 7", "optimal")
         share = flow_reduction_share(opt, pi)
-        _check(out, protocol, "optimal: >= 80 % of the possible flow reduction captured",
-               share >= OPTIMAL_BOUND_SHARE,
-               f"{100 * share:.1f} % (instantaneous bound along the pseudo-inverse run "
-               f"{_lpm(pi.lower_bound_flow)})",
-               "issue 7", "optimal")
+        if not math.isnan(pi.lower_bound_flow):  # NaN: not computed (--no-bound), no check
+            _check(out, protocol, "optimal: >= 80 % of the possible flow reduction captured",
+                   share >= OPTIMAL_BOUND_SHARE,
+                   f"{100 * share:.1f} % (instantaneous bound along the pseudo-inverse run "
+                   f"{_lpm(pi.lower_bound_flow)})",
+                   "issue 7", "optimal")
     out += _common_optimal_checks(protocol, runs)
     return out
 

@@ -131,3 +131,12 @@ def test_missing_runs_give_fewer_checks_not_errors() -> None:
     only = {"pseudo_inverse": runs_4_3()["pseudo_inverse"]}
     checks = section_4_3_checks("p", only)
     assert [c.claim for c in checks] == ["pseudo_inverse: the pump flow is pinned at Q_max"]
+
+
+def test_an_unmeasured_lower_bound_gives_no_share_check_rather_than_a_fail() -> None:
+    runs = runs_4_2()
+    runs["pseudo_inverse"] = dataclasses.replace(runs["pseudo_inverse"],
+                                                 lower_bound_flow=math.nan)
+    claims = [c.claim for c in section_4_2_checks("p", runs)]
+    assert not any("possible flow reduction" in c for c in claims)
+    assert any(">= 20 % lower" in c for c in claims)
