@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING
 from hydroarm_control.experiments.analysis import analyse_job
 from hydroarm_control.experiments.assumptions import assumptions, pid_assumptions
 from hydroarm_control.experiments.checks import protocol_checks
+from hydroarm_control.experiments.figures import protocol_figures
 from hydroarm_control.experiments.job import PlannedRun, plan_job, run_job
 from hydroarm_control.experiments.launch import RunFailed
 from hydroarm_control.experiments.protocol import Protocol, load_protocols
@@ -88,16 +89,14 @@ def _git_commit() -> str:
 
 
 def _plots(planned: Sequence[PlannedRun], protocol: Protocol,
-           data: Mapping[tuple[str, str], RunData], out_dir: Path, log: Log) -> tuple[str, ...]:
-    """The plot command's figures of one protocol, under out_dir/figures/<protocol>/."""
-    from hydroarm_control.bags.plots import plot_runs
-
+           data: Mapping[tuple[str, str], RunData], out_dir: Path, model: ArmModel,
+           log: Log) -> tuple[str, ...]:
+    """The figures of one protocol, under out_dir/figures/<protocol>/."""
     runs = [data[(pr.protocol.name, pr.run.name)] for pr in planned
             if pr.protocol.name == protocol.name]
     ref = data.get((protocol.reference.protocol, protocol.reference.run))
-    fig_dir = out_dir / "figures" / protocol.name
     try:
-        paths = plot_runs(runs, fig_dir, reference=ref, window=protocol.analysis_window)
+        paths = protocol_figures(protocol, runs, ref, out_dir / "figures" / protocol.name, model)
     except HydroarmError as err:
         log(f"  figures skipped for {protocol.name}: {err}")
         return ()
@@ -127,7 +126,8 @@ def command(argv: Sequence[str] | None = None) -> int:
         walls = {r.planned.label: r.wall_time for r in records}
         counters = {r.planned.label: r.plant for r in records}
     try:
-        result = analyse_job(planned, ArmModel.from_config(), bound=not args.no_bound, log=log)
+        model = ArmModel.from_config()
+        result = analyse_job(planned, model, bound=not args.no_bound, log=log)
     except HydroarmError as err:
         print(f"ERROR: {err}", file=sys.stderr)
         return 1
@@ -143,7 +143,7 @@ def command(argv: Sequence[str] | None = None) -> int:
         log(table)
         for c in checks:
             log(c.line)
-        figures = () if args.no_plots else _plots(planned, p, result.data, out_dir, log)
+        figures = () if args.no_plots else _plots(planned, p, result.data, out_dir, model, log)
         reports.append(ProtocolReport(p, runs, tuple(checks), table, figures,
                                       {pr.run.name: str(pr.bag_dir) for pr in planned
                                        if pr.protocol.name == p.name}))
