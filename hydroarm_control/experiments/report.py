@@ -452,14 +452,16 @@ def render(job: JobReport) -> str:
     for k, v in job.run_wall_times.items():
         c = job.run_counters.get(k, {})
         run_rows.append([k, f"{v:.1f}", str(c.get("steps", "?")), str(c.get("resends", "?")),
-                         str(c.get("timeouts", "?"))])
+                         str(c.get("timeouts", "?")), str(c.get("rejected", "?"))])
     if not run_rows:
-        run_rows = [["(no runs made: the bags were re-analysed)", "", "", "", ""]]
+        run_rows = [["(no runs made: the bags were re-analysed)", "", "", "", "", ""]]
     tail = [_optimal_section(job), _differences_section(job), _assumptions_section(job),
             "## Run times", "",
             "Timeouts count plant steps taken without the chain's valve command (lock-step "
-            "broken: not reproducible); 0 means the bag depends only on the inputs.", "",
-            _table(["run", "wall time [s]", "plant steps", "re-sends", "timeouts"], run_rows),
+            "broken: not reproducible); 0 means the bag depends only on the inputs. Rejected "
+            "counts valve commands the plant refused (wrong stamp, bad values).", "",
+            _table(["run", "wall time [s]", "plant steps", "re-sends", "timeouts", "rejected"],
+                   run_rows),
             ""]
     return "\n".join(head + body + tail)
 
