@@ -51,13 +51,13 @@ pid:
   feedforward_gain: 1.0
   integral_limit: 0.3
   gains:
-    - {joint: joint1, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 28}
-    - {joint: joint2, p: 42, i: 1.07, d: 0.0,  source: table3,  ff_flow_lpm: 56}
-    - {joint: joint3, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 7}
-    - {joint: joint4, p: 22, i: 2.27, d: 0.06, source: table3,  ff_flow_lpm: 42}
-    - {joint: joint5, p: 19, i: 0.77, d: 0.2,  source: table3,  ff_flow_lpm: 21}
-    - {joint: joint6, p: 19, i: 0.77, d: 0.2,  source: assumed, ff_flow_lpm: 21}
-    - {joint: joint7, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 14}
+    - {joint: joint1, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 16.8}
+    - {joint: joint2, p: 42, i: 1.07, d: 0.0,  source: table3,  ff_flow_lpm: 33.6}
+    - {joint: joint3, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 4.2}
+    - {joint: joint4, p: 22, i: 2.27, d: 0.06, source: table3,  ff_flow_lpm: 25.2}
+    - {joint: joint5, p: 19, i: 0.77, d: 0.2,  source: table3,  ff_flow_lpm: 12.6}
+    - {joint: joint6, p: 19, i: 0.77, d: 0.2,  source: assumed, ff_flow_lpm: 12.6}
+    - {joint: joint7, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 8.4}
 
 # Hydraulic supply (Section 4): constant-pressure pump station with a settable maximum flow.
 hydraulics:

@@ -30,9 +30,14 @@ valves:
   spool_bandwidth_hz: 40.0        # -90 deg frequency of a mid-size servo/proportional valve
   spool_damping_ratio: 0.7
   # Flow at full opening for a 3.5 MPa drop per metering edge (7 MPa valve drop, the usual
-  # rating), sized so each joint reaches its assumed velocity limit at a typical load:
-  # G_i(q) * velocity limit from config/hydroarm.yaml, rounded up.
-  rated_flow_lpm: [20.0, 40.0, 5.0, 30.0, 15.0, 15.0, 10.0]
+  # rating), sized to the paper's circle: the largest joint velocities of the Section 4.2 task
+  # (about 31, 43, 45 deg/s on joints 2, 4, 5) need at most ~0.9 of full command at a typical
+  # load, which leaves the PID some authority. Valves twice this size (sized to the assumed
+  # velocity limits) make the Table 3 gains at the 10 ms control period excite joint 2's
+  # hydraulic resonance: a 12.6 Hz limit cycle of 15 deg/s rms (docs/simulator.md, "Valve
+  # sizing"). The feed-forward's ff_flow_lpm in config/hydroarm.yaml
+  # follows these values (x1.4).
+  rated_flow_lpm: [12.0, 24.0, 3.0, 18.0, 9.0, 9.0, 6.0]
   rated_edge_drop_mpa: 3.5
   # Below this drop the orifice root is regularised (smooth, sign-safe, finite slope at 0).
   root_regularisation_mpa: 0.05

@@ -65,7 +65,7 @@ def _mean_flows(plant, cmd, q_max):
 def test_saturated_pump_drops_supply_pressure_and_least_loaded_actuator_takes_the_flow(
         plant) -> None:
     """Section 1 / Figure 12: demand above Q_max -> p_s falls, the light load gets more."""
-    cmd = np.array([0.6, 0.6, 0.0, 0.0, 0.0, 0.0, 0.0])  # yaw (light) and arm pitch up (heavy)
+    cmd = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # yaw (light) and arm pitch up (heavy)
     free, p_free = _mean_flows(plant, cmd, 200.0 * LPM)
     q_max = 12.0 * LPM
     assert free[0] + free[1] > 2.0 * q_max  # demand well above Q_max

@@ -15,9 +15,9 @@ def test_end_stops_are_never_passed_under_random_full_commands(plant) -> None:
     rng = np.random.default_rng(11)
     lower, upper = plant.model.lower, plant.model.upper
     touched = np.zeros(7, dtype=bool)
-    for _ in range(60):  # 60 random full-scale commands held 0.05-0.4 s: ~13 s
+    for _ in range(60):  # 60 random full-scale commands held 0.1-1 s: ~33 s
         u = rng.choice([-1.0, 1.0], size=7) * rng.uniform(0.5, 1.0, size=7)
-        for _ in range(int(rng.integers(5, 40))):
+        for _ in range(int(rng.integers(10, 100))):
             s = plant.step(u, DT)
             assert np.all(np.isfinite(s.q)) and np.all(np.isfinite(s.chamber_pressures))
             assert np.all(s.q >= lower) and np.all(s.q <= upper)
