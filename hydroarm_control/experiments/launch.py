@@ -78,6 +78,7 @@ class LaunchResult:
     wall_time: float  # [s] from the first start to the last exit
     domain_id: int
     return_codes: Mapping[str, int]
+    stop_time: float = 0.0  # [s] from the plant's exit to the last process gone
 
 
 def format_param(value: ParamValue) -> str:
@@ -209,22 +210,44 @@ def launch(plan: LaunchPlan, *, domain_id: int, bin_dir: Path | None = None,
             raise RunFailed(f"{plan.label}: {plan.plant} exited with code "
                             f"{plant.popen.returncode}", node=plan.plant,
                             stderr_tail=tail(plant.stderr_path))
-        # Stop the chain first, the recorder last so it sees everything that was published.
-        order = [p for p in procs if p.spec.executable != plan.recorder and p is not plant]
-        order += [p for p in procs if p.spec.executable == plan.recorder]
-        for p in order:
-            _stop(p, stop_timeout)
-        recorder = order[-1]
+        plant_done = time.monotonic()
+        # Stop the chain first (all at once), the recorder last so it sees everything.
+        chain = [p for p in procs if p.spec.executable != plan.recorder and p is not plant]
+        recorder = next(p for p in procs if p.spec.executable == plan.recorder)
+        _stop_all(chain, stop_timeout)
+        _stop_all([recorder], stop_timeout)
         if recorder.popen.returncode not in (0, -signal.SIGINT, 128 + signal.SIGINT):
             raise RunFailed(f"{plan.label}: {plan.recorder} exited with code "
                             f"{recorder.popen.returncode} on SIGINT (bag may be incomplete)",
                             node=plan.recorder, stderr_tail=tail(recorder.stderr_path))
         return LaunchResult(plan.label, time.monotonic() - start, domain_id,
-                            {p.spec.executable: int(p.popen.returncode) for p in procs})
+                            {p.spec.executable: int(p.popen.returncode) for p in procs},
+                            stop_time=time.monotonic() - plant_done)
     finally:
         for p in procs:  # on any failure (or Ctrl-C) leave nothing running
             if p.popen.poll() is None:
                 _stop(p, 3.0)
+
+
+def _stop_all(procs: Sequence[_Proc], timeout: float) -> None:
+    """SIGINT to every process at once, then SIGTERM / SIGKILL to those still running, each
+    escalation after `timeout`/3 (so a stop costs the slowest process, not the sum)."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        alive = [p for p in procs if p.popen.poll() is None]
+        if not alive:
+            return
+        for p in alive:
+            p.stopped_by_us = True
+            try:
+                p.popen.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + max(timeout / 3.0, 0.5)
+        for p in alive:
+            try:
+                p.popen.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
 
 
 def _stop(p: _Proc, timeout: float) -> None:
