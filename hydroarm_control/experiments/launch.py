@@ -161,7 +161,6 @@ class _Proc:
     spec: NodeSpec
     popen: subprocess.Popen[bytes]
     stderr_path: Path
-    stopped_by_us: bool = False
 
 
 def launch(plan: LaunchPlan, *, domain_id: int, bin_dir: Path | None = None,
@@ -237,7 +236,6 @@ def _stop_all(procs: Sequence[_Proc], timeout: float) -> None:
         if not alive:
             return
         for p in alive:
-            p.stopped_by_us = True
             try:
                 p.popen.send_signal(sig)
             except ProcessLookupError:
@@ -254,7 +252,6 @@ def _stop(p: _Proc, timeout: float) -> None:
     """SIGINT, then SIGTERM, then SIGKILL, each given `timeout`/3 to work."""
     if p.popen.poll() is not None:
         return
-    p.stopped_by_us = True
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         try:
             p.popen.send_signal(sig)
