@@ -48,7 +48,7 @@ import struct
 import zlib
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
-from typing import ClassVar, Union
+from typing import ClassVar
 
 MAGIC = b"HYDA"
 PROTOCOL_VERSION = 1
@@ -263,7 +263,8 @@ class TargetState:
         except TypeError as err:
             raise EncodeError(f"chamber_pressures: expected {N_JOINTS} pairs") from err
         if len(pairs) != N_JOINTS or any(len(p) != 2 for p in pairs):
-            raise EncodeError(f"chamber_pressures: expected {N_JOINTS} (a, b) pairs, got {pairs!r}")
+            raise EncodeError(f"chamber_pressures: expected {N_JOINTS} (a, b) pairs, "
+                              f"got {pairs!r}")
         flat = _floats([v for p in pairs for v in p], 2 * N_JOINTS, "chamber_pressures")
         object.__setattr__(self, "chamber_pressures",
                            tuple((flat[2 * i], flat[2 * i + 1]) for i in range(N_JOINTS)))
@@ -277,7 +278,7 @@ class TargetState:
             raise EncodeError(f"ack_sequence = {ack!r}: expected an integer in [0, 2^32)")
 
 
-Message = Union[ValveCommand, Setpoint, TargetState]
+Message = ValveCommand | Setpoint | TargetState
 
 
 # --------------------------------------------------------------------------------------------

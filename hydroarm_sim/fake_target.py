@@ -1,4 +1,4 @@
-"""`fake_target`: plays the real-time target of the paper's rig (Section 4.1, Figure 6) on loopback.
+"""`fake_target`: the real-time target of the paper's rig (Section 4.1, Figure 6), on loopback.
 
 The real target is an industrial computer under a Simulink real-time OS: it receives the host's
 commands over UDP, drives the servo valves (running the PID of Table 3 itself when the host sends

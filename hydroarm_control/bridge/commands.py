@@ -63,8 +63,9 @@ def check_setpoint(positions: Sequence[float], velocities: Sequence[float],
     qd = _vector(velocities, "velocities")
     for i, v in enumerate(q):
         if not limits.lower[i] <= v <= limits.upper[i]:
-            raise CommandRejected("out_of_range", f"positions[{i}] = {v!r} rad outside "
-                                                  f"[{limits.lower[i]:.4f}, {limits.upper[i]:.4f}]")
+            lo, hi = limits.lower[i], limits.upper[i]
+            raise CommandRejected("out_of_range",
+                                  f"positions[{i}] = {v!r} rad outside [{lo:.4f}, {hi:.4f}]")
     for i, v in enumerate(qd):
         if abs(v) > limits.max_velocity[i]:
             raise CommandRejected("out_of_range", f"velocities[{i}] = {v!r} rad/s beyond "

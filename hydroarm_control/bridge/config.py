@@ -1,7 +1,7 @@
 """Settings of the UDP link (config/bridge.yaml), validated into frozen SI records.
 
-The file is a ROS params file (`<node>: ros__parameters: ...`) so `hardware_bridge` can take it with
-`--params-file`; `load_bridge_config` and `load_fake_target_config` read the same keys for the
+The file is a ROS params file (`<node>: ros__parameters: ...`), so `hardware_bridge` can take it
+with `--params-file`; `load_bridge_config` and `load_fake_target_config` read the same keys for the
 ROS-free core and the fake target. Errors are `ConfigError`s naming key, value and expectation.
 """
 

@@ -33,7 +33,8 @@ def link(peer_port: int, local_port: int = 0, **changes: object) -> LinkConfig:
 
 def bridge_config(peer_port: int, **changes: object) -> BridgeConfig:
     cfg = load_bridge_config()
-    link_changes = {k: changes.pop(k) for k in list(changes) if k in LinkConfig.__dataclass_fields__}
+    link_changes = {k: changes.pop(k) for k in list(changes)
+                    if k in LinkConfig.__dataclass_fields__}
     return dataclasses.replace(cfg, link=link(peer_port, **link_changes), **changes)
 
 
@@ -63,7 +64,7 @@ class Peer:
         self.sock.settimeout(timeout)
         try:
             return self.sock.recvfrom(65536)[0]
-        except (TimeoutError, socket.timeout):
+        except TimeoutError:
             return None
 
     def drain(self) -> list[bytes]:
@@ -94,7 +95,8 @@ def fake_target_config(peer_port: int, local_port: int = 0, **changes: object):
     from hydroarm_control.bridge import load_fake_target_config
 
     cfg = load_fake_target_config()
-    link_changes = {k: changes.pop(k) for k in list(changes) if k in LinkConfig.__dataclass_fields__}
+    link_changes = {k: changes.pop(k) for k in list(changes)
+                    if k in LinkConfig.__dataclass_fields__}
     lk = dataclasses.replace(cfg.link, local_address=LOOPBACK, local_port=local_port,
                              peer_address=LOOPBACK, peer_port=peer_port, **link_changes)
     return dataclasses.replace(cfg, link=lk, **changes)

@@ -293,7 +293,7 @@ def test_energy_is_the_trapezoid_of_pressure_times_flow(rig_factory) -> None:
                                 for m in rig.chain.hps))
     assert rig.bridge.core.status().states_accepted >= 5
     expected = sum(0.5 * (p0 * q0 + p1 * q1) * (t1 - ta) * 1e-9
-                   for (ta, p0, q0), (t1, p1, q1) in zip(samples, samples[1:]))
+                   for (ta, p0, q0), (t1, p1, q1) in zip(samples, samples[1:], strict=False))
     energy = next(h.energy for h in map(HpsState.from_msg, rig.chain.hps)
                   if h.supply_pressure == last_p)
     assert energy - e0 == pytest.approx(expected, rel=1e-9)
@@ -324,9 +324,9 @@ def test_valve_commands_reach_the_target_and_bad_ones_become_null(rig_factory) -
         for action, reason in bad:
             assert has_u(_until(rig, lambda: rig.chain.command(u, rig.stamp()), has_u))
             before = rig.bridge.core.status()
-            got = _until(rig, action, lambda got, b=before: bool(got) and _valves(got)[-1] == NULL
-                         and rig.bridge.core.status().rejected[reason]
-                         > b.rejected[reason])
+            got = _until(rig, action, lambda got, b=before, r=reason: bool(got)
+                         and _valves(got)[-1] == NULL
+                         and rig.bridge.core.status().rejected[r] > b.rejected[r])
             assert got and all(v == NULL for v in _valves(got)), reason
             after = rig.bridge.core.status()
             assert after.rejected[reason] == before.rejected[reason] + 1, reason

@@ -13,8 +13,8 @@ import yaml
 from hydroarm_control.bridge import load_bridge_config, load_fake_target_config
 from hydroarm_control.bridge.config import default_bridge_config_path
 from hydroarm_control.model import ConfigError
-from test.ros_env import fresh_domain_environment
 from test.nodes.harness import BIN
+from test.ros_env import fresh_domain_environment
 
 BAD_BRIDGE = [
     ("mode", "torque"), ("local_address", "0.0.0.0"), ("local_address", "my-host"),

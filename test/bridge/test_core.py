@@ -20,7 +20,7 @@ SLACK = 0.1  # [s] scheduling slack on timing bounds (other test processes share
 
 
 class Target:
-    """The test's target: sends crafted states from the peer socket, reads the bridge's commands."""
+    """The test's target: crafted states from the peer socket; reads the bridge's commands."""
 
     def __init__(self, peer: Peer, core: BridgeCore) -> None:
         self.peer = peer
@@ -158,7 +158,7 @@ def test_bad_valve_commands_are_never_sent_null_goes_instead(setup, bad, reason)
 def test_setpoint_mode_forwards_setpoints_within_limits_only(setup, limits) -> None:
     core, target = setup(mode="setpoint")
     _accept_one(core, target)
-    q = tuple((lo + hi) / 2 for lo, hi in zip(limits.lower, limits.upper))
+    q = tuple((lo + hi) / 2 for lo, hi in zip(limits.lower, limits.upper, strict=True))
     qd = tuple(0.5 * v for v in limits.max_velocity)
     assert core.submit_setpoint(q, qd).forwarded
     msg = target.command()

@@ -55,7 +55,7 @@ def test_corrupt_changes_exactly_one_byte_of_the_configured_fraction() -> None:
     changed = 0
     for _t, data, k in out:
         original = k.to_bytes(4, "little") * 8
-        diff = sum(a != b for a, b in zip(data, original))
+        diff = sum(a != b for a, b in zip(data, original, strict=True))
         assert diff in (0, 1) and len(data) == len(original)
         changed += diff
     assert _binomial_ok(changed, 4000, 0.2) and changed == ch.counts.corrupted
@@ -79,7 +79,7 @@ def test_reorder_swaps_a_datagram_behind_the_next() -> None:
     assert len(metas) + ch.pending == 4000 and len(set(metas)) == len(metas)  # nothing lost
     # a held datagram goes out right behind the next one: nothing moves by more than one place
     assert all(abs(pos - m) <= 1 for pos, m in enumerate(metas))
-    inversions = sum(1 for a, b in zip(metas, metas[1:]) if b < a)
+    inversions = sum(1 for a, b in zip(metas, metas[1:], strict=False) if b < a)
     assert 0 < inversions <= ch.counts.reordered
     assert _binomial_ok(ch.counts.reordered, 4000, 0.1)
 

@@ -1,4 +1,4 @@
-"""InboundFilter: only the peer's fresh, in-order, well-formed datagrams pass; each drop counted."""
+"""InboundFilter: only the peer's fresh, in-order, well-formed datagrams pass; drops counted."""
 
 from __future__ import annotations
 

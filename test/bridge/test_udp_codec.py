@@ -15,7 +15,8 @@ from hydroarm_msgs_py import udp_codec as c
 HEADER = "<4sBBHIq"
 
 
-def _state(rng: np.random.Generator | None = None, seq: int = 7, stamp: int = 123) -> c.TargetState:
+def _state(rng: np.random.Generator | None = None, seq: int = 7,
+           stamp: int = 123) -> c.TargetState:
     if rng is None:
         vals = np.arange(1.0, 34.0) * 0.1  # every field distinct
     else:
@@ -32,7 +33,8 @@ def _state(rng: np.random.Generator | None = None, seq: int = 7, stamp: int = 12
 def _messages() -> list[c.Message]:
     return [
         c.ValveCommand(1, -5, (0.1, -0.2, 0.3, -0.4, 0.5, -1.0, 1.0)),
-        c.Setpoint(2, 10**18, tuple(0.01 * i for i in range(7)), tuple(-0.1 * i for i in range(7))),
+        c.Setpoint(2, 10**18, tuple(0.01 * i for i in range(7)),
+                   tuple(-0.1 * i for i in range(7))),
         _state(),
     ]
 
