@@ -195,16 +195,17 @@ def test_the_executable_runs_plays_faults_and_writes_its_counters(tmp_path, peer
     port = free_udp_port()
     proc = subprocess.run(
         [sys.executable, "-m", "hydroarm_sim.fake_target", "--local-port", str(port),
-         "--peer-port", str(peer.port), "--duration", "0.5", "--drop", "0.5", "--seed", "3",
+         "--peer-port", str(peer.port), "--duration", "1.5", "--drop", "0.5", "--seed", "3",
          "--stats", str(stats)],
         env=fresh_domain_environment(), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     got = [c.decode(d) for d in peer.drain()]
     data = json.loads(stats.read_text())
-    assert data["ticks"] >= 20 and data["states_sent"] == data["ticks"]  # ~50 unloaded
+    assert data["ticks"] >= 20 and data["states_sent"] == data["ticks"]  # ~150 unloaded
     lost = data["impairments"]["state"]["dropped"]
     assert len(got) == data["ticks"] - lost  # exactly the ones not dropped reached us
-    assert 0.25 * data["ticks"] < lost < 0.75 * data["ticks"]
+    n = data["ticks"]
+    assert abs(lost - 0.5 * n) <= 5 * (0.25 * n) ** 0.5  # binomial(n, 0.5), 5 sigma
     assert all(isinstance(m, c.TargetState) for m in got)
 
 
