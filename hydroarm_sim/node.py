@@ -254,6 +254,18 @@ class SimPlantNode(Node):
             f"re-sends {c['resends']}, timeouts {c['timeouts']}, rejected {c['rejected']}")
         self.health.publish()
 
+    def close(self) -> None:
+        """Before the node goes (run_node calls this): let every subscriber acknowledge what was
+        published, so a recorder or a lagging node gets the last steps too."""
+        from rclpy.duration import Duration
+
+        if not self.context.ok():  # stopped by a signal: the middleware is already gone
+            return
+        for pub in (self.clock_pub, self.js_pub, self.hps_pub, self.chamber_pub):
+            if not pub.wait_for_all_acked(Duration(seconds=2.0)):
+                self.get_logger().warning(f"{pub.topic_name}: not every subscriber acknowledged "
+                                          "the last messages within 2 s")
+
     def health_values(self) -> dict[str, object]:
         values: dict[str, object] = dict(self.stepper.counters.snapshot())
         values["sim_time"] = self.stepper.stamp_ns * 1e-9

@@ -11,6 +11,8 @@ For each joint state of stamp t it produces one endpoint velocity stamped t:
    schedule waits for its target: `on_joint_state` returns None and the output follows from
    `on_target` (or `on_wait_timeout`, which commands zero velocity and counts it). Without a
    schedule the newest target not older than `target_timeout` is used (real-time streams).
+   In lock-step, while a target publisher is known but its (latched) schedule has not arrived,
+   a step waits for the schedule, so the first steps do not race the discovery.
 3. idle: zero velocity (the optimizer then holds the arm).
 
 A repeat of the last joint-state stamp (the plant re-sending a step) returns the cached output.
@@ -75,6 +77,8 @@ class PlannerCore:
         self._teleop: tuple[np.ndarray, int] | None = None  # (linear, receipt time)
         self._teleop_active = False
         self._pending: JointSample | None = None
+        self._waiting_for_schedule = False  # the pending step waits for the schedule itself
+        self._schedule_given_up = False  # a target source without a schedule: use it as a stream
         self._last: PlannerOutput | None = None
 
     # ---- inputs ---------------------------------------------------------------------------
@@ -82,8 +86,15 @@ class PlannerCore:
     def reject(self, topic: str, err: ConversionError) -> None:
         self.counters.reject(topic, err.reason)
 
-    def on_schedule(self, schedule: TargetSchedule) -> None:
+    def on_schedule(self, schedule: TargetSchedule) -> PlannerOutput | None:
+        """Store the target schedule; answers a step that was waiting for it."""
         self.schedule = schedule
+        pending = self._pending
+        if pending is None or not self._waiting_for_schedule:
+            return None
+        self._pending = None
+        self._waiting_for_schedule = False
+        return self._decide(pending)
 
     def forget_schedule(self) -> None:
         """The target publisher went away: stop waiting for targets."""
@@ -121,8 +132,14 @@ class PlannerCore:
             return self._finish(pending, self._velocity(pending, target), "target", target)
         return None
 
-    def on_joint_state(self, sample: JointSample, now_ns: int | None) -> PlannerOutput | None:
-        """The step for `sample`; None while it waits for its scheduled target point."""
+    def on_joint_state(self, sample: JointSample, now_ns: int | None, *,
+                       schedule_expected: bool = False) -> PlannerOutput | None:
+        """The step for `sample`; None while it waits for its scheduled target point.
+
+        `schedule_expected`: a target publisher is there (lock-step, sim time) but its schedule
+        has not arrived yet; the step waits for the schedule (once: if it never comes, within
+        the wait timeout, the targets are used as a stream from then on).
+        """
         try:
             repeat = self._js_guard.check(sample.stamp_ns, now_ns)
         except ConversionError as err:
@@ -135,10 +152,19 @@ class PlannerCore:
         if self._pending is not None:  # a newer state supersedes a step still waiting
             self.counters.inc("target_wait_superseded")
             self._pending = None
-        t = sample.stamp_ns
+            self._waiting_for_schedule = False
         teleop = self._teleop_velocity(now_ns)
         if teleop is not None:
             return self._finish(sample, teleop, "teleop")
+        if self.schedule is None and schedule_expected and not self._schedule_given_up:
+            self._pending = sample
+            self._waiting_for_schedule = True
+            return None
+        return self._decide(sample)
+
+    def _decide(self, sample: JointSample) -> PlannerOutput | None:
+        """Target, wait for the scheduled target, or zero velocity (module docstring, 2-3)."""
+        t = sample.stamp_ns
         target = self._targets.get(t)
         if target is not None:
             return self._finish(sample, self._velocity(sample, target), "target", target)
@@ -158,6 +184,13 @@ class PlannerCore:
         if pending is None:
             return None
         self._pending = None
+        if self._waiting_for_schedule:
+            self._waiting_for_schedule = False
+            self._schedule_given_up = True
+            self.counters.inc("schedule_wait_timeouts")
+            self.events.append("the target publisher sent no target_schedule: using its target "
+                               "points as a stream (not lock-step deterministic)")
+            return self._decide(pending)
         if self.counters.inc("target_wait_timeouts") == 1:
             self.events.append(
                 f"no target point for stamp {ns_to_seconds(pending.stamp_ns):.3f} s inside the "

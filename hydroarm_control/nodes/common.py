@@ -355,7 +355,10 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         if node is not None:
             closer = getattr(node, "close", None)
             if callable(closer):
-                closer()
+                try:
+                    closer()
+                except Exception as err:  # noqa: BLE001  shutting down: report, do not mask
+                    print(f"warning: {node.get_name()}: close() failed: {err}", file=sys.stderr)
             node.destroy_node()
         rclpy.try_shutdown()
     return code

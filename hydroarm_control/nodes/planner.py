@@ -79,6 +79,7 @@ class PlannerNode(Node):
         model = ArmModel(load_config())
         self.names = model.joint_names
         self.frame_id: str = p["frame_id"]
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
         target_timeout = p["target_timeout_s"] or 3.0 * p["control_period_s"]
         self.core = PlannerCore(model, PlannerSettings(
             k_v=p["k_v"], max_speed=p["max_speed_m_s"],
@@ -119,7 +120,11 @@ class PlannerNode(Node):
             self.core.reject("joint_states", err)
             return
         self.mismatch.check("joint_states", sample.stamp_ns, now)
-        out = self.core.on_joint_state(sample, now)
+        # In lock-step a target publisher's schedule decides which steps wait for a target;
+        # until it has arrived (latched, right after discovery) the step waits for it.
+        expected = self.sim_time and self.core.schedule is None and \
+            self.count_publishers(self.target_topic) > 0
+        out = self.core.on_joint_state(sample, now, schedule_expected=expected)
         if out is not None:
             self.publish(out)
         elif self.core.waiting:
@@ -140,9 +145,15 @@ class PlannerNode(Node):
 
     def on_schedule(self, msg: DiagnosticArray) -> None:
         try:
-            self.core.on_schedule(TargetSchedule.from_msg(msg))
+            schedule = TargetSchedule.from_msg(msg)
         except ConversionError as err:
             self.core.reject("target_schedule", err)
+            return
+        out = self.core.on_schedule(schedule)
+        if out is not None:
+            self.publish(out)
+        elif self.core.waiting:
+            self.wait_timer.reset()  # now waiting for the step's target
 
     def on_twist_stamped(self, msg: TwistStamped) -> None:
         try:

@@ -15,6 +15,7 @@ from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from hydroarm_control.model import ArmModel
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
 from hydroarm_control.nodes.planner import PlannerNode
 from hydroarm_control.nodes.target_generator import TargetGeneratorNode
@@ -30,8 +31,11 @@ NAMES = [f"joint{i}" for i in range(1, 8)]
 S = 1_000_000_000
 
 
-def _js(stamp: int, names: list[str] | None = None, pos: list[float] | None = None,
-        vel: list[float] | None = None, eff: list[float] | None = None) -> JointState:
+def _js(stamp: int,
+        names: list[str] | None = None,
+        pos: list[float] | None = None,
+        vel: list[float] | None = None,
+        eff: list[float] | None = None) -> JointState:
     msg = JointState()
     msg.header.stamp = ns_to_stamp(stamp)
     msg.name = list(NAMES if names is None else names)
@@ -41,8 +45,7 @@ def _js(stamp: int, names: list[str] | None = None, pos: list[float] | None = No
     return msg
 
 
-def _point(stamp: int, xyz: tuple[float, float, float], frame: str = "base_link"
-           ) -> PointStamped:
+def _point(stamp: int, xyz: tuple[float, float, float], frame: str = "base_link") -> PointStamped:
     msg = PointStamped()
     msg.header.stamp = ns_to_stamp(stamp)
     msg.header.frame_id = frame
@@ -133,14 +136,15 @@ CASES[CASES.index(next(c for c in CASES if c[0] is topics.CMD_VEL))] = (
     topics.CMD_VEL, Twist, _cmd_vel_inf, "planner", "rejected/cmd_vel/non_finite")
 
 
-def test_bad_input_on_every_topic_is_rejected_counted_and_never_reaches_a_valve(arm) -> None:  # noqa: ANN001
+def test_bad_input_on_every_topic_is_rejected_counted_and_never_reaches_a_valve(
+        arm: ArmModel) -> None:
     sim = {"use_sim_time": True}
     with ros_session() as ros:
         plant = ros.add(SimPlantNode(**ros.kwargs(**sim, wait_for_subscribers=3)))
         applied: list[np.ndarray] = []
         step = plant.plant.step
 
-        def recording_step(u, dt):  # noqa: ANN001, ANN202
+        def recording_step(u, dt):
             applied.append(np.array(u, dtype=float))
             return step(u, dt)
 

@@ -16,6 +16,7 @@ describes at the end of Section 4.2).
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +27,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from hydroarm_control.model import ArmModel
 from hydroarm_control.resolution import resolve
 from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import (
@@ -53,8 +55,8 @@ TRACKING_MEAN = 0.012  # [m] mean deviation
 TELEOP_TIMEOUT = 200 * MS
 
 
-def test_the_process_chain_follows_teleop_tracks_the_circle_and_switches_method(arm, tmp_path
-                                                                                ) -> None:  # noqa: ANN001
+def test_the_process_chain_follows_teleop_tracks_the_circle_and_switches_method(
+        arm: ArmModel, tmp_path: Path) -> None:
     sim = {"use_sim_time": True}
     with chain(tmp_path) as procs, ros_session(procs.domain) as ros:
         probe = ros.probe()

@@ -7,6 +7,7 @@ import pytest
 
 from hydroarm_control.chain.controller_core import ControllerCore, ControllerSettings
 from hydroarm_control.chain.stamps import StampPolicy
+from hydroarm_control.model import ArmModel
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py.convert import JointSample, JointSetpoint
 
@@ -23,7 +24,7 @@ class RecordingPid:
         self.resets = 0
         self.output = output
 
-    def update(self, q_set, qdot_set, q, qdot, dt):  # noqa: ANN001, ANN201
+    def update(self, q_set, qdot_set, q, qdot, dt):
         self.dts.append(dt)
         if self.output is not None:
             return self.output
@@ -33,7 +34,7 @@ class RecordingPid:
         self.resets += 1
 
 
-def _core(pid, **kw) -> ControllerCore:  # noqa: ANN001
+def _core(pid, **kw) -> ControllerCore:
     s = dict(period=0.01, max_gap=0.05, stale_timeout_ns=50 * MS, setpoint_timeout_ns=100 * MS,
              stamps=StampPolicy(500 * MS, 1000 * MS))
     s.update(kw)
@@ -123,7 +124,7 @@ def test_setpoints_stopping_null_the_valves_but_never_before_the_first_one() -> 
     assert out is not None and out.reason == "stale_setpoint"
 
 
-def test_the_real_pid_through_the_core_stays_in_range_over_random_inputs(arm) -> None:  # noqa: ANN001
+def test_the_real_pid_through_the_core_stays_in_range_over_random_inputs(arm: ArmModel) -> None:
     core = ControllerCore(arm.joint_names, JointPid.from_config(arm.config, arm),
                           ControllerSettings(0.01, 0.05, 50 * MS, 100 * MS,
                                              StampPolicy(500 * MS, 1000 * MS)))

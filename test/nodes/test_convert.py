@@ -114,8 +114,10 @@ def test_joint_sample_reorders_a_permuted_message_by_name() -> None:
     assert s.names == NAMES and s.stamp_ns == 5
 
 
-def _js(names: list[str], pos: list[float], vel: list[float], eff: list[float] | None = None
-        ) -> JointState:
+def _js(names: list[str],
+        pos: list[float],
+        vel: list[float],
+        eff: list[float] | None = None) -> JointState:
     msg = JointState()
     msg.header.stamp = ns_to_stamp(1)
     msg.name = names
@@ -134,8 +136,8 @@ def _js(names: list[str], pos: list[float], vel: list[float], eff: list[float] |
     (list(NAMES[:6]), [0.0] * 6, [0.0] * 6, "missing_joint"),
     (list(NAMES[:6]) + ["joint1"], [0.0] * 7, [0.0] * 7, "duplicate_joint"),
 ])
-def test_joint_sample_rejects_bad_messages_with_a_reason(names: list[str], pos: list[float],
-                                                         vel: list[float], reason: str) -> None:
+def test_joint_sample_rejects_bad_messages_with_a_reason(
+        names: list[str], pos: list[float], vel: list[float], reason: str) -> None:
     with pytest.raises(ConversionError) as e:
         JointSample.from_msg(_js(names, pos, vel), NAMES)
     assert _reasons(e) == reason

@@ -35,12 +35,12 @@ class FakePlant:
         self.commands: list[np.ndarray] = []
         self.t = 0.0
 
-    def reset(self, q0=None):  # noqa: ANN001, ANN201
+    def reset(self, q0=None):
         self.q = np.zeros(7) if q0 is None else np.array(q0, dtype=float)
         self.t = 0.0
         return FakeState(0.0, self.q.copy())
 
-    def step(self, u, dt):  # noqa: ANN001, ANN201
+    def step(self, u, dt):
         self.commands.append(np.array(u))
         self.q = self.q + np.asarray(u) * dt
         self.t += dt

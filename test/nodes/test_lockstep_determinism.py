@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 
+from hydroarm_control.model import ArmModel
 from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import JointSample
 from test.nodes.harness import chain, ros_session
@@ -19,7 +21,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 BURN = "import time\nend = time.time() + 60\nwhile time.time() < end:\n    pass\n"
 
 
-def _run(arm, log_dir, busy: bool) -> dict[int, JointSample]:  # noqa: ANN001
+def _run(arm: ArmModel, log_dir: Path, busy: bool) -> dict[int, JointSample]:
     sim = {"use_sim_time": True}
     hogs: list[subprocess.Popen[bytes]] = []
     log_dir.mkdir()
@@ -46,7 +48,8 @@ def _run(arm, log_dir, busy: bool) -> dict[int, JointSample]:  # noqa: ANN001
             h.wait()
 
 
-def test_the_same_run_on_a_busy_cpu_gives_bit_identical_joint_states(arm, tmp_path) -> None:  # noqa: ANN001
+def test_the_same_run_on_a_busy_cpu_gives_bit_identical_joint_states(
+        arm: ArmModel, tmp_path: Path) -> None:
     quiet = _run(arm, tmp_path / "quiet", busy=False)
     busy = _run(arm, tmp_path / "busy", busy=True)
     assert sorted(quiet) == sorted(busy) == [k * 10_000_000 for k in range(201)]

@@ -4,16 +4,19 @@ inputs and asserting on the outputs (wall clock, no sim time)."""
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, TwistStamped
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Int8
 from std_srvs.srv import SetBool
 
+from hydroarm_control.model import ArmModel
 from hydroarm_control.model.errors import ConfigError
 from hydroarm_control.nodes.common import ParameterError
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
@@ -32,14 +35,16 @@ from hydroarm_msgs_py.convert import (
     stamp_to_ns,
 )
 from hydroarm_msgs_py.status import Status
-from test.nodes.harness import Probe, ros_session
+from test.nodes.harness import Probe, RosSession, ros_session
 from test.nodes.reference import dh_tool_position, eq37, fd_jacobian
 
 pytestmark = pytest.mark.ros
 
+ChainFixture = tuple[RosSession, dict[str, Node], Probe]
+
 
 @pytest.fixture(scope="module")
-def chain():  # noqa: ANN201
+def chain() -> Iterator[ChainFixture]:
     """planner, flow_optimizer and valve_controller in one executor, plus a probe."""
     with ros_session() as ros:
         nodes = {
@@ -81,7 +86,7 @@ def _send(probe: Probe, q: np.ndarray, target: np.ndarray | None) -> int:
     return stamp
 
 
-def _by_stamp(probe: Probe, topic: str, stamp: int, timeout: float = 5.0):  # noqa: ANN202
+def _by_stamp(probe: Probe, topic: str, stamp: int, timeout: float = 5.0):
     found: list = []
 
     def has() -> bool:
@@ -92,8 +97,8 @@ def _by_stamp(probe: Probe, topic: str, stamp: int, timeout: float = 5.0):  # no
     return found[-1]
 
 
-def test_a_joint_state_yields_eq37_a_matching_setpoint_and_a_finite_valve_command(arm, chain
-                                                                                  ) -> None:  # noqa: ANN001
+def test_a_joint_state_yields_eq37_a_matching_setpoint_and_a_finite_valve_command(
+        arm: ArmModel, chain) -> None:
     _, nodes, probe = chain
     q = np.array(arm.config.planner.start_joints)
     target = dh_tool_position(arm.config, q) + np.array([0.0, 0.05, -0.03])
@@ -115,8 +120,8 @@ def test_a_joint_state_yields_eq37_a_matching_setpoint_and_a_finite_valve_comman
     np.testing.assert_allclose(est.joint_flows, arm.joint_flows(q, sp.velocity))
 
 
-def test_the_method_parameter_changes_at_run_time_and_refuses_unknown_names(arm, chain
-                                                                           ) -> None:  # noqa: ANN001
+def test_the_method_parameter_changes_at_run_time_and_refuses_unknown_names(
+        arm: ArmModel, chain) -> None:
     _, nodes, probe = chain
     opt = nodes["flow_optimizer"]
     bad = opt.set_parameters([Parameter("method", value="teleport")])[0]
@@ -134,7 +139,8 @@ def test_the_method_parameter_changes_at_run_time_and_refuses_unknown_names(arm,
     opt.set_parameters([Parameter("method", value="pseudo_inverse")])
 
 
-def test_the_pause_service_holds_the_arm_with_null_valves_until_resumed(arm, chain) -> None:  # noqa: ANN001
+def test_the_pause_service_holds_the_arm_with_null_valves_until_resumed(
+        arm: ArmModel, chain: ChainFixture) -> None:
     _, _, probe = chain
     client = probe.node.create_client(SetBool, "/hydroarm/pause")
     assert client.wait_for_service(timeout_sec=5.0)
@@ -158,7 +164,7 @@ def test_the_pause_service_holds_the_arm_with_null_valves_until_resumed(arm, cha
     assert not sp.hold
 
 
-def test_every_node_reports_its_counters_on_diagnostics(chain) -> None:  # noqa: ANN001
+def test_every_node_reports_its_counters_on_diagnostics(chain: ChainFixture) -> None:
     _, nodes, probe = chain
 
     def names() -> set[str]:
@@ -171,7 +177,7 @@ def test_every_node_reports_its_counters_on_diagnostics(chain) -> None:  # noqa:
     assert values is not None and "rejected" in values and "method" in values
 
 
-def test_valves_go_to_null_when_joint_states_go_stale(arm, chain) -> None:  # noqa: ANN001
+def test_valves_go_to_null_when_joint_states_go_stale(arm: ArmModel, chain: ChainFixture) -> None:
     _, nodes, probe = chain
     q = np.array(arm.config.planner.start_joints)
     stamp = _send(probe, q, dh_tool_position(arm.config, q) + np.array([0.0, 0.2, 0.0]))

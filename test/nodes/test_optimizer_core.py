@@ -9,7 +9,7 @@ import pytest
 
 from hydroarm_control.chain.optimizer_core import OptimizerCore, OptimizerSettings
 from hydroarm_control.chain.stamps import StampPolicy
-from hydroarm_control.model import LPM
+from hydroarm_control.model import LPM, ArmModel
 from hydroarm_control.resolution import ResolutionParams, UnknownMethodError, methods
 from hydroarm_msgs_py.convert import EndpointVelocity, JointSample
 from hydroarm_msgs_py.status import Status
@@ -20,7 +20,7 @@ T = 10 * MS
 PERIOD = 0.01
 
 
-def _core(arm, method: str = "pseudo_inverse", **settings) -> OptimizerCore:  # noqa: ANN001
+def _core(arm: ArmModel, method: str = "pseudo_inverse", **settings) -> OptimizerCore:
     base = dict(period=PERIOD, resync_threshold=math.radians(10.0),
                 limit_margin=math.radians(0.5), halt_manipulability=1e-4,
                 joint_state_timeout_ns=50 * MS, command_timeout_ns=200 * MS,
@@ -30,13 +30,13 @@ def _core(arm, method: str = "pseudo_inverse", **settings) -> OptimizerCore:  # 
                          OptimizerSettings(**base))
 
 
-def _step(core: OptimizerCore, arm, t: int, q: np.ndarray, xdot, now: int | None = None):  # noqa: ANN001, ANN202
+def _step(core: OptimizerCore, arm, t: int, q: np.ndarray, xdot, now: int | None = None):
     now = t if now is None else now
     assert core.on_joint_state(JointSample(t, arm.joint_names, q, np.zeros(arm.n)), now) is None
     return core.on_command(EndpointVelocity(t, xdot), now)
 
 
-def test_setpoint_velocity_realises_the_commanded_endpoint_velocity(arm) -> None:  # noqa: ANN001
+def test_setpoint_velocity_realises_the_commanded_endpoint_velocity(arm: ArmModel) -> None:
     # J(q) q_dot = xdot (eq 13), with J from finite differences of the DH product (eqs 1-3).
     rng = np.random.default_rng(13)
     core = _core(arm)
@@ -55,7 +55,7 @@ def test_setpoint_velocity_realises_the_commanded_endpoint_velocity(arm) -> None
     assert checked >= 10
 
 
-def test_the_position_setpoint_is_integrated_from_the_previous_setpoint(arm) -> None:  # noqa: ANN001
+def test_the_position_setpoint_is_integrated_from_the_previous_setpoint(arm: ArmModel) -> None:
     core = _core(arm, "flow_optimization")
     q = np.array(arm.config.planner.start_joints)
     measured = q.copy()
@@ -70,7 +70,8 @@ def test_the_position_setpoint_is_integrated_from_the_previous_setpoint(arm) -> 
     assert core.counters["resyncs"] == 0
 
 
-def test_the_setpoint_resynchronises_to_the_measured_position_when_they_diverge(arm) -> None:  # noqa: ANN001
+def test_the_setpoint_resynchronises_to_the_measured_position_when_they_diverge(
+        arm: ArmModel) -> None:
     core = _core(arm)
     q = np.array(arm.config.planner.start_joints)
     _step(core, arm, T, q, [0.0, 0.0, 0.0])
@@ -81,7 +82,8 @@ def test_the_setpoint_resynchronises_to_the_measured_position_when_they_diverge(
 
 
 @pytest.mark.parametrize("method", sorted(methods()))
-def test_no_setpoint_ever_passes_a_joint_limit_over_many_random_commands(arm, method) -> None:  # noqa: ANN001
+def test_no_setpoint_ever_passes_a_joint_limit_over_many_random_commands(
+        arm: ArmModel, method: str) -> None:
     rng = np.random.default_rng(hash(method) % 2**32)
     core = _core(arm, method)
     margin = math.radians(0.5)
@@ -97,7 +99,7 @@ def test_no_setpoint_ever_passes_a_joint_limit_over_many_random_commands(arm, me
         q = np.array(sp.position)  # the arm follows exactly: drive it into the limits
 
 
-def test_flow_estimate_reports_the_flows_of_the_commanded_velocities(arm) -> None:  # noqa: ANN001
+def test_flow_estimate_reports_the_flows_of_the_commanded_velocities(arm: ArmModel) -> None:
     core = _core(arm, "flow_optimization")
     q = np.array(arm.config.planner.start_joints)
     out = _step(core, arm, T, q, [0.0, 0.2, 0.1])
@@ -109,7 +111,8 @@ def test_flow_estimate_reports_the_flows_of_the_commanded_velocities(arm) -> Non
     assert (e.q_f, e.q_max, e.q_leak) == (p.q_f, p.q_max, p.q_leak)
 
 
-def test_anti_saturation_caps_the_demand_at_q_f_plus_leakage_and_reports_saturation(arm) -> None:  # noqa: ANN001
+def test_anti_saturation_caps_the_demand_at_q_f_plus_leakage_and_reports_saturation(
+        arm: ArmModel) -> None:
     core = _core(arm, "anti_saturation")
     core.set_supply(q_f=5.0 * LPM, q_max=6.0 * LPM)
     q = np.array(arm.config.planner.start_joints)
@@ -120,7 +123,7 @@ def test_anti_saturation_caps_the_demand_at_q_f_plus_leakage_and_reports_saturat
     assert out.status >= Status.FLOW_SATURATED
 
 
-def test_pause_holds_and_resume_restarts_from_the_measured_position(arm) -> None:  # noqa: ANN001
+def test_pause_holds_and_resume_restarts_from_the_measured_position(arm: ArmModel) -> None:
     core = _core(arm)
     q = np.array(arm.config.planner.start_joints)
     _step(core, arm, T, q, [0.0, 0.1, 0.0])
@@ -136,7 +139,8 @@ def test_pause_holds_and_resume_restarts_from_the_measured_position(arm) -> None
     np.testing.assert_allclose(out.setpoint.position, moved)
 
 
-def test_the_method_changes_at_run_time_and_unknown_names_list_the_available(arm) -> None:  # noqa: ANN001
+def test_the_method_changes_at_run_time_and_unknown_names_list_the_available(
+        arm: ArmModel) -> None:
     core = _core(arm, "pseudo_inverse")
     q = np.array(arm.config.planner.start_joints)
     xdot = [0.0, 0.2, 0.1]
@@ -151,7 +155,7 @@ def test_the_method_changes_at_run_time_and_unknown_names_list_the_available(arm
     assert core.method == "flow_optimization"
 
 
-def test_commands_pair_with_the_joint_state_of_their_stamp_in_either_order(arm) -> None:  # noqa: ANN001
+def test_commands_pair_with_the_joint_state_of_their_stamp_in_either_order(arm: ArmModel) -> None:
     core = _core(arm)
     q = np.array(arm.config.planner.start_joints)
     names = arm.joint_names
@@ -167,7 +171,7 @@ def test_commands_pair_with_the_joint_state_of_their_stamp_in_either_order(arm) 
     assert again is None or again.setpoint.stamp_ns == T
 
 
-def test_a_stale_joint_state_gives_zero_velocity_and_says_why(arm) -> None:  # noqa: ANN001
+def test_a_stale_joint_state_gives_zero_velocity_and_says_why(arm: ArmModel) -> None:
     core = _core(arm)
     q = np.array(arm.config.planner.start_joints)
     out = _step(core, arm, T, q, [0.0, 0.3, 0.0], now=T + 80 * MS)
@@ -176,7 +180,7 @@ def test_a_stale_joint_state_gives_zero_velocity_and_says_why(arm) -> None:  # n
     assert core.counters["stale_joint_states"] == 1
 
 
-def test_stale_commands_show_in_the_idle_status(arm) -> None:  # noqa: ANN001
+def test_stale_commands_show_in_the_idle_status(arm: ArmModel) -> None:
     core = _core(arm)
     q = np.array(arm.config.planner.start_joints)
     _step(core, arm, T, q, [0.0, 0.0, 0.0])
@@ -184,7 +188,7 @@ def test_stale_commands_show_in_the_idle_status(arm) -> None:  # noqa: ANN001
     assert core.idle_status(T + 300 * MS) is Status.STALE_COMMAND
 
 
-def test_a_rejected_input_shows_in_the_next_status(arm) -> None:  # noqa: ANN001
+def test_a_rejected_input_shows_in_the_next_status(arm: ArmModel) -> None:
     from hydroarm_msgs_py.convert import ConversionError
 
     core = _core(arm)
@@ -194,7 +198,7 @@ def test_a_rejected_input_shows_in_the_next_status(arm) -> None:  # noqa: ANN001
     assert _step(core, arm, 2 * T, q, [0.0, 0.0, 0.0]).status is Status.OK
 
 
-def test_halted_at_a_singularity_commands_zero_velocity(arm) -> None:  # noqa: ANN001
+def test_halted_at_a_singularity_commands_zero_velocity(arm: ArmModel) -> None:
     core = _core(arm, halt_manipulability=1e9)  # everything counts as singular
     q = np.array(arm.config.planner.start_joints)
     out = _step(core, arm, T, q, [0.0, 0.2, 0.0])
@@ -202,7 +206,8 @@ def test_halted_at_a_singularity_commands_zero_velocity(arm) -> None:  # noqa: A
     np.testing.assert_array_equal(out.setpoint.velocity, np.zeros(arm.n))
 
 
-def test_several_commands_waiting_for_their_states_are_all_answered_in_order(arm) -> None:  # noqa: ANN001
+def test_several_commands_waiting_for_their_states_are_all_answered_in_order(
+        arm: ArmModel) -> None:
     # Under load the command queue can run ahead of the joint-state queue.
     core = _core(arm)
     q = np.array(arm.config.planner.start_joints)

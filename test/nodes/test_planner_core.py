@@ -7,6 +7,7 @@ import pytest
 
 from hydroarm_control.chain.planner_core import PlannerCore, PlannerSettings
 from hydroarm_control.chain.stamps import StampPolicy
+from hydroarm_control.model import ArmModel
 from hydroarm_msgs_py.convert import (
     EndpointVelocity,
     JointSample,
@@ -20,18 +21,19 @@ T = 10 * MS
 
 
 @pytest.fixture
-def core(arm) -> PlannerCore:  # noqa: ANN001
+def core(arm: ArmModel) -> PlannerCore:
     return PlannerCore(arm, PlannerSettings(
         k_v=1.5, max_speed=0.8, teleop_timeout_ns=200 * MS, target_timeout_ns=30 * MS,
         stamps=StampPolicy(500 * MS, 1000 * MS)))
 
 
-def _js(arm, stamp: int, q: np.ndarray | None = None) -> JointSample:  # noqa: ANN001
+def _js(arm: ArmModel, stamp: int, q: np.ndarray | None = None) -> JointSample:
     q = np.array(arm.config.planner.start_joints) if q is None else q
     return JointSample(stamp, arm.joint_names, q, np.zeros(arm.n))
 
 
-def test_eq37_velocity_from_the_measured_joints_over_many_random_states(arm, core) -> None:  # noqa: ANN001
+def test_eq37_velocity_from_the_measured_joints_over_many_random_states(
+        arm: ArmModel, core: PlannerCore) -> None:
     rng = np.random.default_rng(37)
     for k in range(1, 60):
         q = arm.random_configuration(rng, margin=0.05)
@@ -46,19 +48,21 @@ def test_eq37_velocity_from_the_measured_joints_over_many_random_states(arm, cor
         assert np.linalg.norm(out.command.linear) <= 0.8 + 1e-12
 
 
-def test_without_a_target_the_planner_commands_zero_velocity(arm, core) -> None:  # noqa: ANN001
+def test_without_a_target_the_planner_commands_zero_velocity(
+        arm: ArmModel, core: PlannerCore) -> None:
     out = core.on_joint_state(_js(arm, T), T)
     assert out is not None and out.source == "idle"
     np.testing.assert_array_equal(out.command.linear, np.zeros(3))
 
 
-def test_without_a_schedule_a_stale_target_is_not_used(arm, core) -> None:  # noqa: ANN001
+def test_without_a_schedule_a_stale_target_is_not_used(arm: ArmModel, core: PlannerCore) -> None:
     core.on_target(TargetPoint(T, [0.0, 1.5, 1.5]), T)
     assert core.on_joint_state(_js(arm, 2 * T), 2 * T).source == "target"  # 10 ms old: fresh
     assert core.on_joint_state(_js(arm, 5 * T), 5 * T).source == "idle"  # 40 ms old: stale
 
 
-def test_inside_the_schedule_a_step_waits_for_its_own_target(arm, core) -> None:  # noqa: ANN001
+def test_inside_the_schedule_a_step_waits_for_its_own_target(
+        arm: ArmModel, core: PlannerCore) -> None:
     core.on_schedule(TargetSchedule(0, 3 * T, 5 * T))
     # Before the window: zero velocity, no waiting.
     assert core.on_joint_state(_js(arm, 2 * T), 2 * T).source == "idle"
@@ -85,7 +89,8 @@ def test_inside_the_schedule_a_step_waits_for_its_own_target(arm, core) -> None:
     assert core.on_joint_state(_js(arm, 6 * T), 6 * T).source == "idle"
 
 
-def test_a_repeated_joint_state_is_answered_from_the_cache(arm, core) -> None:  # noqa: ANN001
+def test_a_repeated_joint_state_is_answered_from_the_cache(
+        arm: ArmModel, core: PlannerCore) -> None:
     core.on_target(TargetPoint(T, [0.0, 1.5, 1.5]), T)
     first = core.on_joint_state(_js(arm, T), T)
     again = core.on_joint_state(_js(arm, T), T)
@@ -93,7 +98,8 @@ def test_a_repeated_joint_state_is_answered_from_the_cache(arm, core) -> None:  
     assert core.counters["steps"] == 1
 
 
-def test_teleop_overrides_the_target_and_times_out_to_zero_saying_so_once(arm, core) -> None:  # noqa: ANN001
+def test_teleop_overrides_the_target_and_times_out_to_zero_saying_so_once(
+        arm: ArmModel, core: PlannerCore) -> None:
     core.on_target(TargetPoint(T, [0.0, 1.5, 1.5]), T)
     core.on_teleop(EndpointVelocity(T, [0.0, 0.0, 0.1]), T, stamped=True)
     out = core.on_joint_state(_js(arm, T), T)
@@ -114,7 +120,8 @@ def test_teleop_overrides_the_target_and_times_out_to_zero_saying_so_once(arm, c
     assert len(core.events) == 1 and core.counters["teleop_timeouts"] == 1
 
 
-def test_stamped_teleop_from_the_past_or_future_is_rejected(arm, core) -> None:  # noqa: ANN001
+def test_stamped_teleop_from_the_past_or_future_is_rejected(
+        arm: ArmModel, core: PlannerCore) -> None:
     now = 10_000 * MS
     core.on_teleop(EndpointVelocity(now - 5000 * MS, [0.1, 0.0, 0.0]), now, stamped=True)
     core.on_teleop(EndpointVelocity(now + 5000 * MS, [0.1, 0.0, 0.0]), now, stamped=True)
@@ -123,7 +130,8 @@ def test_stamped_teleop_from_the_past_or_future_is_rejected(arm, core) -> None: 
     assert core.on_joint_state(_js(arm, now), now).source == "idle"
 
 
-def test_joint_states_from_the_past_or_future_are_rejected_and_counted(arm, core) -> None:  # noqa: ANN001
+def test_joint_states_from_the_past_or_future_are_rejected_and_counted(
+        arm: ArmModel, core: PlannerCore) -> None:
     now = 10_000 * MS
     assert core.on_joint_state(_js(arm, now), now) is not None
     assert core.on_joint_state(_js(arm, now - T), now) is None
@@ -131,3 +139,32 @@ def test_joint_states_from_the_past_or_future_are_rejected_and_counted(arm, core
     assert core.counters["rejected/joint_states/stamp_past"] == 1
     assert core.counters["rejected/joint_states/stamp_future"] == 1
     assert core.counters["steps"] == 1
+
+
+def test_a_step_waits_for_an_expected_schedule_then_for_its_target(arm: ArmModel,
+                                                                   core: PlannerCore) -> None:
+    # Before the schedule of a known target publisher arrives, the step is held.
+    assert core.on_joint_state(_js(arm, 3 * T), 3 * T, schedule_expected=True) is None
+    assert core.waiting
+    # The schedule says targets start at 3T: the step now waits for target(3T).
+    assert core.on_schedule(TargetSchedule(0, 3 * T, None)) is None and core.waiting
+    out = core.on_target(TargetPoint(3 * T, [0.0, 1.5, 1.5]), 3 * T)
+    assert out is not None and out.source == "target" and out.command.stamp_ns == 3 * T
+
+
+def test_a_step_waiting_for_a_schedule_outside_its_window_is_answered_with_zero(
+        arm: ArmModel, core: PlannerCore) -> None:
+    assert core.on_joint_state(_js(arm, T), T, schedule_expected=True) is None
+    out = core.on_schedule(TargetSchedule(0, 10 * T, None))
+    assert out is not None and out.source == "idle" and out.command.stamp_ns == T
+
+
+def test_a_target_source_without_a_schedule_is_waited_for_once_then_used_as_a_stream(
+        arm: ArmModel, core: PlannerCore) -> None:
+    core.on_target(TargetPoint(T, [0.0, 1.5, 1.5]), T)
+    assert core.on_joint_state(_js(arm, 2 * T), 2 * T, schedule_expected=True) is None
+    out = core.on_wait_timeout()
+    assert out is not None and out.source == "target"  # the fresh target, as a stream
+    assert core.counters["schedule_wait_timeouts"] == 1 and core.events
+    # From then on no more waiting for a schedule.
+    assert core.on_joint_state(_js(arm, 3 * T), 3 * T, schedule_expected=True) is not None
