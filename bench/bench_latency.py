@@ -192,7 +192,14 @@ class _Client:
         self.node.destroy_node()
 
 
+CHAIN_PROCESSES = (["planner"], ["flow_optimizer"], ["valve_controller"])
+
+
 def main() -> int:
+    return _measure("3 processes", CHAIN_PROCESSES)
+
+
+def _measure(label: str, chain_commands: tuple[list[str], ...]) -> int:
     env = _env(_quiet_domain())
     bin_dir = Path(sys.executable).parent
     root = Path(__file__).resolve().parents[1]
@@ -202,9 +209,11 @@ def main() -> int:
         f"hydroarm_bench_latency_{os.getpid()}"
     log_dir.mkdir(parents=True, exist_ok=True)
     try:
-        for exe in ("planner", "flow_optimizer", "valve_controller"):
+        for command in chain_commands:
+            exe = command[0] if len(command) == 1 else command[-1]
+            argv = [str(bin_dir / command[0])] if len(command) == 1 else command
             log = open(log_dir / f"{exe}.log", "wb")  # noqa: SIM115
-            procs.append(subprocess.Popen([str(bin_dir / exe)], env=env, cwd=root,
+            procs.append(subprocess.Popen(argv, env=env, cwd=root,
                                           stdout=log, stderr=subprocess.STDOUT,
                                           start_new_session=True))
         log = open(log_dir / "echo.log", "wb")  # noqa: SIM115
@@ -216,8 +225,8 @@ def main() -> int:
         if not client.ready(30.0):
             print("ERROR: the chain did not come up within 30 s")
             return 1
-        print("joint_states -> valve_command through planner, flow_optimizer, valve_controller "
-              "(3 processes, 4 hops); baseline: bare echo node (2 hops)")
+        print(f"joint_states -> valve_command through planner, flow_optimizer, valve_controller "
+              f"[{label}], 4 hops; baseline: bare echo node, 2 hops")
         print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
               f"on {os.cpu_count()} cores (other work inflates the tails)")
         ok = True
