@@ -15,6 +15,9 @@ import time
 from pathlib import Path
 
 import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
 
 from test.nodes.harness import quiet_domain_environment
 
@@ -26,6 +29,8 @@ CLIS = ("hydroarm-bag", "hydroarm-experiments", "hydroarm-circle", "hydroarm-urd
 PROCESSES = ("fake_target",)  # not a ROS node: a UDP peer that runs until SIGINT
 
 pytestmark = pytest.mark.slow
+
+Install = tuple[Path, dict[str, str]]  # (install base, environment after sourcing setup.bash)
 
 
 def _setup_py_executables() -> set[str]:
@@ -39,7 +44,7 @@ def _setup_py_executables() -> set[str]:
 
 
 @pytest.fixture(scope="module")
-def install(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, str]]:
+def install(tmp_path_factory: pytest.TempPathFactory) -> Install:
     """colcon build --symlink-install into a temp dir; the environment after sourcing it."""
     base = tmp_path_factory.mktemp("colcon")
     env = quiet_domain_environment()
@@ -57,7 +62,7 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, s
     return base / "install", out
 
 
-def test_the_ament_index_resolves_the_package_and_every_executable(install) -> None:  # noqa: ANN001
+def test_the_ament_index_resolves_the_package_and_every_executable(install: Install) -> None:
     prefix_dir, env = install
     assert str(prefix_dir / "hydroarm") in env["AMENT_PREFIX_PATH"].split(os.pathsep)
     # Exactly what ros2run does: package prefix from the index, then lib/<package>/<exe>.
@@ -83,17 +88,13 @@ def test_the_ament_index_resolves_the_package_and_every_executable(install) -> N
             "hydroarm").is_file()
 
 
-def test_every_node_executable_comes_up_and_exits_cleanly_on_sigint(install, tmp_path) -> None:  # noqa: ANN001
+def test_every_node_executable_comes_up_and_exits_cleanly_on_sigint(
+        install: Install, tmp_path: Path) -> None:
     prefix_dir, env = install
     lib = prefix_dir / "hydroarm" / "lib" / "hydroarm"
     env = dict(env, PYTHONUNBUFFERED="1")
     procs: dict[str, subprocess.Popen[bytes]] = {}
     logs: dict[str, Path] = {}
-    from rclpy.context import Context
-
-    import rclpy
-    from rclpy.node import Node
-
     ctx = Context()
     rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
     probe = Node("layout_probe", context=ctx)
@@ -134,7 +135,7 @@ def test_every_node_executable_comes_up_and_exits_cleanly_on_sigint(install, tmp
 
 
 @pytest.mark.parametrize("name", CLIS)
-def test_every_command_line_tool_answers_help(install, name: str) -> None:  # noqa: ANN001
+def test_every_command_line_tool_answers_help(install: Install, name: str) -> None:
     prefix_dir, env = install
     result = subprocess.run([str(prefix_dir / "hydroarm" / "lib" / "hydroarm" / name), "--help"],
                             env=env, capture_output=True, text=True, timeout=60)
@@ -142,7 +143,8 @@ def test_every_command_line_tool_answers_help(install, name: str) -> None:  # no
     assert "usage" in result.stdout.lower()
 
 
-def test_a_bad_parameter_is_an_error_message_and_exit_code_1_not_a_traceback(install) -> None:  # noqa: ANN001
+def test_a_bad_parameter_is_an_error_message_and_exit_code_1_not_a_traceback(
+        install: Install) -> None:
     prefix_dir, env = install
     exe = prefix_dir / "hydroarm" / "lib" / "hydroarm" / "planner"
     result = subprocess.run([str(exe), "--ros-args", "-p", "k_v:=-3.0"], env=env,
