@@ -229,3 +229,17 @@ def test_parameters_are_declared_with_descriptions_and_ranges() -> None:
         assert not opt.describe_parameter("method").read_only
         assert "pseudo_inverse" in opt.describe_parameter("method").additional_constraints
         opt.destroy_node()
+
+
+def test_every_topic_moves_under_the_prefix_parameter() -> None:
+    with ros_session() as ros:
+        nodes = [ros.add(cls(**ros.kwargs(prefix="/robot2"))) for cls in
+                 (PlannerNode, FlowOptimizerNode, ValveControllerNode)]
+        probe = ros.probe()
+        for topic in ("/robot2/ee_velocity_cmd", "/robot2/joint_setpoint",
+                      "/robot2/valve_command", "/robot2/flow_estimate", "/robot2/status"):
+            probe.wait_for_publishers(topic)
+        for topic in ("/robot2/joint_states", "/robot2/target_point", "/robot2/cmd_vel"):
+            probe.wait_until(lambda t=topic: probe.node.count_subscribers(t) >= 1, 10.0, topic)
+        assert probe.node.count_publishers("/hydroarm/valve_command") == 0
+        assert nodes[0].get_parameter("prefix").value == "/robot2"
