@@ -226,10 +226,10 @@ def _load(bag: Bag, model: ArmModel | None, prefix: str | None,
     def joints(topic: str) -> JointSeries | None:
         if topic not in raw:
             return None
-        return JointSeries.from_raw(*raw[topic]).select(names)
+        return JointSeries.from_raw(*raw[topic]).select(names).last_per_stamp()
 
     def diag(topic: str) -> DiagnosticSeries | None:
-        return DiagnosticSeries.from_raw(*raw[topic]) if topic in raw else None
+        return DiagnosticSeries.from_raw(*raw[topic]).last_per_stamp() if topic in raw else None
 
     js = joints(tp.joint_states)
     assert js is not None

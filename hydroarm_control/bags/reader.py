@@ -266,9 +266,29 @@ class Bag:
 
 
 def _stamp_or_log(stamps: NDArray[np.int64], log_ns: list[int]) -> NDArray[np.int64]:
-    """Header stamps where set (non-zero), else the recorder's log time."""
+    """Header stamps when the publisher sets them, else the recorder's log time.
+
+    A zero stamp is a valid time (step 0 of a sim-time run) as long as the topic's other
+    messages carry stamps; only a topic whose stamps are all zero falls back to log time.
+    """
     logs = np.asarray(log_ns, np.int64)
-    return np.where(stamps != 0, stamps, logs) if len(stamps) else logs
+    if len(stamps) and np.any(stamps != 0):
+        return stamps
+    return logs
+
+
+def _last_per_stamp(time_ns: NDArray[np.int64]) -> NDArray[np.intp]:
+    """Indices keeping the last of each run of equal consecutive stamps.
+
+    The lock-stepped sim plant re-sends step 0 until the chain is up; those copies share a
+    stamp, and keeping them would give zero time steps to the analysis.
+    """
+    n = len(time_ns)
+    if n == 0:
+        return np.arange(0)
+    keep = np.ones(n, dtype=bool)
+    keep[:-1] = time_ns[1:] != time_ns[:-1]
+    return np.flatnonzero(keep)
 
 
 @dataclass(frozen=True)
@@ -289,6 +309,14 @@ class JointSeries:
 
     def __len__(self) -> int:
         return len(self.time_ns)
+
+    def last_per_stamp(self) -> JointSeries:
+        """Without repeated copies of one stamp (see `_last_per_stamp`)."""
+        i = _last_per_stamp(self.time_ns)
+        if len(i) == len(self.time_ns):
+            return self
+        return JointSeries(self.time_ns[i], self.names, self.position[i], self.velocity[i],
+                           self.effort[i])
 
     def select(self, names: Iterable[str]) -> JointSeries:
         """Columns reordered to `names`; BagError naming the joints that are missing."""
@@ -350,6 +378,14 @@ class DiagnosticSeries:
 
     def __len__(self) -> int:
         return len(self.time_ns)
+
+    def last_per_stamp(self) -> DiagnosticSeries:
+        """Without repeated copies of one stamp (see `_last_per_stamp`)."""
+        i = _last_per_stamp(self.time_ns)
+        if len(i) == len(self.time_ns):
+            return self
+        columns = {k: [v[j] for j in i] for k, v in self.columns.items()}
+        return DiagnosticSeries(self.time_ns[i], columns)
 
     def has(self, key: str) -> bool:
         return key in self.columns
