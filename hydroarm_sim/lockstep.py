@@ -185,7 +185,11 @@ class PlantStepper:
     # ---- free-run -------------------------------------------------------------------------
 
     def offer(self, command: ValveCommand) -> None:
-        """Free-run: remember the newest command (by stamp)."""
+        """Free-run: remember the newest command (by stamp); one stamped after the current step
+        cannot answer any published step and is rejected ("stamp_future")."""
+        if command.stamp_ns > self.stamp_ns:
+            self.counters.reject("valve_command", "stamp_future")
+            return
         if self._latest is None or command.stamp_ns >= self._latest.stamp_ns:
             self._latest = command
             self._chain_seen = True

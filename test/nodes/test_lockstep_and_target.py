@@ -117,6 +117,10 @@ def test_free_run_uses_the_newest_fresh_command_and_nulls_old_ones() -> None:
         s.tick()
     np.testing.assert_array_equal(plant.commands[-1], np.zeros(7))
     assert s.counters["stale_commands"] > 0
+    s.offer(_cmd(s.stamp_ns + T, 0.9))  # from the future: refused, never applied
+    s.tick()
+    np.testing.assert_array_equal(plant.commands[-1], np.zeros(7))
+    assert s.counters["rejected/valve_command/stamp_future"] == 1
 
 
 def test_outputs_carry_the_plant_state() -> None:
