@@ -1,9 +1,11 @@
 """Round trip command -> state through BridgeCore and fake_target on loopback, at 100 Hz.
 
-In the same run, two child processes on 127.0.0.1 answer a 100 Hz stream of datagrams:
+In the same run, child processes on 127.0.0.1 answer a 100 Hz stream of datagrams:
 
 - baseline: a raw UDP echo (recvfrom -> sendto of the same bytes, nothing decoded), sent a
   datagram of the STATE size (296 bytes) - the floor set by Python sockets and the kernel;
+- link alone: `BridgeCore` against a target that only filters and decodes each command and
+  answers a fixed STATE acking it (the protocol's cost without the plant);
 - bridge: `FakeTarget` with `trigger: command` (it answers every accepted command with a state)
   around the simulated plant; the host side is `BridgeCore`: `submit_valves` (checks, encode,
   CRC) -> target (filter, decode, plant integration up to now, encode) -> `poll` (filter,
@@ -80,6 +82,38 @@ def _target(port: int, peer_port: int, ready: mp.synchronize.Event,
         target.finish()
 
 
+def _codec_echo(port: int, peer_port: int, ready: mp.synchronize.Event,
+                stop: mp.synchronize.Event) -> None:
+    """A target without a plant: filter + decode each command, answer a fixed state acking it."""
+    import dataclasses
+
+    from hydroarm_control.bridge import InboundFilter, load_fake_target_config
+    from hydroarm_msgs_py import udp_codec as c
+
+    cfg = load_fake_target_config()
+    link = dataclasses.replace(cfg.link, local_address=LOOPBACK, local_port=port,
+                               peer_address=LOOPBACK, peer_port=peer_port)
+    filt = InboundFilter(link, frozenset({c.MessageType.VALVE_COMMAND}))
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind((LOOPBACK, port))
+    sock.settimeout(0.1)
+    seq = c.initial_sequence(time.time_ns())
+    ready.set()
+    while not stop.is_set():
+        try:
+            data, addr = sock.recvfrom(4096)
+        except TimeoutError:
+            continue
+        got = filt.filter(data, addr, time.monotonic_ns())
+        if hasattr(got, "message"):
+            seq += 1
+            sock.sendto(c.encode(c.TargetState(
+                seq, time.monotonic_ns(), (0.0,) * 7, (0.0,) * 7, 1.2e7, 1e-4, 0.0, 1.2e7,
+                4.4e-4, ((6e6, 6e6),) * 7, c.TargetStatus.ENABLED, got.message.sequence)),
+                (LOOPBACK, peer_port))
+    sock.close()
+
+
 def _pace(k: int, start: float) -> None:
     delay = start + k / RATE_HZ - time.perf_counter()
     if delay > 0:
@@ -113,7 +147,7 @@ def measure_echo(n: int) -> np.ndarray:
     return np.array(out) * 1e-6
 
 
-def measure_bridge(n: int) -> tuple[np.ndarray, dict[str, int]]:
+def measure_bridge(n: int, target: object = None) -> tuple[np.ndarray, dict[str, int]]:
     import dataclasses
 
     from hydroarm_control.bridge import BridgeCore, CommandLimits, load_bridge_config
@@ -128,7 +162,8 @@ def measure_bridge(n: int) -> tuple[np.ndarray, dict[str, int]]:
     core = BridgeCore(cfg, CommandLimits.from_config(load_config()),
                       clock_ns=time.perf_counter_ns)
     ready, stop = mp.Event(), mp.Event()
-    proc = mp.Process(target=_target, args=(target_port, host_port, ready, stop), daemon=True)
+    proc = mp.Process(target=target or _target, args=(target_port, host_port, ready, stop),
+                      daemon=True)
     proc.start()
     ready.wait(30.0)
     out = []
@@ -236,8 +271,8 @@ def measure_timeouts(trials: int = TRIALS) -> tuple[np.ndarray, np.ndarray]:
                 data, _ = peer.recvfrom(4096)
                 msg = c.decode(data)
                 if isinstance(msg, c.ValveCommand) and msg.valves == (0.0,) * 7 and \
-                        msg.stamp_ns > (last_cmd or 0):
-                    null_late.append((time.monotonic_ns() - (last_cmd or 0)) * 1e-6
+                        msg.stamp_ns > (last_cmd or 0):  # stamped with the core's send time
+                    null_late.append((msg.stamp_ns - (last_cmd or 0)) * 1e-6
                                      - cfg.command_timeout * 1e3)
                     break
         stream.set()
@@ -264,8 +299,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args([] if argv is None else argv)  # the runner calls main()
     n = max(10, int(args.seconds * RATE_HZ))
     echo = measure_echo(n)
+    link_only, _ = measure_bridge(n, _codec_echo)
     bridge, extra = measure_bridge(n)
     print(f"  baseline raw UDP echo  : {_describe(echo)}")
+    print(f"  bridge + codec echo    : {_describe(link_only)}  (the link alone: no plant)")
     print(f"  bridge + fake_target   : {_describe(bridge)}")
     if extra:
         print(f"  bridge misses / drops  : {extra}")
