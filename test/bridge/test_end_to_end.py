@@ -19,8 +19,8 @@ plant interface (bridge, network, target) adds. Bounds, over the window SETTLE..
 
 Most of the margin is the radius: the flow optimizer integrates its position setpoint by the
 nominal period T per joint state, so every joint state lost or late in real time slows the arm
-and the eq 37 follower settles on a smaller circle (about 3 mm of radius per percent of states
-missing); the plane error stays at sim_plant's. Each failure message gives the joint-state rate
+like a smaller k_v, and the eq 37 follower settles on a smaller circle (about 1.5 mm of radius
+per percent of states missing, plus the loop's delay); the plane error stays at sim_plant's. Each failure message gives the joint-state rate
 the run achieved: well under 100 Hz means the machine could not run the real-time loop.
 
 These are real-time runs (the bridge, the target and the chain on wall time, with the 50 ms
