@@ -63,6 +63,18 @@ def _quiet_domain() -> int:
     return 1 + start % 100
 
 
+def _cpu_seconds(pids: list[int]) -> float:
+    """User + system CPU time of these processes so far [s] (Linux /proc)."""
+    total = 0.0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
 def _stats(ms: np.ndarray) -> str:
     if ms.size == 0:
         return "no samples"
@@ -230,18 +242,29 @@ def _measure(label: str, chain_commands: tuple[list[str], ...]) -> int:
         print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
               f"on {os.cpu_count()} cores (other work inflates the tails)")
         ok = True
+        chain_pids = [p.pid for p in procs[:len(chain_commands)]]
+        echo_pid = procs[len(chain_commands)].pid
         for rate, samples in RATES:
+            e0 = _cpu_seconds([echo_pid])
             base = client.run(rate, samples, echo=True)
+            echo_cpu = (_cpu_seconds([echo_pid]) - e0) / (WARMUP + samples) * 1e3
+            cpu0 = _cpu_seconds(chain_pids)
             chain = client.run(rate, samples, echo=False)
+            cpu = (_cpu_seconds(chain_pids) - cpu0) / (WARMUP + samples) * 1e3
             print(f"{rate:5.0f} Hz  echo baseline: {_stats(base)}")
             print(f"{rate:5.0f} Hz  chain        : {_stats(chain)}")
+            print(f"         CPU per sample: chain {cpu:.2f} ms over the three nodes "
+                  f"({cpu * rate / 1e3:.2f} of {os.cpu_count()} cores), echo {echo_cpu:.2f} ms")
             lost = samples - chain.size
             if lost:
                 print(f"         {lost} of {samples} chain samples got no valve command")
             if chain.size < 0.9 * samples:
-                ok = False
                 time.sleep(1.1)  # the nodes' 1 Hz health
                 print(f"         counters: {client.counters()}")
+                if rate == 100.0:
+                    ok = False  # the chain is broken, not just slow
+                else:
+                    print("         (the chain falls behind this rate on this machine)")
             if rate == 100.0 and chain.size:
                 p99 = float(np.percentile(chain, 99))
                 verdict = "met" if p99 < GOAL_P99_MS else "NOT met"
