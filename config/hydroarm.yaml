@@ -126,6 +126,6 @@ optimal:
   flow_reference_lpm: 25.0         # Q_ref: flow that costs 1 per second in the objective
   joint_limit_margin_deg: 1.0      # joint position limits are kept this far inside Table 1's
   limit_deceleration_deg_s2: 90.0  # joints brake before a limit no harder than this
-  time_budget_ms: 5.0              # solves using more CPU fall back to anti_saturation_flow_optimization
+  time_budget_ms: 5.0              # solves using more CPU fall back to anti_saturation_flow_optimization (0: off)
   solver: daqp                     # QP backend, chosen by benchmark (docs/optimal.md)
   max_iterations: 200              # solver iteration cap; hitting it also falls back

@@ -29,6 +29,7 @@ flow_optimizer:
   ros__parameters:
     resync_threshold_deg: 10.0        # re-synchronise the setpoint to the measured joints
     limit_margin_deg: 0.5             # setpoints stay this far inside the joint limits
+    optimal_time_budget_ms: 5.0       # optimal method: CPU budget per QP; 0 = off (lock-step)
     halt_manipulability: 1.0e-4       # below: HALTED_AT_SINGULARITY
     joint_state_timeout_s: 0.05
     command_timeout_s: 0.2            # STALE_COMMAND status after this

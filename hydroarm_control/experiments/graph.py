@@ -57,8 +57,11 @@ def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
             "omega_rad_s": protocol.omega,
         },
         "planner": {**common, "control_period_s": protocol.control_period},
+        # No CPU-time budget for the optimal method's QP in lock-step: sim time stands still
+        # while the chain computes, and a load-dependent fallback would make the run depend on
+        # how busy the machine is (the iteration cap still applies, deterministically).
         "flow_optimizer": {**common, "method": run.method, "q_f_lpm": q_f_lpm,
-                           "q_max_lpm": q_max_lpm},
+                           "q_max_lpm": q_max_lpm, "optimal_time_budget_ms": 0.0},
         "valve_controller": {**common},
         PLANT: {
             **common,

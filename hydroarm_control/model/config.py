@@ -301,7 +301,7 @@ class OptimalConfig:
     flow_reference: float  # Q_ref dividing the eq 19 flow in the objective [m^3/s]
     joint_limit_margin: float  # joint position limits shrunk by this on each side [rad]
     limit_deceleration: float  # joints brake before a limit at this deceleration [rad/s^2]
-    time_budget: float  # a solve slower than this falls back to the paper's method [s]
+    time_budget: float  # a solve using more CPU falls back to the paper's method [s]; 0: off
     solver: str  # QP backend name (see hydroarm_control.resolution.optimal.SOLVERS)
     max_iterations: int  # solver iteration cap (a cap hit counts as a failure -> fallback)
 
@@ -499,7 +499,7 @@ def _parse_optimal(sec: Section) -> OptimalConfig:
         joint_limit_margin=math.radians(sec.number("joint_limit_margin_deg", lo=0.0, hi=10.0)),
         limit_deceleration=math.radians(
             sec.number("limit_deceleration_deg_s2", lo=0.0, lo_open=True)),
-        time_budget=sec.number("time_budget_ms", lo=0.0, lo_open=True, hi=1000.0) * 1e-3,
+        time_budget=sec.number("time_budget_ms", lo=0.0, hi=1000.0) * 1e-3,
         solver=sec.string("solver", choices=OPTIMAL_SOLVERS),
         max_iterations=sec.integer("max_iterations", lo=1),
     )

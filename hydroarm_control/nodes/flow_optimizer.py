@@ -75,6 +75,11 @@ def parameter_specs() -> list[ParamSpec]:
                   lo=-1e9, hi=0.0),
         ParamSpec("k_m", r.k_m, "Eq 34 joint-limit avoidance gain k_m [rad^2/s].", lo=0.0,
                   hi=1e6),
+        ParamSpec("optimal_time_budget_ms", cfg.optimal.time_budget * 1e3,
+                  "CPU budget of one optimal-method QP solve [ms]; slower solves fall back to "
+                  "anti_saturation_flow_optimization. 0: no budget (iteration cap only), for "
+                  "lock-step simulation where a load-dependent fallback breaks reproducibility.",
+                  lo=0.0, hi=1000.0),
         ParamSpec("control_period_s", cfg.planner.control_period,
                   "Control period T [s]: setpoints are integrated over one T.", lo=1e-4, hi=1.0),
         ParamSpec("resync_threshold_deg", 10.0,
@@ -112,8 +117,9 @@ class FlowOptimizerNode(Node):
             raise ParameterError(self.get_name(), "q_f_lpm", p["q_f_lpm"],
                                  f"q_f_lpm + q_leak_lpm <= q_max_lpm ({p['q_max_lpm']})")
         base = ResolutionParams.from_config(cfg)
+        optimal = replace(cfg.optimal, time_budget=p["optimal_time_budget_ms"] * 1e-3)
         params = replace(base, k=p["k"], k_m=p["k_m"], q_f=q_f, q_max=q_max, q_leak=q_leak,
-                         dt=p["control_period_s"])
+                         dt=p["control_period_s"], optimal=optimal)
         self.core = OptimizerCore(model, p["method"], params, OptimizerSettings(
             period=p["control_period_s"],
             resync_threshold=math.radians(p["resync_threshold_deg"]),

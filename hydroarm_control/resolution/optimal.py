@@ -25,6 +25,7 @@ says `fallback=True` (`Resolver.fallback_count` counts them).
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Mapping
@@ -189,10 +190,21 @@ class OptimalMethod:
         warm = problem.split(problem.previous, 1.0)
         # CPU time of this thread: a solve that is slow counts, a thread the OS merely
         # preempted does not (its answer is ready; falling back would only add latency).
-        t0 = time.thread_time()
-        sol = backend.solve(matrices, primal_start=warm, max_iterations=cfg.max_iterations)
-        elapsed = time.thread_time() - t0
-        if elapsed > cfg.time_budget:
+        # The cyclic garbage collector is held off for the solve: a collection landing inside
+        # it would count against the budget (seen once: 80 ms) and force a fallback.
+        gc_was_on = gc.isenabled()
+        gc.disable()
+        try:
+            t0 = time.thread_time()
+            sol = backend.solve(matrices, primal_start=warm, max_iterations=cfg.max_iterations)
+            elapsed = time.thread_time() - t0
+        finally:
+            if gc_was_on:
+                gc.enable()
+        # time_budget 0 turns the budget off (iteration cap only): in lock-step simulation time
+        # stands still while the chain computes, and a load-dependent fallback would make the
+        # run depend on how busy the CPU is.
+        if cfg.time_budget > 0.0 and elapsed > cfg.time_budget:
             raise SolverError(f"{backend.name} took {elapsed * 1e3:.3f} ms of CPU > time budget "
                               f"{cfg.time_budget * 1e3:.3f} ms")
         n = problem.n

@@ -296,6 +296,17 @@ def test_iteration_cap_and_time_budget_fall_back_and_are_counted(arm, params) ->
     assert healthy.fallback_count == 0
 
 
+def test_a_zero_time_budget_never_falls_back_on_time(arm, params, monkeypatch) -> None:
+    """time_budget 0 (lock-step experiments): only the deterministic iteration cap applies."""
+    q = np.radians([0, -30, 0, 60, 0, 0, 0])
+    xdot = np.array([0.0, 0.3, 0.2])
+    clock = iter(range(0, 10**6, 7))  # every thread_time() call: 7 s later than the last
+    monkeypatch.setattr("hydroarm_control.resolution.optimal.time.thread_time",
+                        lambda: float(next(clock)))
+    assert resolve(arm, q, xdot, "optimal", with_optimal(params, time_budget=1e-3)).fallback
+    assert not resolve(arm, q, xdot, "optimal", with_optimal(params, time_budget=0.0)).fallback
+
+
 def test_same_inputs_give_identical_outputs(arm, params) -> None:
     p = with_optimal(params, time_budget=1.0)
     for q, xdot, prev in random_states(arm, 100, seed=10):
