@@ -86,6 +86,7 @@ class OptimizerCore:
         # Commands whose joint state has not arrived yet (one in lock-step; a few under load).
         self._pending: StampBuffer[EndpointVelocity] = StampBuffer(256)
         self._q_set: np.ndarray | None = None
+        self._t_set: int | None = None  # stamp [ns] of the step that produced _q_set
         self._paused = False
         self._last: OptimizerOutput | None = None
         self._last_command_ns: int | None = None  # node clock at the last command received
@@ -215,9 +216,10 @@ class OptimizerCore:
         if not np.all(np.isfinite(clipped)):  # never pass NaN on (the methods do not emit it)
             self.counters.inc("non_finite_output")
             clipped = np.zeros_like(clipped)
-        new_set = np.clip(q_set + clipped * self.settings.period, self.model.lower,
+        new_set = np.clip(q_set + clipped * self._horizon(t), self.model.lower,
                           self.model.upper)
         self._q_set = new_set
+        self._t_set = t
         flows = result.joint_flows if np.array_equal(clipped, result.qdot) else \
             self.model.joint_flows(q, clipped)
         estimate = self._estimate(t, result, flows, float(np.sum(flows)) + self.params.q_leak)
@@ -226,10 +228,21 @@ class OptimizerCore:
         return self._remember(OptimizerOutput(
             JointSetpoint(t, self.names, new_set, clipped), estimate, status, result))
 
+    def _horizon(self, t: int) -> float:
+        """Time [s] the setpoint advances: one period, plus the states missed since the last
+        step (up to four periods), so that lost or late joint states on a real-time link do not
+        slow the arm down. In lock-step it is exactly one period."""
+        period = self.settings.period
+        if self._t_set is None or t <= self._t_set:
+            return period
+        missed = (t - self._t_set) * 1e-9 - period
+        return period + min(max(missed, 0.0), 4.0 * period)
+
     def _reference(self, q: np.ndarray) -> np.ndarray:
         """The setpoint to integrate from: the previous one, or q when absent or diverged."""
         if self._q_set is None:
             self._q_set = np.array(q, dtype=float)
+            self._t_set = None
             return self._q_set
         error = float(np.max(np.abs(self._q_set - q)))
         if error > self.settings.resync_threshold:
@@ -239,6 +252,7 @@ class OptimizerCore:
                     f"{math.degrees(error):.1f} deg > "
                     f"{math.degrees(self.settings.resync_threshold):.1f} deg)")
             self._q_set = np.array(q, dtype=float)
+            self._t_set = None
         return self._q_set
 
     def _estimate(self, t: int, result: Resolution, flows: np.ndarray, after: float

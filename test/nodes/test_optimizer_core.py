@@ -70,6 +70,21 @@ def test_the_position_setpoint_is_integrated_from_the_previous_setpoint(arm: Arm
     assert core.counters["resyncs"] == 0
 
 
+def test_a_missed_joint_state_advances_the_setpoint_over_the_whole_gap(arm: ArmModel) -> None:
+    """Real-time links lose states: the setpoint follows the stamps, not the message count."""
+    core = _core(arm, "pseudo_inverse")
+    q = np.array(arm.config.planner.start_joints)
+    first = _step(core, arm, T, q, [0.0, 0.05, 0.05])
+    q_set = np.array(first.setpoint.position)
+    gap = _step(core, arm, 3 * T, q, [0.0, 0.05, 0.05])  # the state of 2T was lost
+    np.testing.assert_allclose(gap.setpoint.position, q_set + gap.setpoint.velocity * 2 * PERIOD,
+                               atol=1e-15)
+    q_set = np.array(gap.setpoint.position)
+    long_gap = _step(core, arm, 20 * T, q, [0.0, 0.05, 0.05])  # 17 periods: capped at 5
+    np.testing.assert_allclose(long_gap.setpoint.position,
+                               q_set + long_gap.setpoint.velocity * 5 * PERIOD, atol=1e-15)
+
+
 def test_the_setpoint_resynchronises_to_the_measured_position_when_they_diverge(
         arm: ArmModel) -> None:
     core = _core(arm)
