@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -108,7 +108,9 @@ class Rig:
         overrides += [Parameter(k, value=v) for k, v in params.items()]
         self.bridge = HardwareBridgeNode(context=self.context, parameter_overrides=overrides)
         self.chain = Chain(self.context)
-        self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
+        # One executor thread: a Python MultiThreadedExecutor busy-waits and, with the GIL,
+        # starved the test's 100 Hz state stream to ~5 Hz on an idle 2-core box.
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.bridge)
         self.executor.add_node(self.chain)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
@@ -342,7 +344,7 @@ def test_ros_commands_stopping_yields_null_valves_at_the_target_within_the_timeo
         while rig.bridge.core.status().commands_forwarded < 10 and time.monotonic() < end:
             rig.chain.command(u, rig.stamp())
             time.sleep(0.01)
-        assert rig.bridge.core.status().commands_forwarded >= 10
+        assert rig.bridge.core.status().commands_forwarded >= 10, repr(rig.bridge.core.status())
         rig.peer.drain()  # the warm-up's keep-alive nulls and the forwarded commands
         first_null = None
         end = time.monotonic() + 2.0
