@@ -152,8 +152,12 @@ def table_from_analyses(analyses: Sequence[Analysis], *, baseline: int | str = 0
             values = tuple(a[spec.key] for a in analyses)
         if not keep_empty and all(x is None for x in values):
             continue
-        pct = tuple(None if i == b or not spec.relative else m.percent_change(x, values[b])
-                    for i, x in enumerate(values))
+        # No percentage against a baseline that shows as zero (a run against itself as the
+        # reference): it would only amplify round-off.
+        base = values[b]
+        zero_base = base is None or round(abs(base), spec.digits) == 0.0
+        pct = tuple(None if i == b or not spec.relative or zero_base
+                    else m.percent_change(x, base) for i, x in enumerate(values))
         rows.append(Row(spec, values, pct))
     return ComparisonTable(runs, methods, b, analyses[0].window, tuple(rows),
                            analyses=tuple(analyses))

@@ -102,8 +102,10 @@ def filtered_speed(data: RunData, window: Window, span: float) -> float:
 
 
 def smoothed_reference(reference: RunData, span: float) -> RunData:
-    """The reference run with its endpoint path mean-filtered over `span` [s] (the "normal
-    trajectory" without the ripple), for Figure 14's errors."""
+    """A run with its endpoint path mean-filtered over `span` [s], for Figure 14's errors.
+
+    Both the run and its reference go through it, so the filter's own shrinking of a curved
+    path cancels (a run against itself has zero error) and only the ripple is smoothed."""
     n = bm.samples_for(span, reference.t_state)
     return replace(reference, endpoint=bm.mean_filter(reference.endpoint, n))
 
@@ -118,7 +120,8 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
     a = analyse(data, ref, window, model=model, lower_bound=False,
                 velocity_filter=protocol.motion_filter)
     if ref is not None:  # Figures 11 and 14: the errors over the stable period only
-        path = analyse(data, ref, Window.parse(protocol.path_window), model=model,
+        path = analyse(smoothed_reference(data, protocol.motion_filter), ref,
+                       Window.parse(protocol.path_window), model=model,
                        lower_bound=False, velocity_filter=protocol.motion_filter)
         a = replace(a, values={**a.values, **{k: path.values.get(k) for k in PATH_KEYS}})
     lower = math.nan

@@ -44,7 +44,8 @@ def figure_14(protocol: Protocol, runs: Sequence[RunData], reference: RunData,
     window = Window.parse(protocol.path_window)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     for i, run in enumerate(runs):
-        errs = path_errors(run, ref, window, velocity_filter=protocol.motion_filter)
+        errs = path_errors(smoothed_reference(run, protocol.motion_filter), ref, window,
+                           velocity_filter=protocol.motion_filter)
         label = run.method if run.method == run.name else f"{run.method} ({run.name})"
         a1.plot(errs.t, errs.position * 1e3, color=f"C{i}", lw=1.0, label=label)
         a2.plot(errs.t, np.degrees(errs.direction), color=f"C{i}", lw=1.0, label=label)

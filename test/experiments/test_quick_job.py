@@ -80,7 +80,8 @@ def _speed(job: dict, run: RunData, w: Window, protocol: str) -> float:
 def _errors(job: dict, protocol: str, name: str) -> dict:
     p = job["protocols"][protocol]
     ref = job["runs"][("section_4_2", p.reference.run)]
-    a = analyse(job["runs"][(protocol, name)], smoothed_reference(ref, p.motion_filter),
+    run = smoothed_reference(job["runs"][(protocol, name)], p.motion_filter)
+    a = analyse(run, smoothed_reference(ref, p.motion_filter),
                 Window.parse(p.path_window), model=job["model"], lower_bound=False,
                 velocity_filter=p.motion_filter)
     return a.values
