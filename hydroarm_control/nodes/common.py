@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import sys
@@ -332,6 +333,11 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             print(f"ERROR: {err}", file=sys.stderr)
             return 1
         executor.add_node(node)
+        # Everything built so far (modules, the model, Pinocchio, message types) lives for the
+        # node's lifetime: freezing it keeps the garbage collector's full collections, which
+        # otherwise walk all of it, short on the control path.
+        gc.collect()
+        gc.freeze()
         errors = 0
         while rclpy.ok() and not getattr(node, "finished", False):
             try:
