@@ -33,7 +33,7 @@ from hydroarm_control.bags import encode
 from hydroarm_control.bags.writer import BagWriter
 from hydroarm_control.model import LPM, ArmModel
 from hydroarm_control.planning.planner import CircleTarget, PotentialFieldPlanner
-from hydroarm_control.resolution import Resolver, ResolutionParams
+from hydroarm_control.resolution import ResolutionParams, Resolver
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py import topics as contract
 from hydroarm_msgs_py.status import Status

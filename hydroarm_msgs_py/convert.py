@@ -65,7 +65,6 @@ from hydroarm_msgs_py.topics import (
     BASE_FRAME,
     FLOW_ESTIMATE_KEYS,
     HPS_STATE_KEYS,
-    TARGET_SCHEDULE_KEYS,
 )
 
 FloatArray = NDArray[np.float64]

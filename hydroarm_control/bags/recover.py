@@ -14,6 +14,7 @@ import os
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+
 import yaml
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader

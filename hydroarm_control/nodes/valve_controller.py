@@ -33,7 +33,6 @@ from hydroarm_control.nodes.common import (
     log_events,
     ros_now_ns,
     run_node,
-    steady_timer,
 )
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py import qos, topics

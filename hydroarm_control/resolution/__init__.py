@@ -4,6 +4,9 @@
     result = resolve(model, q, xdot, "flow_optimization")
 """
 
+# Method modules register themselves on import; keep this list in sync with the method files.
+import hydroarm_control.resolution.optimal  # noqa: F401  (issue 7: the optimal method)
+import hydroarm_control.resolution.paper  # noqa: F401  (the paper's four methods)
 from hydroarm_control.resolution.base import Resolution, ResolutionParams
 from hydroarm_control.resolution.registry import (
     Method,
@@ -14,10 +17,6 @@ from hydroarm_control.resolution.registry import (
     register,
     resolve,
 )
-
-# Method modules register themselves on import; keep this list in sync with the method files.
-import hydroarm_control.resolution.paper  # noqa: E402,F401  (the paper's four methods)
-import hydroarm_control.resolution.optimal  # noqa: E402,F401  (issue 7: the optimal method)
 
 __all__ = [
     "Method", "Resolution", "ResolutionParams", "Resolver", "UnknownMethodError", "get_method",

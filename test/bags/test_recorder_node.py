@@ -3,8 +3,6 @@ unwritable output. ROS traffic on loopback, on a domain of the test's own."""
 
 from __future__ import annotations
 
-import json
-import os
 import signal
 import subprocess
 import sys
@@ -65,7 +63,7 @@ class _Publishers:
         raise AssertionError("recorder never subscribed")
 
     def publish_step(self, i: int) -> None:
-        from diagnostic_msgs.msg import KeyValue, DiagnosticStatus
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
         js = self.pubs["/hydroarm/joint_states"][1]()
         js.header.stamp.sec, js.header.stamp.nanosec = divmod(i * 10_000_000, 10**9)

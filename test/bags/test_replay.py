@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from hydroarm_control.bags.replay import schedule
 from hydroarm_control.bags.reader import Bag
+from hydroarm_control.bags.replay import schedule
 from test.bags import synthetic as syn
 from test.ros_env import fresh_domain_environment
 

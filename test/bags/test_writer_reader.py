@@ -11,10 +11,20 @@ import numpy as np
 import pytest
 import yaml
 
-from hydroarm_control.bags.errors import BagError, BagNotFoundError, BagWriteError, MissingTopicError
+from hydroarm_control.bags.errors import (
+    BagError,
+    BagNotFoundError,
+    BagWriteError,
+    MissingTopicError,
+)
 from hydroarm_control.bags.metadata import RUN_INFO_KEY
 from hydroarm_control.bags.reader import Bag
-from hydroarm_control.bags.recording import Recording, TopicFilter, build_run_info, subscription_qos
+from hydroarm_control.bags.recording import (
+    Recording,
+    TopicFilter,
+    build_run_info,
+    subscription_qos,
+)
 from hydroarm_control.bags.schemas import LATCHED, QosProfile
 from hydroarm_control.bags.writer import BagWriter
 from test.bags import synthetic as syn

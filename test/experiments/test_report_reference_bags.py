@@ -16,9 +16,9 @@ import pytest
 from hydroarm_control.bags.analysis import load_run
 from hydroarm_control.experiments.analysis import run_metrics
 from hydroarm_control.experiments.checks import protocol_checks
-from hydroarm_control.experiments.tables import compare_table_text
 from hydroarm_control.experiments.protocol import load_protocols
 from hydroarm_control.experiments.report import JobReport, ProtocolReport, render
+from hydroarm_control.experiments.tables import compare_table_text
 
 REFERENCE = Path(__file__).resolve().parents[2] / "bags" / "reference"
 LPM = 1e-3 / 60.0

@@ -23,7 +23,7 @@ from hydroarm_control.nodes.valve_controller import ValveControllerNode
 from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import clock_from_msg, health_values, ns_to_stamp
 from hydroarm_sim.node import SimPlantNode
-from test.nodes.harness import Probe, ros_session
+from test.nodes.harness import ros_session
 
 pytestmark = pytest.mark.ros
 
