@@ -35,7 +35,7 @@ from rclpy.timer import Timer
 
 from hydroarm_control.model.errors import ConfigError, HydroarmError
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import health_msg
+from hydroarm_msgs_py.convert import ConversionError, JointSample, health_msg
 
 # A stamp this far [s] from the node clock means the clocks disagree (use_sim_time mismatch).
 CLOCK_MISMATCH_S = 1000.0
@@ -296,6 +296,18 @@ class ClockMismatchWarner:
                 f"{topic} stamps are {abs(stamp_ns - now_ns) * 1e-9:.0f} s from this node's "
                 f"clock (use_sim_time={'true' if sim else 'false'}): every message is rejected. "
                 "Run every node with the same use_sim_time (true with sim_plant).")
+
+    def joint_sample(self, msg: Any, names: Sequence[str], core: Any,
+                     now_ns: int | None) -> JointSample | None:
+        """A JointState for a chain core: a bad one is counted on `core` as a rejection
+        (None), a good one is checked against the node clock."""
+        try:
+            sample = JointSample.from_msg(msg, names)
+        except ConversionError as err:
+            core.reject("joint_states", err)
+            return None
+        self.check("joint_states", sample.stamp_ns, now_ns)
+        return sample
 
 
 # ------------------------------------------------------------------------------------------

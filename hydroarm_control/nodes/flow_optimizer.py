@@ -49,7 +49,6 @@ from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
     ConversionError,
     EndpointVelocity,
-    JointSample,
     seconds_to_ns,
     status_msg,
 )
@@ -155,12 +154,9 @@ class FlowOptimizerNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         now = ros_now_ns(self)
-        try:
-            sample = JointSample.from_msg(msg, self.names)
-        except ConversionError as err:
-            self.core.reject("joint_states", err)
+        sample = self.mismatch.joint_sample(msg, self.names, self.core, now)
+        if sample is None:
             return
-        self.mismatch.check("joint_states", sample.stamp_ns, now)
         self.publish(self.core.on_joint_state(sample, now))
 
     def on_command(self, msg: TwistStamped) -> None:

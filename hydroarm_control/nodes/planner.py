@@ -36,7 +36,6 @@ from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
     ConversionError,
     EndpointVelocity,
-    JointSample,
     TargetPoint,
     TargetSchedule,
     seconds_to_ns,
@@ -114,12 +113,9 @@ class PlannerNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         now = ros_now_ns(self)
-        try:
-            sample = JointSample.from_msg(msg, self.names)
-        except ConversionError as err:
-            self.core.reject("joint_states", err)
+        sample = self.mismatch.joint_sample(msg, self.names, self.core, now)
+        if sample is None:
             return
-        self.mismatch.check("joint_states", sample.stamp_ns, now)
         # In lock-step a target publisher's schedule decides which steps wait for a target;
         # until it has arrived (latched, right after discovery) the step waits for it.
         expected = self.sim_time and self.core.schedule is None and \

@@ -36,7 +36,7 @@ from hydroarm_control.nodes.common import (
 )
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import ConversionError, JointSample, JointSetpoint, seconds_to_ns
+from hydroarm_msgs_py.convert import ConversionError, JointSetpoint, seconds_to_ns
 
 
 def parameter_specs() -> list[ParamSpec]:
@@ -98,12 +98,9 @@ class ValveControllerNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         now = ros_now_ns(self)
-        try:
-            sample = JointSample.from_msg(msg, self.names)
-        except ConversionError as err:
-            self.core.reject("joint_states", err)
+        sample = self.mismatch.joint_sample(msg, self.names, self.core, now)
+        if sample is None:
             return
-        self.mismatch.check("joint_states", sample.stamp_ns, now)
         self.publish(self.core.on_joint_state(sample, now))
 
     def on_setpoint(self, msg: JointState) -> None:
