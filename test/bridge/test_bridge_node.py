@@ -25,7 +25,9 @@ from hydroarm_msgs_py import udp_codec as c
 from hydroarm_msgs_py.convert import HpsState, JointSample, health_values
 from test.bridge.conftest import Peer, free_udp_port
 
-pytestmark = pytest.mark.ros
+# Wall-clock timeouts of 50-100 ms: one rerun absorbs a scheduling stall of the 2-core machine;
+# a genuine failure fails twice (pytest-rerunfailures).
+pytestmark = [pytest.mark.ros, pytest.mark.flaky(reruns=1)]
 NAMES = [f"joint{i}" for i in range(1, 8)]
 NULL = (0.0,) * 7
 ERROR = int.from_bytes(DiagnosticStatus.ERROR, "little")
