@@ -33,9 +33,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 
+from hydroarm_control.chain.stamps import StampPolicy
 from hydroarm_control.model.errors import ConfigError, HydroarmError
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import ConversionError, JointSample, health_msg
+from hydroarm_msgs_py.convert import ConversionError, JointSample, health_msg, seconds_to_ns
 
 # A stamp this far [s] from the node clock means the clocks disagree (use_sim_time mismatch).
 CLOCK_MISMATCH_S = 1000.0
@@ -217,6 +218,21 @@ def validate_prefix(value: Any) -> str:
 PREFIX_SPEC = ParamSpec("prefix", topics.DEFAULT_PREFIX,
                         "Namespace of every hydroarm topic (/clock and /diagnostics are global).",
                         validate=validate_prefix)
+
+# The input stamp check every chain node applies (hydroarm_control.chain.stamps).
+STAMP_SPECS = (
+    ParamSpec("stamp_max_future_s", 0.5,
+              "Inputs stamped further than this [s] ahead of the node clock are rejected.",
+              lo=0.0, hi=3600.0),
+    ParamSpec("stamp_max_age_s", 1.0,
+              "Inputs stamped older than this [s] by the node clock are rejected (0: off).",
+              lo=0.0, hi=3600.0),
+)
+
+
+def stamp_policy(p: Mapping[str, Any]) -> StampPolicy:
+    """The StampPolicy of a node's declared STAMP_SPECS parameters."""
+    return StampPolicy(seconds_to_ns(p["stamp_max_future_s"]), seconds_to_ns(p["stamp_max_age_s"]))
 
 
 # ------------------------------------------------------------------------------------------

@@ -30,10 +30,10 @@ from hydroarm_control.chain.optimizer_core import (
     OptimizerOutput,
     OptimizerSettings,
 )
-from hydroarm_control.chain.stamps import StampPolicy
 from hydroarm_control.model import LPM, ArmModel, load_config
 from hydroarm_control.nodes.common import (
     PREFIX_SPEC,
+    STAMP_SPECS,
     ClockMismatchWarner,
     Health,
     ParameterError,
@@ -42,6 +42,7 @@ from hydroarm_control.nodes.common import (
     log_events,
     ros_now_ns,
     run_node,
+    stamp_policy,
     steady_timer,
 )
 from hydroarm_control.resolution import ResolutionParams, UnknownMethodError, methods
@@ -95,12 +96,7 @@ def parameter_specs() -> list[ParamSpec]:
         ParamSpec("command_timeout_s", 0.2,
                   "No ee_velocity_cmd for this long [s]: status STALE_COMMAND.", lo=0.001,
                   hi=60.0),
-        ParamSpec("stamp_max_future_s", 0.5,
-                  "Inputs stamped further than this [s] ahead of the node clock are rejected.",
-                  lo=0.0, hi=3600.0),
-        ParamSpec("stamp_max_age_s", 1.0,
-                  "Inputs stamped older than this [s] by the node clock are rejected (0: off).",
-                  lo=0.0, hi=3600.0),
+        *STAMP_SPECS,
     ]
 
 
@@ -126,8 +122,7 @@ class FlowOptimizerNode(Node):
             halt_manipulability=p["halt_manipulability"],
             joint_state_timeout_ns=seconds_to_ns(p["joint_state_timeout_s"]),
             command_timeout_ns=seconds_to_ns(p["command_timeout_s"]),
-            stamps=StampPolicy(seconds_to_ns(p["stamp_max_future_s"]),
-                               seconds_to_ns(p["stamp_max_age_s"]))))
+            stamps=stamp_policy(p)))
         prefix = p["prefix"]
         self.setpoint_pub = self.create_publisher(
             JointState, topics.JOINT_SETPOINT.resolve(prefix), qos.profile(topics.JOINT_SETPOINT))

@@ -19,10 +19,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydroarm_control.chain.planner_core import PlannerCore, PlannerOutput, PlannerSettings
-from hydroarm_control.chain.stamps import StampPolicy
 from hydroarm_control.model import ArmModel, load_config
 from hydroarm_control.nodes.common import (
     PREFIX_SPEC,
+    STAMP_SPECS,
     ClockMismatchWarner,
     Health,
     ParamSpec,
@@ -30,6 +30,7 @@ from hydroarm_control.nodes.common import (
     log_events,
     ros_now_ns,
     run_node,
+    stamp_policy,
     steady_timer,
 )
 from hydroarm_msgs_py import qos, topics
@@ -61,12 +62,7 @@ def parameter_specs() -> list[ParamSpec]:
         ParamSpec("target_timeout_s", 0.0,
                   "Without a schedule: a target older than this [s] is ignored (0: 3 control "
                   "periods).", lo=0.0, hi=10.0),
-        ParamSpec("stamp_max_future_s", 0.5,
-                  "Inputs stamped further than this [s] ahead of the node clock are rejected.",
-                  lo=0.0, hi=3600.0),
-        ParamSpec("stamp_max_age_s", 1.0,
-                  "Inputs stamped older than this [s] by the node clock are rejected (0: off).",
-                  lo=0.0, hi=3600.0),
+        *STAMP_SPECS,
         ParamSpec("frame_id", cfg.base_frame, "Base frame of target points and twists."),
     ]
 
@@ -84,8 +80,7 @@ class PlannerNode(Node):
             k_v=p["k_v"], max_speed=p["max_speed_m_s"],
             teleop_timeout_ns=seconds_to_ns(p["teleop_timeout_s"]),
             target_timeout_ns=seconds_to_ns(target_timeout),
-            stamps=StampPolicy(seconds_to_ns(p["stamp_max_future_s"]),
-                               seconds_to_ns(p["stamp_max_age_s"])),
+            stamps=stamp_policy(p),
             frame_id=self.frame_id))
         prefix = p["prefix"]
         self.target_topic = topics.TARGET_POINT.resolve(prefix)

@@ -22,10 +22,10 @@ from hydroarm_control.chain.controller_core import (
     ControllerOutput,
     ControllerSettings,
 )
-from hydroarm_control.chain.stamps import StampPolicy
 from hydroarm_control.model import ArmModel, load_config
 from hydroarm_control.nodes.common import (
     PREFIX_SPEC,
+    STAMP_SPECS,
     ClockMismatchWarner,
     Health,
     ParamSpec,
@@ -33,6 +33,7 @@ from hydroarm_control.nodes.common import (
     log_events,
     ros_now_ns,
     run_node,
+    stamp_policy,
 )
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py import qos, topics
@@ -57,12 +58,7 @@ def parameter_specs() -> list[ParamSpec]:
                   lo=0.001, hi=60.0),
         ParamSpec("check_rate_hz", 50.0, "Rate of the staleness check [Hz].", lo=1.0,
                   hi=1000.0),
-        ParamSpec("stamp_max_future_s", 0.5,
-                  "Inputs stamped further than this [s] ahead of the node clock are rejected.",
-                  lo=0.0, hi=3600.0),
-        ParamSpec("stamp_max_age_s", 1.0,
-                  "Inputs stamped older than this [s] by the node clock are rejected (0: off).",
-                  lo=0.0, hi=3600.0),
+        *STAMP_SPECS,
     ]
 
 
@@ -79,8 +75,7 @@ class ValveControllerNode(Node):
             period=period, max_gap=p["max_gap_s"] or 5.0 * period,
             stale_timeout_ns=seconds_to_ns(p["stale_timeout_s"]),
             setpoint_timeout_ns=seconds_to_ns(p["setpoint_timeout_s"]),
-            stamps=StampPolicy(seconds_to_ns(p["stamp_max_future_s"]),
-                               seconds_to_ns(p["stamp_max_age_s"]))))
+            stamps=stamp_policy(p)))
         prefix = p["prefix"]
         self.pub = self.create_publisher(JointState, topics.VALVE_COMMAND.resolve(prefix),
                                          qos.profile(topics.VALVE_COMMAND))
