@@ -1,6 +1,6 @@
 """Test harness for the node graph: an in-process executor, a probe node, subprocess chains.
 
-- `RosSession`: rclpy on its own Context with a MultiThreadedExecutor spinning in a background
+- `RosSession`: rclpy on its own Context with the nodes' executor spinning in a background
   thread; `add(node)` spins a node under test, `probe()` gives a `Probe` that records messages.
 - `Probe`: subscribe to topics (records (receipt time, msg)), publish, `wait_until(pred)`.
 - `Chain`: the installed executables as subprocesses on a fresh loopback domain
