@@ -21,6 +21,7 @@ EXECUTABLES = {
     "hydroarm-experiments": "hydroarm_control.experiments.cli:main",
     "hydroarm-circle": "hydroarm_control.kinematic_loop:main",
     "hydroarm-urdf": "hydroarm_control.model.urdf:main",
+    "hydroarm-optimum": "hydroarm_control.optimum.cli:main",
 }
 
 setup(
