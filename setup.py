@@ -13,6 +13,7 @@ EXECUTABLES = {
     "planner": "hydroarm_control.nodes.planner:main",
     "flow_optimizer": "hydroarm_control.nodes.flow_optimizer:main",
     "valve_controller": "hydroarm_control.nodes.valve_controller:main",
+    "control_chain": "hydroarm_control.nodes.control_chain:main",
     "sim_plant": "hydroarm_sim.node:main",
     "bag_recorder": "hydroarm_control.nodes.bag_recorder:main",
     "hardware_bridge": "hydroarm_control.nodes.hardware_bridge:main",

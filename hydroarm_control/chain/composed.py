@@ -242,8 +242,7 @@ class ComposedChain:
         """
         if target is not None:
             self.planner.on_target(target, now_ns)
-        self.optimizer.on_joint_state(sample, now_ns)
-        self.controller.on_joint_state(sample, now_ns)
+        self.on_sample(sample, now_ns)
         out = self.planner.on_joint_state(sample, now_ns, schedule_expected=schedule_expected)
         if out is None:
             if self.planner.waiting:
@@ -283,8 +282,20 @@ class ComposedChain:
             return None
         return self._hand_off(out, sample, now_ns)
 
-    def _hand_off(self, out: PlannerOutput, sample: JointSample, now_ns: int | None
-                  ) -> ChainStep:
+    def hand_off(self, out: PlannerOutput, now_ns: int | None
+                 ) -> tuple[OptimizerOutput | None, ControllerOutput | None]:
+        """The planner's output down the chain: optimizer, then controller (both already hold
+        the joint state of its stamp). For node shells that drive the planner themselves."""
         opt = self.optimizer.on_command(out.command, now_ns)
         ctl = None if opt is None else self.controller.on_setpoint(opt.setpoint, now_ns)
+        return opt, ctl
+
+    def on_sample(self, sample: JointSample, now_ns: int | None) -> None:
+        """Give a joint state to the optimizer and controller (before the planner's step)."""
+        self.optimizer.on_joint_state(sample, now_ns)
+        self.controller.on_joint_state(sample, now_ns)
+
+    def _hand_off(self, out: PlannerOutput, sample: JointSample, now_ns: int | None
+                  ) -> ChainStep:
+        opt, ctl = self.hand_off(out, now_ns)
         return ChainStep(sample, out, opt, ctl)

@@ -347,8 +347,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     """Create the node, spin it until SIGINT/SIGTERM or until it finishes; 0 on a clean exit.
 
     A node ends the spin by setting `finished = True` (and `exit_code`); `close()`, if it has
-    one, runs before `destroy_node()`. A HydroarmError while building the node (a bad
-    parameter) prints `ERROR: ...` and returns 1.
+    one, runs before `destroy_node()`. Nodes in its `companions` (control_chain: the optimizer
+    and controller next to the planner) are spun by the same executor and destroyed with it.
+    A HydroarmError while building the node (a bad parameter) prints `ERROR: ...` and returns 1.
     """
     rclpy.init(args=args)  # also installs the SIGINT/SIGTERM handlers that end the spin
     node: Node | None = None
@@ -360,7 +361,10 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         except HydroarmError as err:
             print(f"ERROR: {err}", file=sys.stderr)
             return 1
+        companions = tuple(getattr(node, "companions", ()))  # more nodes of one process
         executor.add_node(node)
+        for other in companions:
+            executor.add_node(other)
         # Everything built so far (modules, the model, Pinocchio, message types) lives for the
         # node's lifetime: freezing it keeps the garbage collector's full collections, which
         # otherwise walk all of it, short on the control path.
@@ -393,6 +397,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
                     closer()
                 except Exception as err:  # noqa: BLE001  shutting down: report, do not mask
                     print(f"warning: {node.get_name()}: close() failed: {err}", file=sys.stderr)
+            for other in getattr(node, "companions", ()):
+                other.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

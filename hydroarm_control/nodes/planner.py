@@ -37,6 +37,7 @@ from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
     ConversionError,
     EndpointVelocity,
+    JointSample,
     TargetPoint,
     TargetSchedule,
     seconds_to_ns,
@@ -111,6 +112,10 @@ class PlannerNode(Node):
         sample = self.mismatch.joint_sample(msg, self.names, self.core, now)
         if sample is None:
             return
+        self.on_sample(sample, now)
+
+    def on_sample(self, sample: JointSample, now: int | None) -> None:
+        """The step of one accepted joint state (control_chain calls it directly)."""
         # In lock-step a target publisher's schedule decides which steps wait for a target;
         # until it has arrived (latched, right after discovery) the step waits for it.
         expected = self.sim_time and self.core.schedule is None and \

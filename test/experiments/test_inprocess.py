@@ -17,20 +17,17 @@ import pytest
 
 from hydroarm_control.chain.composed import ChainParameters
 from hydroarm_control.experiments.inprocess import InProcessRun, run_inprocess
-from hydroarm_control.experiments.launch import LaunchPlan, NodeSpec, launch
 from hydroarm_control.model import LPM, ArmModel
 from hydroarm_sim.plant import HydraulicArmPlant
 from test.bag_equality import assert_same_bags
+from test.chain_runs import RUN, lockstep_bag
 from test.nodes.reference import dh_tool_position, eq36
-
-SAT = dict(method="anti_saturation_flow_optimization", q_max_lpm=17.0, q_f_lpm=15.0)
 
 
 @pytest.fixture(scope="module")
 def circle_run(tmp_path_factory: pytest.TempPathFactory):
     bag = tmp_path_factory.mktemp("inprocess") / "bag"
-    return run_inprocess(InProcessRun(duration_s=2.0, target_start_s=0.3,
-                                      target_duration_s=1.5, bag=bag, **SAT))
+    return run_inprocess(InProcessRun(bag=bag, **RUN))  # type: ignore[arg-type]
 
 
 def test_one_row_per_step_on_the_10_ms_grid(circle_run) -> None:
@@ -103,30 +100,13 @@ def test_a_path_function_and_chain_parameters_are_used(arm: ArmModel) -> None:
                                5.0 * (line(0.5) - run.endpoint[50]), atol=1e-9)
 
 
-def _graph_bag(out: Path, domain: int) -> Path:
-    sim = {"use_sim_time": True}
-    nodes = (
-        NodeSpec("bag_recorder", {**sim, "output": str(out / "bag")}),
-        NodeSpec("target_generator", {**sim, "start_time_s": 0.3, "duration_s": 1.5}),
-        NodeSpec("planner", sim),
-        NodeSpec("flow_optimizer", {**sim, "method": SAT["method"], "q_max_lpm": 17.0,
-                                    "q_f_lpm": 15.0, "optimal_time_budget_ms": 0.0}),
-        NodeSpec("valve_controller", sim),
-        NodeSpec("sim_plant", {**sim, "duration_s": 2.0, "wait_for_subscribers": True,
-                               "q_max_lpm": 17.0}),
-    )
-    launch(LaunchPlan("graph", nodes, "sim_plant", "bag_recorder", out / "logs", 300.0),
-           domain_id=domain)
-    return out / "bag"
-
-
 @pytest.mark.ros
 @pytest.mark.slow
 def test_the_in_process_bag_equals_the_node_graphs_bag(circle_run, tmp_path: Path) -> None:
     from test.nodes.harness import quiet_domain_environment
 
     domain = int(quiet_domain_environment()["ROS_DOMAIN_ID"])
-    graph = _graph_bag(tmp_path, domain)
+    graph = lockstep_bag(tmp_path, domain, "separate")
     compared = assert_same_bags(graph, circle_run.bag)
     # nine topics at each of the 201 steps, 151 target points (0.3 s .. 1.8 s), the schedule
     assert compared == 201 * 9 + 151 + 1

@@ -1,0 +1,212 @@
+"""control_chain: planner, flow_optimizer and valve_controller in one process, no DDS between.
+
+    ros2 run hydroarm control_chain --ros-args -p use_sim_time:=true \
+        -p flow_optimizer:method:=anti_saturation_flow_optimization
+    ros2 run hydroarm control_chain --realtime      # SCHED_FIFO + CPU affinity where permitted
+
+The three nodes keep their names, parameters, services and topics (`ros2 param set
+/flow_optimizer method optimal`, `<prefix>/pause`, /diagnostics per node): they are the node
+classes of planner.py, flow_optimizer.py and valve_controller.py, built in one process and spun
+by one executor. What changes is the hand-off. Only the planner subscribes to joint_states;
+one joint state goes, in that one callback, through the three cores by direct calls
+(`hydroarm_control.chain.composed.ComposedChain`: joint state to the optimizer and controller
+cores, the planner's step, the optimizer's step on its command, the controller's step on the
+setpoint), and the valve command is published first, then ee_velocity_cmd, joint_setpoint,
+flow_estimate and status for observers and bags. The optimizer and controller do not subscribe
+to joint_states, ee_velocity_cmd or joint_setpoint. A step that waits for its target point
+(lock-step) completes in the target's callback the same way.
+
+Node-specific parameters take the node's name on the command line (`-p planner:k_v:=2.0`) or
+a parameter file with one section per node; global ones (`-p use_sim_time:=true`) reach all
+three.
+
+Deadline: each valve command's latency (from the joint state's arrival in the process, and in
+real time also from its stamp by the node clock, whichever is later) is checked against the
+control period; one later than the period counts as a deadline miss on valve_controller's
+/diagnostics (`deadline_misses`, with `latency_max_us` and `steps_timed`).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from sensor_msgs.msg import JointState
+
+from hydroarm_control.chain.composed import ComposedChain
+from hydroarm_control.chain.planner_core import PlannerOutput
+from hydroarm_control.nodes.common import ros_now_ns, run_node
+from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
+from hydroarm_control.nodes.planner import PlannerNode
+from hydroarm_control.nodes.valve_controller import ValveControllerNode
+from hydroarm_msgs_py import topics
+from hydroarm_msgs_py.convert import ConversionError, JointSample, seconds_to_ns
+
+# Topics a node of the composed chain does not subscribe to (the hand-off is a direct call).
+_HANDOFF = {
+    "flow_optimizer": (topics.JOINT_STATES.name, topics.EE_VELOCITY_CMD.name),
+    "valve_controller": (topics.JOINT_STATES.name, topics.JOINT_SETPOINT.name),
+}
+
+
+def _skips(node_name: str, topic: str) -> bool:
+    return topic.rsplit("/", 1)[-1] in _HANDOFF.get(node_name, ())
+
+
+class _Composed:
+    """Mixin: the node does not subscribe to the topics the composed chain hands off."""
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Any, *args: Any,
+                            **kwargs: Any) -> Any:
+        if _skips(self._handoff_name, topic):  # type: ignore[attr-defined]
+            return None
+        return super().create_subscription(  # type: ignore[misc]
+            msg_type, topic, callback, *args, **kwargs)
+
+
+class ChainOptimizerNode(_Composed, FlowOptimizerNode):
+    _handoff_name = "flow_optimizer"
+
+
+class ChainControllerNode(_Composed, ValveControllerNode):
+    _handoff_name = "valve_controller"
+
+
+class DeadlineMonitor:
+    """Counts valve commands later than one control period after their joint state."""
+
+    def __init__(self, counters: Any, period_ns: int) -> None:
+        self.counters = counters
+        self.period_ns = period_ns
+        self.max_ns = 0
+        counters.inc("deadline_misses", 0)
+        counters.inc("steps_timed", 0)
+        counters.inc("latency_max_us", 0)
+
+    def observe(self, latency_ns: int) -> None:
+        self.counters.inc("steps_timed")
+        if latency_ns > self.period_ns:
+            self.counters.inc("deadline_misses")
+        if latency_ns > self.max_ns:
+            self.counters.inc("latency_max_us", latency_ns // 1000 - self.max_ns // 1000)
+            self.max_ns = latency_ns
+
+
+class ControlChainNode(PlannerNode):
+    """The planner node, owning the optimizer and controller nodes of the same process."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(**node_kwargs)
+        self.optimizer_node = ChainOptimizerNode(**node_kwargs)
+        self.controller_node = ChainControllerNode(**node_kwargs)
+        self.companions = (self.optimizer_node, self.controller_node)
+        self.chain = ComposedChain(self.core, self.optimizer_node.core, self.controller_node.core)
+        period = float(self.get_parameter("control_period_s").value)
+        self.deadline = DeadlineMonitor(self.controller_node.core.counters, seconds_to_ns(period))
+        self._arrived_ns: dict[int, int] = {}  # joint-state stamp -> arrival (perf counter)
+        self.get_logger().info("control_chain: planner, flow_optimizer and valve_controller "
+                               "in one process, handing off by direct calls")
+
+    # ---- the hot path ---------------------------------------------------------------------
+
+    def on_joint_state(self, msg: JointState) -> None:
+        arrived = time.perf_counter_ns()
+        now = ros_now_ns(self)
+        try:
+            sample = JointSample.from_msg(msg, self.names)
+        except ConversionError as err:  # each node counts it, as three subscribers would
+            for core in (self.core, self.optimizer_node.core, self.controller_node.core):
+                core.reject("joint_states", err)
+            return
+        self.mismatch.check("joint_states", sample.stamp_ns, now)
+        if len(self._arrived_ns) > 16:
+            self._arrived_ns.clear()
+        self._arrived_ns[sample.stamp_ns] = arrived
+        self.chain.on_sample(sample, now)
+        self.on_sample(sample, now)  # the planner node's step; its output comes to publish()
+
+    def publish(self, out: PlannerOutput) -> None:
+        """The planner's output: down the chain, valve command out first, then the rest."""
+        opt, ctl = self.chain.hand_off(out, ros_now_ns(self))
+        if ctl is not None:
+            self.controller_node.publish(ctl)
+            self._time(out.command.stamp_ns)
+        super().publish(out)
+        if opt is not None:
+            self.optimizer_node.publish(opt)
+
+    def _time(self, stamp_ns: int) -> None:
+        arrived = self._arrived_ns.pop(stamp_ns, None)
+        if arrived is None:
+            return
+        latency = time.perf_counter_ns() - arrived
+        if not self.sim_time:  # real time: also the age of the measurement by the node clock
+            now = ros_now_ns(self)
+            if now is not None:
+                latency = max(latency, now - stamp_ns)
+        self.deadline.observe(latency)
+
+
+# ---- real-time scheduling ----------------------------------------------------------------
+
+
+def apply_realtime(priority: int = 80, cpu: int | None = None) -> list[str]:
+    """SCHED_FIFO at `priority` and pinning to one CPU (default: the last one), where the OS
+    permits it; returns what was done and what was not, one line each."""
+    lines: list[str] = []
+    cpus = sorted(os.sched_getaffinity(0))
+    target = cpus[-1] if cpu is None else cpu
+    try:
+        os.sched_setaffinity(0, {target})
+        lines.append(f"pinned to CPU {target}")
+    except (OSError, ValueError) as err:
+        lines.append(f"CPU affinity {target} not set ({err}); running on CPUs {cpus}")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        lines.append(f"SCHED_FIFO priority {priority}")
+    except PermissionError:
+        lines.append(f"SCHED_FIFO priority {priority} not permitted for this user (needs "
+                     "CAP_SYS_NICE or an rtprio limit in /etc/security/limits.conf); running "
+                     "with the normal scheduler")
+    except OSError as err:
+        lines.append(f"SCHED_FIFO not set ({err}); running with the normal scheduler")
+    return lines
+
+
+def _realtime_options(argv: list[str]) -> tuple[dict[str, int] | None, list[str]]:
+    """Strip `--realtime`, `--rt-priority N`, `--cpu N` (before --ros-args) from argv."""
+    options: dict[str, int] | None = None
+    rest: list[str] = []
+    it = iter(argv)
+    ros = False
+    for arg in it:
+        if ros or arg == "--ros-args":
+            ros = True
+            rest.append(arg)
+        elif arg == "--realtime":
+            options = options or {}
+        elif arg in ("--rt-priority", "--cpu"):
+            value = next(it, None)
+            if value is None or not value.isdigit():
+                raise SystemExit(f"control_chain: {arg} needs a non-negative integer")
+            options = options or {}
+            options["priority" if arg == "--rt-priority" else "cpu"] = int(value)
+        else:
+            rest.append(arg)
+    return options, rest
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv if args is None else args)
+    options, argv = _realtime_options(argv)
+    if options is not None:
+        for line in apply_realtime(**options):
+            print(f"control_chain --realtime: {line}", file=sys.stderr, flush=True)
+    return run_node(ControlChainNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
