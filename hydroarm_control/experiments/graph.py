@@ -3,6 +3,12 @@
 Parameter names are the nodes' own (docs/nodes.md); this is the one place that maps a protocol
 (SI) onto them. Everything not set here comes from the nodes' defaults, which are the shipped
 config: gains, k_v, the mass model, valve sizes and Q_l are the same for every method and run.
+
+The chain runs composed by default: planner, flow_optimizer and valve_controller in one
+`control_chain` process (their parameters given per node, `-p flow_optimizer:method:=...`).
+One run, `SEPARATE_RUN`, keeps the three separate node processes as a cross-check: both forms
+give bit-identical bags in lock-step (test/nodes/test_control_chain.py), so its figures are the
+same either way and the separate form stays exercised by `make run`.
 """
 
 from __future__ import annotations
@@ -19,6 +25,15 @@ RECORDER = "bag_recorder"
 PLANT = "sim_plant"
 CHAIN = ("target_generator", "planner", "flow_optimizer", "valve_controller")
 ALL_NODES = (RECORDER, *CHAIN, PLANT)
+COMPOSED = "control_chain"  # the executable holding planner, flow_optimizer, valve_controller
+COMPOSED_NODES = ("planner", "flow_optimizer", "valve_controller")
+# (protocol, run) kept on the separate node processes: the reference run of both protocols.
+SEPARATE_RUN = ("section_4_2", "pseudo_inverse")
+
+
+def chain_form(protocol: Protocol, run: RunSpec) -> str:
+    """"separate" for the cross-check run (also in the quick variant), else "composed"."""
+    return "separate" if (protocol.base_name, run.name) == SEPARATE_RUN else "composed"
 
 
 def run_info(protocol: Protocol, run: RunSpec) -> dict[str, object]:
@@ -35,6 +50,7 @@ def run_info(protocol: Protocol, run: RunSpec) -> dict[str, object]:
         "role": run.role,
         "quick": protocol.is_quick,
         "source": protocol.source,
+        "chain": chain_form(protocol, run),
     }
 
 
@@ -78,11 +94,35 @@ def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
     return params
 
 
+def composed_parameters(params: dict[str, dict[str, ParamValue]]) -> dict[str, ParamValue]:
+    """control_chain's command-line parameters: use_sim_time for all three nodes, the rest
+    addressed to its node (`node:name`)."""
+    out: dict[str, ParamValue] = {}
+    for node in COMPOSED_NODES:
+        for key, value in params[node].items():
+            if key == "use_sim_time":
+                out[key] = value
+            else:
+                out[f"{node}:{key}"] = value
+    return out
+
+
 def launch_plan(protocol: Protocol, run: RunSpec, bag_dir: Path, log_dir: Path,
-                *, timeout: float | None = None) -> LaunchPlan:
-    """The processes of one run, recorder first and plant last (the plant waits for the rest)."""
+                *, timeout: float | None = None, form: str | None = None) -> LaunchPlan:
+    """The processes of one run, recorder first and plant last (the plant waits for the rest).
+    `form`: "composed" or "separate" (default: `chain_form`)."""
     params = node_parameters(protocol, run, bag_dir)
-    nodes = tuple(NodeSpec(name, params[name]) for name in ALL_NODES)
+    form = form or chain_form(protocol, run)
+    if form == "separate":
+        nodes = tuple(NodeSpec(name, params[name]) for name in ALL_NODES)
+    elif form == "composed":
+        # joint_states subscribers the plant waits for: the chain's planner and the recorder
+        plant = {**params[PLANT], "wait_for_subscribers": 2}
+        nodes = (NodeSpec(RECORDER, params[RECORDER]),
+                 NodeSpec("target_generator", params["target_generator"]),
+                 NodeSpec(COMPOSED, composed_parameters(params)), NodeSpec(PLANT, plant))
+    else:
+        raise ValueError(f"form must be composed or separate, got {form!r}")
     # Generous wall limit: start-up plus the sim time at no worse than 1/4 real time.
     limit = timeout if timeout is not None else 60.0 + 4.0 * protocol.sim_end
     return LaunchPlan(label=f"{protocol.name}/{run.name}", nodes=nodes, plant=PLANT,

@@ -1,13 +1,14 @@
 """Start the node graph of one run as separate processes, wait for the plant, stop cleanly.
 
-One run = bag_recorder, target_generator, planner, flow_optimizer, valve_controller and sim_plant,
-each the installed executable next to the current interpreter (`sys.executable`'s bin dir), with
-`--ros-args -p use_sim_time:=true -p ...`, all on a ROS_DOMAIN_ID of the run's own and
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (loopback only). The recorder starts first and the plant
-last; the plant waits for its subscribers (`wait_for_subscribers`) so no step is lost, runs in
-lock-step on sim time for `duration_s` and exits; then every other node gets SIGINT (the recorder
-last, so it closes the bag after the final messages). Any process that dies early, a non-zero plant
-exit or a wall-clock timeout stops the run with `RunFailed`, which carries the stderr tail.
+One run = bag_recorder, target_generator, the chain (control_chain, or planner, flow_optimizer and
+valve_controller) and sim_plant, each the installed executable next to the current interpreter
+(`sys.executable`'s bin dir), with `--ros-args -p use_sim_time:=true -p ...`, all on a
+ROS_DOMAIN_ID of the run's own and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (loopback only). The
+recorder starts first and the plant last; the plant waits for its subscribers
+(`wait_for_subscribers`) so no step is lost, runs in lock-step on sim time for `duration_s` and
+exits; then every other node gets SIGINT (the recorder last, so it closes the bag after the final
+messages). Any process that dies early, a non-zero plant exit or a wall-clock timeout stops the
+run with `RunFailed`, which carries the stderr tail.
 
 This module starts processes only; which parameters each node gets is `graph.py`'s job.
 """

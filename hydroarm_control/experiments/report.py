@@ -437,9 +437,10 @@ def render(job: JobReport) -> str:
                  "are checked, but the magnitudes are not comparable with the paper's 30 s runs.",
                  ""]
     head += [
-        "Each run is the real node graph, one process per node (target_generator, planner, "
-        "flow_optimizer, valve_controller, sim_plant, bag_recorder) talking over DDS on "
-        "loopback, in lock-step on sim time (sim_plant owns /clock), one bag per run. The "
+        "Each run is the real node graph talking over DDS on loopback: target_generator, "
+        "the chain (planner, flow_optimizer and valve_controller in one control_chain process; "
+        "section_4_2/pseudo_inverse on three separate processes as a cross-check), sim_plant "
+        "and bag_recorder, in lock-step on sim time (sim_plant owns /clock), one bag per run. The "
         "metrics are those of `hydroarm-bag analyse` on those bags. The physics is the simulator "
         "of `hydroarm_sim` (pump station, servo valves, cylinders, Pinocchio dynamics); the "
         "parameters the paper does not give were chosen once, the same for every method (listed "

@@ -63,3 +63,34 @@ def test_the_run_parameters_carry_the_protocol(tmp_path: Path) -> None:
     assert [n.executable for n in plan.nodes][0] == RECORDER  # recorder first
     assert [n.executable for n in plan.nodes][-1] == "sim_plant"  # plant last
     assert plan.timeout > p43.sim_end and math.isfinite(plan.timeout)
+
+
+def test_the_chain_is_composed_but_for_one_cross_check_run(tmp_path: Path) -> None:
+    from hydroarm_control.experiments.graph import COMPOSED, COMPOSED_NODES, chain_form
+
+    forms = {}
+    for protocol in load_protocols() + load_protocols(quick=True):
+        for run in protocol.runs:
+            plan = launch_plan(protocol, run, tmp_path / "bag", tmp_path / "log")
+            exes = [n.executable for n in plan.nodes]
+            forms[(protocol.name, run.name)] = chain_form(protocol, run)
+            info = json.loads(dict(plan.nodes[0].parameters)["run_info"])
+            assert info["chain"] == forms[(protocol.name, run.name)]
+            plant = dict(plan.nodes[-1].parameters)
+            if forms[(protocol.name, run.name)] == "separate":
+                assert COMPOSED not in exes and set(COMPOSED_NODES) <= set(exes)
+                assert plant["wait_for_subscribers"] is True  # three chain nodes + recorder
+                continue
+            assert exes == [RECORDER, "target_generator", COMPOSED, "sim_plant"]
+            assert plant["wait_for_subscribers"] == 2  # the chain's planner + the recorder
+            # every composed parameter is addressed to a node that declares it, with the
+            # value the separate node would get
+            separate = node_parameters(protocol, run, tmp_path / "bag")
+            for key, value in plan.nodes[2].parameters.items():
+                if key == "use_sim_time":
+                    continue
+                node, name = key.split(":")
+                assert name in _declared(node), key
+                assert separate[node][name] == value
+    assert sorted(k for k, f in forms.items() if f == "separate") == [
+        ("section_4_2", "pseudo_inverse"), ("section_4_2_quick", "pseudo_inverse")]
