@@ -1,4 +1,5 @@
-"""The installed executables as separate processes, closed through sim_plant on sim time.
+"""The installed executables as processes (the chain composed: control_chain), closed through
+sim_plant on sim time.
 
 One run on a fresh loopback domain: teleop first (a TwistStamped stream moves the endpoint in
 the commanded direction; when it stops the arm stops within the timeout), then the eq 36 circle
@@ -69,12 +70,11 @@ def test_the_process_chain_follows_teleop_tracks_the_circle_and_switches_method(
         clock = probe.subscribe(topics.CLOCK, Clock)
         twist = probe.publisher(topics.CMD_TWIST, TwistStamped)
         procs.start("target_generator", {**sim, "start_time_s": CIRCLE_START / S})
-        procs.start("planner", sim)
-        procs.start("flow_optimizer", {**sim, "method": "pseudo_inverse"})
-        procs.start("valve_controller", sim)
-        # The three chain nodes and this probe: the plant holds step 0 until all four listen.
+        # The composed chain: planner, flow_optimizer and valve_controller in one process.
+        procs.start("control_chain", {**sim, "flow_optimizer:method": "pseudo_inverse"})
+        # The chain and this probe: the plant holds step 0 until both listen.
         # Paced at real time so this probe's view of sim time (its twist stamps) keeps up.
-        procs.start("sim_plant", {**sim, "duration_s": END / S, "wait_for_subscribers": 4,
+        procs.start("sim_plant", {**sim, "duration_s": END / S, "wait_for_subscribers": 2,
                                   "real_time_factor": 1.0})
 
         def sim_now() -> int:
@@ -101,7 +101,7 @@ def test_the_process_chain_follows_teleop_tracks_the_circle_and_switches_method(
             time.sleep(0.3)
         except AssertionError as err:
             raise AssertionError(f"{err}\n{procs.logs()}") from None
-        for name in ("target_generator", "planner", "flow_optimizer", "valve_controller"):
+        for name in ("target_generator", "control_chain"):
             assert procs.alive(name), procs.logs()
         names = arm.joint_names
         states = {s.stamp_ns: s for s in (JointSample.from_msg(m, names) for m in probe.get(js))}

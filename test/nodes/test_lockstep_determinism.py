@@ -32,11 +32,12 @@ def _run(arm: ArmModel, log_dir: Path, busy: bool) -> dict[int, JointSample]:
             probe = ros.probe()
             js = probe.subscribe(topics.JOINT_STATES, JointState)
             procs.start("target_generator", {**sim, "start_time_s": 0.3, "duration_s": 1.5})
-            procs.start("planner", sim)
-            procs.start("flow_optimizer", {**sim, "method": "anti_saturation_flow_optimization",
-                                           "q_max_lpm": 17.0, "q_f_lpm": 15.0})
-            procs.start("valve_controller", sim)
-            procs.start("sim_plant", {**sim, "duration_s": 2.0, "wait_for_subscribers": 4,
+            # the composed chain (control_chain); test_control_chain.py shows the separate
+            # node processes give the same bag
+            procs.start("control_chain", {
+                **sim, "flow_optimizer:method": "anti_saturation_flow_optimization",
+                "flow_optimizer:q_max_lpm": 17.0, "flow_optimizer:q_f_lpm": 15.0})
+            procs.start("sim_plant", {**sim, "duration_s": 2.0, "wait_for_subscribers": 2,
                                       "q_max_lpm": 17.0})
             assert procs.wait("sim_plant", 120.0) == 0, procs.logs()
             probe.wait_until(lambda: len(probe.get(js)) >= 201, 10.0, "every joint state")
