@@ -103,6 +103,11 @@ planner:
   # pseudo-inverse arm 78 deg past joint 5's limit into near-singular poses: peak > 2000 L/min.)
   k_v: 1.0
   max_speed_m_s: 1.0             # speed limit on the eq 37 output (assumed)
+  # Endpoint acceleration limit [m/s^2] of teleop (ramp up, ramp to zero, blend back to the eq 37
+  # target stream; not in the paper, eq 37 itself is not limited). Assumed: 2.5x the 0.40 m/s^2
+  # the Section 4 circle needs (v^2/r = 0.314^2 / 0.248 m, the eq 37 steady circle), so the blend
+  # can join the moving target; a stop from teleop_twist_keyboard's 0.5 m/s takes 0.5 s, 125 mm.
+  max_acceleration_m_s2: 1.0
   circle:
     center_m: [0.0, 1.4, 1.4]    # (x0, y0, z0)
     radius_m: 0.4

@@ -2,9 +2,10 @@
 
 For each joint state of stamp t it produces one endpoint velocity stamped t:
 
-1. teleop: if a teleop twist arrived within `teleop_timeout` (node clock), its linear part,
+1. teleop: while a teleop twist is in force (`TeleopHold`, node clock), its linear part,
    clipped to `max_speed`, overrides everything else. When teleop stops, the core says so once
-   (`events`) and falls back to 3 (or to 2 when a target stream is running).
+   (`events`) and falls back to 3 (or to 2 when a target stream is running). TwistStamped stamps
+   are judged by `TeleopWindow` (a zero stamp is now), not by the joint states' `StampGuard`.
 2. target: eq 37, xdot = k_v (x_t(t) - x_c(t)) with x_c the tool position of the measured joints
    (forward kinematics, eq 3) and x_t the target point stamped t; norm clipped to `max_speed`.
    With a target schedule (target_generator publishes one, docs/lockstep.md) a step inside the
@@ -16,10 +17,19 @@ For each joint state of stamp t it produces one endpoint velocity stamped t:
 3. idle: zero velocity (the optimizer then holds the arm).
 
 A repeat of the last joint-state stamp (the plant re-sending a step) returns the cached output.
+
+Teleop ramps: from the first teleop step until the output has caught up with the source it
+falls back to, the output changes by at most `max_acceleration` dt per step
+(`limit_acceleration`): ramp-ups, changes of the twist, the ramp to zero and the blend back to
+the eq 37 target stream. Once caught up, eq 37 is passed through unchanged (the paper's law).
+
+The first rejection of each (topic, reason) is said once (`warnings`) with a hint of what to send;
+every rejection is counted.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -27,6 +37,7 @@ import numpy as np
 
 from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
+from hydroarm_control.chain.teleop import TeleopHold, TeleopWindow, limit_acceleration
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.planning.planner import PotentialFieldPlanner
 from hydroarm_msgs_py.convert import (
@@ -51,6 +62,12 @@ class PlannerSettings:
     target_timeout_ns: int  # freshness of a target without a schedule
     stamps: StampPolicy
     frame_id: str = "base_link"
+    # Once twists come as a stream, each holds this long (None: `teleop_timeout_ns`).
+    teleop_stream_timeout_ns: int | None = None
+    # Accepted TwistStamped stamps (None: the `stamps` limits); a zero stamp is always now.
+    teleop_window: TeleopWindow | None = None
+    # Endpoint acceleration limit of teleop ramps and the blend back [m/s^2] (inf: steps).
+    max_acceleration: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -58,6 +75,7 @@ class PlannerOutput:
     command: EndpointVelocity
     source: Source
     target: TargetPoint | None = None
+    ramped: bool = False  # the acceleration limit changed this step's velocity
 
 
 class PlannerCore:
@@ -69,13 +87,20 @@ class PlannerCore:
         self.field = PotentialFieldPlanner(k_v=settings.k_v, max_speed=settings.max_speed)
         self.counters = Counters("steps", "rejected", "target_wait_timeouts", "teleop_timeouts")
         self.events: list[str] = []  # one-time log lines for the node to print
+        self.warnings: list[str] = []  # one-time warnings (first rejection per topic, reason)
         self.schedule: TargetSchedule | None = None
         self._targets: StampBuffer[TargetPoint] = StampBuffer(256)
         self._js_guard = StampGuard(settings.stamps)
         self._target_guard = StampGuard(settings.stamps)
-        self._twist_guard = StampGuard(settings.stamps)
-        self._teleop: tuple[np.ndarray, int] | None = None  # (linear, receipt time)
+        self.teleop_window = settings.teleop_window or TeleopWindow(
+            settings.stamps.max_age_ns, settings.stamps.max_future_ns)
+        stream = settings.teleop_stream_timeout_ns
+        self.teleop_hold = TeleopHold(settings.teleop_timeout_ns,
+                                      settings.teleop_timeout_ns if stream is None else stream)
+        self._teleop: tuple[np.ndarray, int, int] | None = None  # (linear, receipt, hold) [ns]
+        self._last_twist_ns: int | None = None  # receipt of the previous twist
         self._teleop_active = False
+        self._ramping = False  # the acceleration limit is engaged (teleop and its blend out)
         self._pending: JointSample | None = None
         self._waiting_for_schedule = False  # the pending step waits for the schedule itself
         self._schedule_given_up = False  # a target source without a schedule: use it as a stream
@@ -83,8 +108,12 @@ class PlannerCore:
 
     # ---- inputs ---------------------------------------------------------------------------
 
-    def reject(self, topic: str, err: ConversionError) -> None:
-        self.counters.reject(topic, err.reason)
+    def reject(self, topic: str, err: ConversionError, hint: str | None = None) -> None:
+        """Count a rejected input; the first of each (topic, reason) is also said once."""
+        if self.counters.reject(topic, err.reason) == 1:
+            self.warnings.append(
+                f"rejected {topic}: {err} ({hint or _hint(err.reason, self.settings)}; counted "
+                f"as rejected/{topic}/{err.reason} on /diagnostics, said once)")
 
     def on_schedule(self, schedule: TargetSchedule) -> PlannerOutput | None:
         """Store the target schedule; answers a step that was waiting for it."""
@@ -102,17 +131,22 @@ class PlannerCore:
 
     def on_teleop(self, command: EndpointVelocity, now_ns: int, *, stamped: bool,
                   topic: str = "cmd_twist") -> None:
-        """A teleop twist received at `now_ns`; stamped ones (TwistStamped) are stamp-checked."""
+        """A teleop twist received at `now_ns`; stamped ones (TwistStamped) are judged by the
+        teleop stamp window (a zero stamp is now)."""
         if stamped:
             try:
-                self._twist_guard.check(command.stamp_ns, now_ns)
+                self.teleop_window.accept(command.stamp_ns, now_ns)
             except ConversionError as err:
-                self.reject(topic, err)
+                self.reject(topic, err, self.teleop_window.hint())
                 return
         if command.frame_id != self.settings.frame_id:
-            self.counters.reject(topic, "wrong_frame")
+            self.reject(topic, ConversionError(
+                "wrong_frame", f"frame_id {command.frame_id!r}, expected "
+                f"{self.settings.frame_id!r}"))
             return
-        self._teleop = (np.array(command.linear), now_ns)
+        previous, self._last_twist_ns = self._last_twist_ns, now_ns
+        gap = None if previous is None else now_ns - previous
+        self._teleop = (np.array(command.linear), now_ns, self.teleop_hold.hold_ns(gap))
         if not self._teleop_active:
             self.events.append("teleop active: endpoint velocity from "
                                f"{topic} overrides the target stream")
@@ -205,21 +239,28 @@ class PlannerCore:
     def teleop_active(self) -> bool:
         return self._teleop_active
 
+    @property
+    def ramping(self) -> bool:
+        """Teleop or its blend out is under the acceleration limit."""
+        return self._ramping
+
     # ---- internals ------------------------------------------------------------------------
 
     def _teleop_velocity(self, now_ns: int | None) -> np.ndarray | None:
         if self._teleop is None:
             return None
-        linear, received = self._teleop
-        fresh = now_ns is None or now_ns - received <= self.settings.teleop_timeout_ns
+        linear, received, hold = self._teleop
+        fresh = now_ns is None or now_ns - received <= hold
         if fresh:
             return self._clip(linear)
         self._teleop = None
         self._teleop_active = False
         self.counters.inc("teleop_timeouts")
+        ramp = "" if math.isinf(self.settings.max_acceleration) else \
+            f", ramped at <= {self.settings.max_acceleration:g} m/s^2"
         self.events.append(
-            f"teleop command timed out ({ns_to_seconds(self.settings.teleop_timeout_ns):.3f} s "
-            "without a twist): commanding zero velocity")
+            f"teleop command timed out ({ns_to_seconds(hold):.3f} s without a twist): back to "
+            f"the target stream or zero velocity{ramp}")
         return None
 
     def _clip(self, v: np.ndarray) -> np.ndarray:
@@ -238,9 +279,46 @@ class PlannerCore:
         if not np.all(np.isfinite(v)):  # cannot happen with validated inputs; never publish it
             self.counters.inc("non_finite_output")
             v, source = np.zeros(3), "idle"
+        v, ramped = self._ramp(sample.stamp_ns, v, source)
         out = PlannerOutput(EndpointVelocity(sample.stamp_ns, v, self.settings.frame_id),
-                            source, target)
+                            source, target, ramped)
         self.counters.inc("steps")
         self.counters.inc(f"source/{source}")
+        if ramped:
+            self.counters.inc("ramped_steps")
         self._last = out
         return out
+
+    def _ramp(self, stamp_ns: int, v: np.ndarray, source: Source) -> tuple[np.ndarray, bool]:
+        """The acceleration limit, engaged from the first teleop step until the output has
+        caught up with its source again (module docstring)."""
+        a_max = self.settings.max_acceleration
+        if math.isinf(a_max) or not (self._ramping or source == "teleop"):
+            return v, False
+        last = self._last
+        if last is None or stamp_ns < last.command.stamp_ns:  # first step, or a new run
+            previous, dt = np.zeros(3), 0.0
+        else:
+            previous = np.array(last.command.linear)
+            dt = ns_to_seconds(stamp_ns - last.command.stamp_ns)
+        out = limit_acceleration(previous, v, a_max, dt)
+        ramped = bool(np.any(out != v))
+        was = self._ramping
+        self._ramping = ramped or source == "teleop"
+        if was and not self._ramping:
+            self.events.append(f"teleop ramp finished: following the {source} source again")
+        return out, ramped
+
+
+
+def _hint(reason: str, settings: PlannerSettings) -> str:
+    """What to send instead, for the first rejection of a joint state or target point."""
+    if reason in ("stamp_past", "stamp_future"):
+        return ("stamps must be within "
+                f"[-{ns_to_seconds(settings.stamps.max_age_ns):g}, "
+                f"+{ns_to_seconds(settings.stamps.max_future_ns):g}] s of the planner's clock "
+                "and not older than the last accepted one; run every node with the same "
+                "use_sim_time")
+    if reason == "wrong_frame":
+        return f"send frame_id {settings.frame_id!r} or an empty one"
+    return "see docs/nodes.md, Bad input and health"

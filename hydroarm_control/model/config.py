@@ -278,6 +278,7 @@ class PlannerConfig:
     max_speed: float  # [m/s]
     circle: CircleConfig
     start_joints: tuple[float, ...]  # [rad]
+    max_acceleration: float  # endpoint limit of teleop ramps and the blend back [m/s^2]
 
 
 @dataclass(frozen=True)
@@ -488,6 +489,7 @@ def _parse_planner(sec: Section) -> PlannerConfig:
             omega=circle.number("omega_rad_s"),
         ),
         start_joints=tuple(math.radians(v) for v in start),
+        max_acceleration=sec.number("max_acceleration_m_s2", lo=0.0, lo_open=True, hi=100.0),
     )
 
 

@@ -2,8 +2,11 @@
 
 Thin shell over `hydroarm_control.chain.planner_core.PlannerCore`: one endpoint velocity per joint
 state, stamped with that joint state's stamp. Teleop: geometry_msgs/TwistStamped on cmd_twist
-(MoveIt Servo) and geometry_msgs/Twist on cmd_vel (teleop_twist_keyboard), base frame, linear
-part; after `teleop_timeout_s` without a twist it commands zero velocity and says so once.
+(MoveIt Servo) and on cmd_vel geometry_msgs/Twist (teleop_twist_keyboard) or TwistStamped
+(`stamped:=true`): with `cmd_vel_type` auto the subscription follows its publishers' type (one
+participant can hold only one type per topic). Base frame, linear part; a zero stamp is now. After
+the hold (`teleop_timeout_s`, `teleop_stream_timeout_s`) it ramps back to the target stream or to
+zero within `planner.max_acceleration_m_s2` and says so once. docs/nodes.md, Teleop.
 
     ros2 run hydroarm planner --ros-args -p use_sim_time:=true
 """
@@ -16,15 +19,18 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 
 from hydroarm_control.chain.planner_core import PlannerCore, PlannerOutput, PlannerSettings
+from hydroarm_control.chain.teleop import TeleopWindow
 from hydroarm_control.model import ArmModel, load_config
 from hydroarm_control.nodes.common import (
     PREFIX_SPEC,
     STAMP_SPECS,
     ClockMismatchWarner,
     Health,
+    ParameterError,
     ParamSpec,
     declare_parameters,
     log_events,
@@ -43,6 +49,11 @@ from hydroarm_msgs_py.convert import (
     seconds_to_ns,
 )
 
+CMD_VEL_TYPES = ("auto", "twist", "twist_stamped")
+_TYPE_NAMES = {"geometry_msgs/msg/Twist": "twist",
+               "geometry_msgs/msg/TwistStamped": "twist_stamped"}
+CMD_VEL_CHECK_S = 0.5  # how often (wall time) auto looks at cmd_vel's publishers
+
 
 def parameter_specs() -> list[ParamSpec]:
     cfg = load_config()
@@ -55,8 +66,24 @@ def parameter_specs() -> list[ParamSpec]:
         ParamSpec("k_v", p.k_v, "Eq 37 gain k_v [1/s].", lo=1e-6, hi=1000.0),
         ParamSpec("max_speed_m_s", p.max_speed, "Endpoint speed limit [m/s] on eq 37 and teleop.",
                   lo=1e-6, hi=10.0),
-        ParamSpec("teleop_timeout_s", 0.2,
-                  "Teleop twist timeout [s]; then zero velocity (said once).", lo=0.001, hi=10.0),
+        ParamSpec("teleop_timeout_s", 0.75,
+                  "A teleop twist that starts a command holds this long [s] (node clock): longer "
+                  "than a keyboard's auto-repeat delay (250-660 ms), so a held key does not "
+                  "stutter; then ramp to zero / back to the target (said once).",
+                  lo=0.001, hi=10.0),
+        ParamSpec("teleop_stream_timeout_s", 0.2,
+                  "Once twists come as a stream (the previous one less than this ago), each holds "
+                  "only this long [s]: releasing a held key stops after this. At most "
+                  "teleop_timeout_s.", lo=0.001, hi=10.0),
+        ParamSpec("teleop_stamp_max_age_s", 1.0,
+                  "TwistStamped stamped older than this [s] by the node clock is rejected (0: "
+                  "off). A zero stamp is taken as now.", lo=0.0, hi=3600.0),
+        ParamSpec("teleop_stamp_max_future_s", 0.5,
+                  "TwistStamped stamped further than this [s] ahead of the node clock is "
+                  "rejected.", lo=0.0, hi=3600.0),
+        ParamSpec("cmd_vel_type", "auto",
+                  "Message type of cmd_vel: auto (follow its publishers: Twist or TwistStamped), "
+                  "twist or twist_stamped.", choices=CMD_VEL_TYPES),
         ParamSpec("target_wait_s", 1.0,
                   "Wall time [s] a step inside the target schedule waits for its target point "
                   "(lock-step); then zero velocity, counted.", lo=0.001, hi=60.0),
@@ -77,12 +104,20 @@ class PlannerNode(Node):
         self.frame_id: str = p["frame_id"]
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         target_timeout = p["target_timeout_s"] or 3.0 * p["control_period_s"]
+        if p["teleop_stream_timeout_s"] > p["teleop_timeout_s"]:
+            raise ParameterError(self.get_name(), "teleop_stream_timeout_s",
+                                 p["teleop_stream_timeout_s"],
+                                 f"at most teleop_timeout_s ({p['teleop_timeout_s']})")
         self.core = PlannerCore(model, PlannerSettings(
             k_v=p["k_v"], max_speed=p["max_speed_m_s"],
             teleop_timeout_ns=seconds_to_ns(p["teleop_timeout_s"]),
             target_timeout_ns=seconds_to_ns(target_timeout),
             stamps=stamp_policy(p),
-            frame_id=self.frame_id))
+            frame_id=self.frame_id,
+            teleop_stream_timeout_ns=seconds_to_ns(p["teleop_stream_timeout_s"]),
+            teleop_window=TeleopWindow(seconds_to_ns(p["teleop_stamp_max_age_s"]),
+                                       seconds_to_ns(p["teleop_stamp_max_future_s"])),
+            max_acceleration=model.config.planner.max_acceleration))
         prefix = p["prefix"]
         self.target_topic = topics.TARGET_POINT.resolve(prefix)
         self.pub = self.create_publisher(TwistStamped, topics.EE_VELOCITY_CMD.resolve(prefix),
@@ -95,15 +130,23 @@ class PlannerNode(Node):
                                  self.on_schedule, qos.profile(topics.TARGET_SCHEDULE))
         self.create_subscription(TwistStamped, topics.CMD_TWIST.resolve(prefix),
                                  self.on_twist_stamped, qos.profile(topics.CMD_TWIST))
-        self.create_subscription(Twist, topics.CMD_VEL.resolve(prefix), self.on_twist,
-                                 qos.profile(topics.CMD_VEL))
+        self.cmd_vel_topic = topics.CMD_VEL.resolve(prefix)
+        self.cmd_vel_mode: str = p["cmd_vel_type"]
+        self.cmd_vel_sub: Subscription | None = None
+        self.cmd_vel_type = ""
+        self._cmd_vel_warned: set[str] = set()
+        self.subscribe_cmd_vel("twist_stamped" if self.cmd_vel_mode == "twist_stamped"
+                               else "twist")
+        self.cmd_vel_timer = steady_timer(self, CMD_VEL_CHECK_S, self.check_cmd_vel_type)
         self.wait_timer = steady_timer(self, p["target_wait_s"], self.on_wait_timeout)
         self.wait_timer.cancel()
         self.mismatch = ClockMismatchWarner(self)
         self.health = Health(self, self.core.counters.snapshot, self.health_level)
         self.get_logger().info(
             f"planner up: eq 37 k_v={p['k_v']} 1/s, max {p['max_speed_m_s']} m/s, "
-            f"teleop timeout {p['teleop_timeout_s']} s, topics under {prefix}")
+            f"teleop hold {p['teleop_timeout_s']} s ({p['teleop_stream_timeout_s']} s in a "
+            f"stream), ramps <= {model.config.planner.max_acceleration:g} m/s^2, cmd_vel type "
+            f"{self.cmd_vel_mode}, topics under {prefix}")
 
     # ---- callbacks ------------------------------------------------------------------------
 
@@ -111,6 +154,7 @@ class PlannerNode(Node):
         now = ros_now_ns(self)
         sample = self.mismatch.joint_sample(msg, self.names, self.core, now)
         if sample is None:
+            self.log_core()
             return
         self.on_sample(sample, now)
 
@@ -129,7 +173,7 @@ class PlannerNode(Node):
                 self.publish_or_none(self.core.on_wait_timeout())
             else:
                 self.wait_timer.reset()
-        log_events(self, self.core.events)
+        self.log_core()
 
     def on_target(self, msg: PointStamped) -> None:
         try:
@@ -138,12 +182,14 @@ class PlannerNode(Node):
             self.core.reject("target_point", err)
             return
         self.publish_or_none(self.core.on_target(target, ros_now_ns(self)))
+        self.log_core()
 
     def on_schedule(self, msg: DiagnosticArray) -> None:
         try:
             schedule = TargetSchedule.from_msg(msg)
         except ConversionError as err:
             self.core.reject("target_schedule", err)
+            self.log_core()
             return
         out = self.core.on_schedule(schedule)
         if out is not None:
@@ -151,14 +197,17 @@ class PlannerNode(Node):
         elif self.core.waiting:
             self.wait_timer.reset()  # now waiting for the step's target
 
-    def on_twist_stamped(self, msg: TwistStamped) -> None:
+    def on_twist_stamped(self, msg: TwistStamped, topic: str = "cmd_twist") -> None:
         try:
             cmd = EndpointVelocity.from_msg(msg, self.frame_id)
         except ConversionError as err:
-            self.core.reject("cmd_twist", err)
-            return
-        self.core.on_teleop(cmd, ros_now_ns(self) or 0, stamped=True, topic="cmd_twist")
-        log_events(self, self.core.events)
+            self.core.reject(topic, err)
+        else:
+            self.core.on_teleop(cmd, ros_now_ns(self) or 0, stamped=True, topic=topic)
+        self.log_core()
+
+    def on_cmd_vel_stamped(self, msg: TwistStamped) -> None:
+        self.on_twist_stamped(msg, "cmd_vel")
 
     def on_twist(self, msg: Twist) -> None:
         now = ros_now_ns(self) or 0
@@ -166,9 +215,47 @@ class PlannerNode(Node):
             cmd = EndpointVelocity.from_twist(msg, now, self.frame_id)
         except ConversionError as err:
             self.core.reject("cmd_vel", err)
+        else:
+            self.core.on_teleop(cmd, now, stamped=False, topic="cmd_vel")
+        self.log_core()
+
+    # ---- cmd_vel: Twist or TwistStamped -----------------------------------------------------
+
+    def subscribe_cmd_vel(self, kind: str) -> None:
+        """(Re)subscribe cmd_vel as `kind` ("twist" / "twist_stamped")."""
+        if kind == self.cmd_vel_type:
             return
-        self.core.on_teleop(cmd, now, stamped=False, topic="cmd_vel")
+        if self.cmd_vel_sub is not None:
+            self.destroy_subscription(self.cmd_vel_sub)
+        msg_type, callback = (TwistStamped, self.on_cmd_vel_stamped) if kind == "twist_stamped" \
+            else (Twist, self.on_twist)
+        self.cmd_vel_sub = self.create_subscription(msg_type, self.cmd_vel_topic, callback,
+                                                    qos.profile(topics.CMD_VEL))
+        if self.cmd_vel_type:
+            self.get_logger().info(
+                f"{self.cmd_vel_topic}: now subscribed as geometry_msgs/{msg_type.__name__}, the "
+                "type of its publishers (cmd_vel_type auto)")
+        self.cmd_vel_type = kind
+
+    def check_cmd_vel_type(self) -> None:
+        """Follow the type of cmd_vel's publishers (auto), or warn once about a mismatch."""
+        kinds = {_TYPE_NAMES.get(i.topic_type, i.topic_type)
+                 for i in self.get_publishers_info_by_topic(self.cmd_vel_topic)}
+        if self.cmd_vel_mode == "auto" and len(kinds) == 1 and kinds <= set(_TYPE_NAMES.values()):
+            self.subscribe_cmd_vel(next(iter(kinds)))
+            return
+        for kind in sorted(kinds - {self.cmd_vel_type} - self._cmd_vel_warned):
+            self._cmd_vel_warned.add(kind)
+            self.get_logger().warning(
+                f"{self.cmd_vel_topic} has a publisher of type {kind} but is subscribed as "
+                f"{self.cmd_vel_type} (cmd_vel_type {self.cmd_vel_mode}"
+                f"{', publishers of several types' if len(kinds) > 1 else ''}): its twists are "
+                "not received. Publish geometry_msgs/Twist or TwistStamped, one type at a time, "
+                "or set cmd_vel_type.")
+
+    def log_core(self) -> None:
         log_events(self, self.core.events)
+        log_events(self, self.core.warnings, warn=True)
 
     def on_wait_timeout(self) -> None:
         self.wait_timer.cancel()
@@ -187,8 +274,9 @@ class PlannerNode(Node):
 
     def health_level(self) -> tuple[str, str]:
         c = self.core.counters
-        mode = "teleop" if self.core.teleop_active else (
-            "target schedule" if self.core.schedule is not None else "target stream / idle")
+        mode = "teleop" if self.core.teleop_active else "teleop ramp" if self.core.ramping \
+            else ("target schedule" if self.core.schedule is not None
+                  else "target stream / idle")
         if c["rejected"]:
             return "warn", f"{mode}; {c['rejected']} inputs rejected"
         return "ok", mode
