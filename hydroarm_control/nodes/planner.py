@@ -18,6 +18,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
@@ -52,7 +53,7 @@ from hydroarm_msgs_py.convert import (
 CMD_VEL_TYPES = ("auto", "twist", "twist_stamped")
 _TYPE_NAMES = {"geometry_msgs/msg/Twist": "twist",
                "geometry_msgs/msg/TwistStamped": "twist_stamped"}
-CMD_VEL_CHECK_S = 0.5  # how often (wall time) auto looks at cmd_vel's publishers
+CMD_VEL_CHECK_S = 0.25  # how often (wall time) auto looks at cmd_vel's publishers
 
 
 def parameter_specs() -> list[ParamSpec]:
@@ -135,6 +136,7 @@ class PlannerNode(Node):
         self.cmd_vel_sub: Subscription | None = None
         self.cmd_vel_type = ""
         self._cmd_vel_warned: set[str] = set()
+        self._cmd_vel_pending: str | None = None  # a re-subscription waiting for the old one
         self.subscribe_cmd_vel("twist_stamped" if self.cmd_vel_mode == "twist_stamped"
                                else "twist")
         self.cmd_vel_timer = steady_timer(self, CMD_VEL_CHECK_S, self.check_cmd_vel_type)
@@ -222,15 +224,28 @@ class PlannerNode(Node):
     # ---- cmd_vel: Twist or TwistStamped -----------------------------------------------------
 
     def subscribe_cmd_vel(self, kind: str) -> None:
-        """(Re)subscribe cmd_vel as `kind` ("twist" / "twist_stamped")."""
+        """(Re)subscribe cmd_vel as `kind` ("twist" / "twist_stamped").
+
+        A participant holds one type per topic, and a subscription destroyed from a callback is
+        only released once the executor lets go of it: the old one goes now, the new one is
+        created on a later check (retried until the old one is gone).
+        """
         if kind == self.cmd_vel_type:
             return
         if self.cmd_vel_sub is not None:
             self.destroy_subscription(self.cmd_vel_sub)
+            self.cmd_vel_sub = None
+            self._cmd_vel_pending = kind
+            return
         msg_type, callback = (TwistStamped, self.on_cmd_vel_stamped) if kind == "twist_stamped" \
             else (Twist, self.on_twist)
-        self.cmd_vel_sub = self.create_subscription(msg_type, self.cmd_vel_topic, callback,
-                                                    qos.profile(topics.CMD_VEL))
+        try:
+            self.cmd_vel_sub = self.create_subscription(msg_type, self.cmd_vel_topic, callback,
+                                                        qos.profile(topics.CMD_VEL))
+        except _rclpy.RCLError:  # the old subscription is not released yet: next check
+            self._cmd_vel_pending = kind
+            return
+        self._cmd_vel_pending = None
         if self.cmd_vel_type:
             self.get_logger().info(
                 f"{self.cmd_vel_topic}: now subscribed as geometry_msgs/{msg_type.__name__}, the "
@@ -239,6 +254,9 @@ class PlannerNode(Node):
 
     def check_cmd_vel_type(self) -> None:
         """Follow the type of cmd_vel's publishers (auto), or warn once about a mismatch."""
+        if self._cmd_vel_pending is not None:
+            self.subscribe_cmd_vel(self._cmd_vel_pending)
+            return
         kinds = {_TYPE_NAMES.get(i.topic_type, i.topic_type)
                  for i in self.get_publishers_info_by_topic(self.cmd_vel_topic)}
         if self.cmd_vel_mode == "auto" and len(kinds) == 1 and kinds <= set(_TYPE_NAMES.values()):

@@ -97,7 +97,8 @@ CASES += [
      "planner", "rejected/target_schedule/missing_key"),
     (topics.CMD_TWIST, TwistStamped, lambda t: _twist_stamped(t, NAN), "planner",
      "rejected/cmd_twist/non_finite"),
-    (topics.CMD_TWIST, TwistStamped, lambda t: _twist_stamped(0, 0.1), "planner",
+    # (stamp 0 is "now" on teleop; 1 ns is a real stamp, far in the past)
+    (topics.CMD_TWIST, TwistStamped, lambda t: _twist_stamped(1, 0.1), "planner",
      "rejected/cmd_twist/stamp_past"),
     (topics.CMD_TWIST, TwistStamped, lambda t: _twist_stamped(t + 1000 * S, 0.1), "planner",
      "rejected/cmd_twist/stamp_future"),

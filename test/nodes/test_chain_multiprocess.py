@@ -28,7 +28,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from hydroarm_control.model import ArmModel
+from hydroarm_control.model import ArmModel, load_config
 from hydroarm_control.resolution import resolve
 from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import (
@@ -55,7 +55,9 @@ SWITCH_AT = 6500 * MS
 END = 9800 * MS
 TRACKING_BOUND = 0.060  # [m] largest deviation
 TRACKING_MEAN = 0.012  # [m] mean deviation
-TELEOP_TIMEOUT = 200 * MS
+TELEOP_TIMEOUT = 200 * MS  # the planner's teleop_stream_timeout_s: twists come every 10 ms
+# then the ramp to zero at planner.max_acceleration_m_s2
+TELEOP_RAMP = int(np.linalg.norm(TELEOP) / load_config().planner.max_acceleration * S)
 
 
 def test_the_process_chain_follows_teleop_tracks_the_circle_and_switches_method(
@@ -127,7 +129,8 @@ def test_the_process_chain_follows_teleop_tracks_the_circle_and_switches_method(
     expected = np.linalg.norm(TELEOP) * (TELEOP_TO - TELEOP_FROM - 100 * MS) / S
     assert 0.6 * expected < np.linalg.norm(moved) < 1.3 * expected
     moving = [t for t in commands if t < CIRCLE_START and np.any(commands[t].linear)]
-    after = [t for t in commands if t > last_twist + TELEOP_TIMEOUT + 5 * T and t < CIRCLE_START]
+    after = [t for t in commands
+             if t > last_twist + TELEOP_TIMEOUT + TELEOP_RAMP + 5 * T and t < CIRCLE_START]
     assert after and all(not np.any(commands[t].linear) for t in after), \
         f"last twist stamped {last_twist}, last non-zero command {max(moving)}"
     # Stopped: from half a second after the timeout the endpoint stays within 30 mm of where it

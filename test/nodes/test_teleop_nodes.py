@@ -1,0 +1,124 @@
+"""Teleop through the node graph in one process (sim_plant in lock-step, paced at real time):
+a zero-stamp TwistStamped on cmd_twist, then one on cmd_vel (the planner's cmd_vel subscription
+follows its publisher's type), moves the arm, and each stop is a ramp (issue 11 items 3-4).
+
+The motion is measured: the endpoint from forward kinematics (eqs 1-3 written out in
+test/nodes/reference.py) of the recorded joint states, against the commanded velocity.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import TwistStamped
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from hydroarm_control.model import ArmModel
+from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
+from hydroarm_control.nodes.planner import PlannerNode
+from hydroarm_control.nodes.valve_controller import ValveControllerNode
+from hydroarm_msgs_py import topics
+from hydroarm_msgs_py.convert import EndpointVelocity, JointSample, clock_from_msg
+from hydroarm_sim.node import SimPlantNode
+from test.nodes.harness import Probe, ros_session
+from test.nodes.reference import dh_tool_position
+
+# Paced at real time in one process: one rerun absorbs a scheduling stall.
+pytestmark = [pytest.mark.ros, pytest.mark.flaky(reruns=1)]
+
+S = 1_000_000_000
+MS = 1_000_000
+T = 10 * MS
+V_Y = np.array([0.0, 0.15, 0.0])  # [m/s] on cmd_twist
+V_Z = np.array([0.0, 0.0, 0.15])  # [m/s] on cmd_vel
+PUSH = 1.0  # [s] wall time each twist stream lasts
+
+
+def _zero_stamp_twist(v: np.ndarray) -> TwistStamped:
+    msg = TwistStamped()  # header.stamp = 0, frame_id = "": what `ros2 topic pub` sends
+    msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = (float(x) for x in v)
+    return msg
+
+
+def _push(pub, v: np.ndarray, seconds: float) -> None:  # type: ignore[no-untyped-def]
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pub.publish(_zero_stamp_twist(v))
+        time.sleep(0.02)  # a 50 Hz stream
+
+
+def _sim_now(probe: Probe, clock: str) -> int:
+    msgs = probe.get(clock)
+    return clock_from_msg(msgs[-1]) if msgs else -1
+
+
+def test_zero_stamp_twists_on_cmd_twist_and_cmd_vel_move_the_arm_and_stop_ramped(
+        arm: ArmModel) -> None:
+    sim = {"use_sim_time": True}
+    a_max = arm.config.planner.max_acceleration
+    with ros_session() as ros:
+        planner = ros.add(PlannerNode(**ros.kwargs(**sim)))
+        ros.add(FlowOptimizerNode(**ros.kwargs(**sim, method="pseudo_inverse")))
+        ros.add(ValveControllerNode(**ros.kwargs(**sim)))
+        probe = ros.probe()
+        js = probe.subscribe(topics.JOINT_STATES, JointState)
+        ee = probe.subscribe(topics.EE_VELOCITY_CMD, TwistStamped)
+        clock = probe.subscribe(topics.CLOCK, Clock)
+        twist = probe.publisher(topics.CMD_TWIST, TwistStamped)
+        ros.add(SimPlantNode(**ros.kwargs(**sim, wait_for_subscribers=4, real_time_factor=1.0)))
+        # cmd_vel as TwistStamped comes from another participant (one participant holds one
+        # type per topic, and the planner's cmd_vel starts as Twist), like a teleop process.
+        with ros_session(ros.domain_id) as teleop:
+            vel = teleop.probe("teleop").publisher(topics.CMD_VEL, TwistStamped)
+            probe.wait_until(lambda: twist.get_subscription_count() >= 1, 10.0, "the planner")
+            probe.wait_until(lambda: _sim_now(probe, clock) >= 300 * MS, 30.0, "sim time")
+            t_y = _sim_now(probe, clock)
+            _push(twist, V_Y, PUSH)
+            time.sleep(1.0)  # the hold, the ramp, settling
+            # The planner re-subscribes cmd_vel as TwistStamped once it sees this publisher.
+            probe.wait_until(lambda: vel.get_subscription_count() >= 1, 10.0,
+                             "the planner's cmd_vel subscription as TwistStamped")
+            t_z = _sim_now(probe, clock)
+            _push(vel, V_Z, PUSH)
+            time.sleep(1.2)
+            t_end = _sim_now(probe, clock)
+        assert planner.cmd_vel_type == "twist_stamped"
+        assert planner.core.counters["rejected"] == 0, planner.core.counters.snapshot()
+        states = {s.stamp_ns: s for s in (JointSample.from_msg(m, arm.joint_names)
+                                          for m in probe.get(js))}
+        commands = {c.stamp_ns: c for c in (EndpointVelocity.from_msg(m) for m in probe.get(ee))}
+    cfg = arm.config
+    grid = sorted(t for t in commands if t in states)
+    v_cmd = np.array([commands[t].linear for t in grid])
+
+    def endpoint(t: int) -> np.ndarray:
+        return dh_tool_position(cfg, states[t].position)
+
+    for v, start, end in ((V_Y, t_y, t_z), (V_Z, t_z, t_end)):
+        window = [t for t in grid if start <= t < end]
+        cmd = np.array([commands[t].linear for t in window])
+        moving = [t for t, c in zip(window, cmd, strict=True) if np.any(c)]
+        assert len(moving) > 50, f"the twists never reached the planner's output ({v})"
+        # Measured motion: the endpoint moved along the command, by about what was commanded.
+        moved = endpoint(window[-1]) - endpoint(window[0])
+        commanded = cmd.sum(axis=0) * (T / S)
+        cosine = moved @ v / (np.linalg.norm(moved) * np.linalg.norm(v))
+        assert cosine > 0.95, f"moved {moved} for {v}"
+        assert 0.7 < np.linalg.norm(moved) / np.linalg.norm(commanded) < 1.3, (moved, commanded)
+        # The stop is a ramp: the command falls by a_max dt per step from full speed to zero.
+        last = max(moving)
+        tail = np.linalg.norm(np.array([commands[t].linear for t in window
+                                        if last - 40 * T <= t <= last]), axis=1)
+        ramp = tail[tail < np.linalg.norm(v) - 1e-9]
+        np.testing.assert_allclose(np.diff(ramp), -a_max * T / S, atol=1e-9)
+        assert len(ramp) >= int(np.linalg.norm(v) / (a_max * T / S)) - 1
+        # ... and the arm comes to rest: measured speed 0.4 s after the ramp ended.
+        rest = [t for t in window if t > last + 400 * MS][:20]
+        speed = np.linalg.norm(endpoint(rest[-1]) - endpoint(rest[0])) / ((rest[-1] - rest[0]) / S)
+        assert speed < 0.1 * np.linalg.norm(v), f"still moving at {speed:.3f} m/s"
+    # Nowhere did the command step: every change within a_max dt (ramps up and down).
+    dv = np.linalg.norm(np.diff(v_cmd, axis=0), axis=1)
+    assert dv.max() <= a_max * T / S + 1e-9
