@@ -74,7 +74,8 @@ def test_zero_stamp_twists_on_cmd_twist_and_cmd_vel_move_the_arm_and_stop_ramped
         with ros_session(ros.domain_id) as teleop:
             vel = teleop.probe("teleop").publisher(topics.CMD_VEL, TwistStamped)
             probe.wait_until(lambda: twist.get_subscription_count() >= 1, 10.0, "the planner")
-            probe.wait_until(lambda: _sim_now(probe, clock) >= 300 * MS, 30.0, "sim time")
+            # Past the 1 s stamp age limit: stamp 0 taken literally would be "from the past".
+            probe.wait_until(lambda: _sim_now(probe, clock) >= 1500 * MS, 30.0, "sim time")
             t_y = _sim_now(probe, clock)
             _push(twist, V_Y, PUSH)
             time.sleep(1.0)  # the hold, the ramp, settling
