@@ -55,7 +55,9 @@ SWITCH_AT = 6500 * MS
 END = 9800 * MS
 TRACKING_BOUND = 0.060  # [m] largest deviation
 TRACKING_MEAN = 0.012  # [m] mean deviation
-TELEOP_TIMEOUT = 200 * MS  # the planner's teleop_stream_timeout_s: twists come every 10 ms
+# This test's twists are a 100 Hz stream: the planner's hold is set to 200 ms for the first twist
+# too (its default of 0.75 s is for a keyboard), so a scheduling gap cannot stretch the stop.
+TELEOP_TIMEOUT = 200 * MS
 # then the ramp to zero at planner.max_acceleration_m_s2
 TELEOP_RAMP = int(np.linalg.norm(TELEOP) / load_config().planner.max_acceleration * S)
 
@@ -73,7 +75,8 @@ def test_the_process_chain_follows_teleop_tracks_the_circle_and_switches_method(
         twist = probe.publisher(topics.CMD_TWIST, TwistStamped)
         procs.start("target_generator", {**sim, "start_time_s": CIRCLE_START / S})
         # The composed chain: planner, flow_optimizer and valve_controller in one process.
-        procs.start("control_chain", {**sim, "flow_optimizer:method": "pseudo_inverse"})
+        procs.start("control_chain", {**sim, "flow_optimizer:method": "pseudo_inverse",
+                                      "planner:teleop_timeout_s": TELEOP_TIMEOUT / S})
         # The chain and this probe: the plant holds step 0 until both listen.
         # Paced at real time so this probe's view of sim time (its twist stamps) keeps up.
         procs.start("sim_plant", {**sim, "duration_s": END / S, "wait_for_subscribers": 2,
