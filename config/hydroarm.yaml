@@ -104,9 +104,11 @@ planner:
   k_v: 1.0
   max_speed_m_s: 1.0             # speed limit on the eq 37 output (assumed)
   # Endpoint acceleration limit [m/s^2] of teleop (ramp up, ramp to zero, blend back to the eq 37
-  # target stream; not in the paper, eq 37 itself is not limited). Assumed: 2.5x the 0.40 m/s^2
-  # the Section 4 circle needs (v^2/r = 0.314^2 / 0.248 m, the eq 37 steady circle), so the blend
-  # can join the moving target; a stop from teleop_twist_keyboard's 0.5 m/s takes 0.5 s, 125 mm.
+  # target stream; not in the paper, eq 37 itself is not limited). Assumed, not tuned on a task:
+  # 2.5x the 0.40 m/s^2 the Section 4 circle needs (w^2 r, r = 0.248 m the eq 37 steady circle),
+  # so the blend can join the moving target. On the simulated arm a 0.4 m/s teleop stop peaks at
+  # 1.26 m/s^2 measured (12.6 m/s^2 with the old step) and travels 156 mm after the last twist
+  # (78 mm with the step; 117 mm at 2 m/s^2): scripts/teleop_stop_sim.py, docs/nodes.md Teleop.
   max_acceleration_m_s2: 1.0
   circle:
     center_m: [0.0, 1.4, 1.4]    # (x0, y0, z0)
