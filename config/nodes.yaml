@@ -19,7 +19,11 @@ target_generator:
 
 planner:
   ros__parameters:
-    teleop_timeout_s: 0.2             # cmd_twist / cmd_vel timeout, then zero velocity
+    teleop_timeout_s: 0.75            # a twist that starts a command holds this long (keyboard)
+    teleop_stream_timeout_s: 0.2      # a twist in a stream holds this long (key release -> stop)
+    teleop_stamp_max_age_s: 1.0       # TwistStamped window (stamp 0 = now)
+    teleop_stamp_max_future_s: 0.5
+    cmd_vel_type: auto                # auto (follow the publishers), twist or twist_stamped
     target_wait_s: 1.0                # wall-time wait for a scheduled target (lock-step)
     target_timeout_s: 0.0             # without a schedule: target freshness (0: 3 periods)
     stamp_max_future_s: 0.5

@@ -112,8 +112,8 @@ class PlannerCore:
         """Count a rejected input; the first of each (topic, reason) is also said once."""
         if self.counters.reject(topic, err.reason) == 1:
             self.warnings.append(
-                f"rejected {topic}: {err} ({hint or _hint(err.reason, self.settings)}; counted "
-                f"as rejected/{topic}/{err.reason} on /diagnostics, said once)")
+                f"rejected {topic}: {err} -- {hint or _hint(err.reason, self.settings)}. Counted "
+                f"as rejected/{topic}/{err.reason} on /diagnostics; said once.")
 
     def on_schedule(self, schedule: TargetSchedule) -> PlannerOutput | None:
         """Store the target schedule; answers a step that was waiting for it."""

@@ -46,11 +46,11 @@ class TeleopWindow:
             return now_ns
         if stamp_ns > now_ns + self.max_future_ns:
             raise ConversionError(
-                "stamp_future", f"stamp {ns_to_seconds(stamp_ns):.6f} s is "
+                "stamp_future", f"stamp {ns_to_seconds(stamp_ns):.9f} s is "
                 f"{ns_to_seconds(stamp_ns - now_ns):.3f} s ahead of the clock")
         if self.max_age_ns and stamp_ns < now_ns - self.max_age_ns:
             raise ConversionError(
-                "stamp_past", f"stamp {ns_to_seconds(stamp_ns):.6f} s is "
+                "stamp_past", f"stamp {ns_to_seconds(stamp_ns):.9f} s is "
                 f"{ns_to_seconds(now_ns - stamp_ns):.3f} s old")
         return stamp_ns
 
