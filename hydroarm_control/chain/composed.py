@@ -45,6 +45,7 @@ from hydroarm_control.chain.optimizer_core import (
 )
 from hydroarm_control.chain.planner_core import PlannerCore, PlannerOutput, PlannerSettings
 from hydroarm_control.chain.stamps import StampPolicy
+from hydroarm_control.chain.teleop import TeleopWindow
 from hydroarm_control.model import LPM, ArmModel, load_config
 from hydroarm_control.model.config import HydroarmConfig
 from hydroarm_control.model.errors import ConfigError
@@ -79,7 +80,10 @@ class ChainParameters:
     # planner
     k_v: float | None = _FROM_CONFIG
     max_speed_m_s: float | None = _FROM_CONFIG
-    teleop_timeout_s: float = 0.2
+    teleop_timeout_s: float = 0.75
+    teleop_stream_timeout_s: float = 0.2
+    teleop_stamp_max_age_s: float = 1.0
+    teleop_stamp_max_future_s: float = 0.5
     target_timeout_s: float = 0.0  # 0: 3 control periods
     frame_id: str | None = _FROM_CONFIG
     # flow_optimizer
@@ -130,7 +134,11 @@ def planner_core(model: ArmModel, p: ChainParameters) -> PlannerCore:
         k_v=p.k_v, max_speed=p.max_speed_m_s,
         teleop_timeout_ns=seconds_to_ns(p.teleop_timeout_s),
         target_timeout_ns=seconds_to_ns(target_timeout), stamps=_stamps(p),
-        frame_id=p.frame_id or model.config.base_frame))
+        frame_id=p.frame_id or model.config.base_frame,
+        teleop_stream_timeout_ns=seconds_to_ns(p.teleop_stream_timeout_s),
+        teleop_window=TeleopWindow(seconds_to_ns(p.teleop_stamp_max_age_s),
+                                   seconds_to_ns(p.teleop_stamp_max_future_s)),
+        max_acceleration=model.config.planner.max_acceleration))
 
 
 def optimizer_core(model: ArmModel, p: ChainParameters) -> OptimizerCore:

@@ -80,8 +80,9 @@ def test_teleop_moves_the_endpoint_in_the_commanded_direction_then_stops(arm: Ar
     cos = moved @ v / (np.linalg.norm(moved) * np.linalg.norm(v))
     assert cos > 0.95, moved
     assert np.linalg.norm(moved) == pytest.approx(0.6 * np.linalg.norm(v), rel=0.3)
-    # after the last twist (t = 0.99 s) the planner keeps it for the 0.2 s timeout, then zero
-    t_stop = 0.99 + 0.2
+    # after the last twist (t = 0.99 s) the planner keeps it for the 0.2 s stream timeout (a
+    # twist every step), then ramps to zero at planner.max_acceleration_m_s2
+    t_stop = 0.99 + 0.2 + np.linalg.norm(v) / arm.config.planner.max_acceleration
     after = run.t > t_stop + 0.011
     np.testing.assert_array_equal(run.ee_velocity_cmd[after], 0.0)
     assert run.counters["planner"]["teleop_timeouts"] == 1
