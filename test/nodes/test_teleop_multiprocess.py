@@ -69,8 +69,8 @@ def test_zero_stamp_twist_stamped_on_cmd_vel_moves_the_arm_and_the_stop_is_rampe
             for _ in range(5):  # 1 ns: a real stamp, far in the past; rejected five times
                 bad.publish(_twist(V, 1))
             start = sim_now()
-            end = time.monotonic() + 1.5
-            while time.monotonic() < end:
+            deadline = time.monotonic() + 60.0  # 1.5 s of sim time (behind wall time under load)
+            while sim_now() < start + 1500 * MS and time.monotonic() < deadline:
                 vel.publish(_twist(V))
                 time.sleep(0.02)
             assert procs.wait("sim_plant", 60.0) == 0

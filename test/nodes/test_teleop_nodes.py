@@ -34,7 +34,8 @@ MS = 1_000_000
 T = 10 * MS
 V_Y = np.array([0.0, 0.15, 0.0])  # [m/s] on cmd_twist
 V_Z = np.array([0.0, 0.0, 0.15])  # [m/s] on cmd_vel
-PUSH = 1.0  # [s] wall time each twist stream lasts
+PUSH = 1000 * MS  # [ns] sim time each twist stream lasts
+SETTLE = 1700 * MS  # [ns] sim time after a push: hold, ramp, rest
 
 
 def _zero_stamp_twist(v: np.ndarray) -> TwistStamped:
@@ -43,16 +44,24 @@ def _zero_stamp_twist(v: np.ndarray) -> TwistStamped:
     return msg
 
 
-def _push(pub, v: np.ndarray, seconds: float) -> None:  # type: ignore[no-untyped-def]
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+def _push(pub, v: np.ndarray, probe: Probe, clock: str) -> None:  # type: ignore[no-untyped-def]
+    """A 50 Hz (wall) stream for PUSH of sim time (the plant may run behind under load)."""
+    until, deadline = _sim_now(probe, clock) + PUSH, time.monotonic() + 60.0
+    while _sim_now(probe, clock) < until and time.monotonic() < deadline:
         pub.publish(_zero_stamp_twist(v))
-        time.sleep(0.02)  # a 50 Hz stream
+        time.sleep(0.02)
 
 
 def _sim_now(probe: Probe, clock: str) -> int:
     msgs = probe.get(clock)
     return clock_from_msg(msgs[-1]) if msgs else -1
+
+
+def _settle(probe: Probe, clock: str) -> None:
+    """Wait in sim time (the plant may run behind the wall clock under load) for the longest
+    hold (0.75 s), the ramp and 0.6 s at rest."""
+    until = _sim_now(probe, clock) + SETTLE
+    probe.wait_until(lambda: _sim_now(probe, clock) >= until, 60.0, "sim time to settle")
 
 
 def test_zero_stamp_twists_on_cmd_twist_and_cmd_vel_move_the_arm_and_stop_ramped(
@@ -77,14 +86,14 @@ def test_zero_stamp_twists_on_cmd_twist_and_cmd_vel_move_the_arm_and_stop_ramped
             # Past the 1 s stamp age limit: stamp 0 taken literally would be "from the past".
             probe.wait_until(lambda: _sim_now(probe, clock) >= 1500 * MS, 30.0, "sim time")
             t_y = _sim_now(probe, clock)
-            _push(twist, V_Y, PUSH)
-            time.sleep(1.0)  # the hold, the ramp, settling
+            _push(twist, V_Y, probe, clock)
+            _settle(probe, clock)
             # The planner re-subscribes cmd_vel as TwistStamped once it sees this publisher.
             probe.wait_until(lambda: vel.get_subscription_count() >= 1, 10.0,
                              "the planner's cmd_vel subscription as TwistStamped")
             t_z = _sim_now(probe, clock)
-            _push(vel, V_Z, PUSH)
-            time.sleep(1.2)
+            _push(vel, V_Z, probe, clock)
+            _settle(probe, clock)
             t_end = _sim_now(probe, clock)
         assert planner.cmd_vel_type == "twist_stamped"
         assert planner.core.counters["rejected"] == 0, planner.core.counters.snapshot()
