@@ -120,6 +120,7 @@ class ControlChainNode(PlannerNode):
         except ConversionError as err:  # each node counts it, as three subscribers would
             for core in (self.core, self.optimizer_node.core, self.controller_node.core):
                 core.reject("joint_states", err)
+            self.log_core()  # the planner's first rejection of each reason, said once
             return
         self.mismatch.check("joint_states", sample.stamp_ns, now)
         if len(self._arrived_ns) > 16:

@@ -39,8 +39,9 @@ def _twist(v: np.ndarray, stamp: int = 0) -> TwistStamped:
     return msg
 
 
+@pytest.mark.parametrize("graph", ["nodes", "control_chain"])
 def test_zero_stamp_twist_stamped_on_cmd_vel_moves_the_arm_and_the_stop_is_ramped(
-        arm: ArmModel, tmp_path: Path) -> None:
+        arm: ArmModel, tmp_path: Path, graph: str) -> None:
     sim = {"use_sim_time": True}
     a_max = arm.config.planner.max_acceleration
     with chain(tmp_path) as procs, ros_session(procs.domain) as ros:
@@ -50,11 +51,15 @@ def test_zero_stamp_twist_stamped_on_cmd_vel_moves_the_arm_and_the_stop_is_rampe
         clock = probe.subscribe(topics.CLOCK, Clock)
         vel = probe.publisher(topics.CMD_VEL, TwistStamped)
         bad = probe.publisher(topics.CMD_TWIST, TwistStamped)
-        procs.start("planner", sim)
-        procs.start("flow_optimizer", {**sim, "method": "pseudo_inverse"})
-        procs.start("valve_controller", sim)
-        procs.start("sim_plant", {**sim, "duration_s": END / S, "wait_for_subscribers": 4,
-                                  "real_time_factor": 1.0})
+        if graph == "nodes":
+            procs.start("planner", sim)
+            procs.start("flow_optimizer", {**sim, "method": "pseudo_inverse"})
+            procs.start("valve_controller", sim)
+        else:  # the three in one process (its planner is the same node class)
+            procs.start("control_chain", {**sim, "flow_optimizer:method": "pseudo_inverse"},
+                        name="planner")
+        procs.start("sim_plant", {**sim, "duration_s": END / S, "real_time_factor": 1.0,
+                                  "wait_for_subscribers": 4 if graph == "nodes" else 2})
 
         def sim_now() -> int:
             msgs = probe.get(clock)
