@@ -1,6 +1,7 @@
 """Teleop through the node graph in one process (sim_plant in lock-step, paced at real time):
-a zero-stamp TwistStamped on cmd_twist, then one on cmd_vel (the planner's cmd_vel subscription
-follows its publisher's type), moves the arm, and each stop is a ramp (issue 11 items 3-4).
+a zero-stamp TwistStamped on cmd_twist, then one on cmd_vel, then an unstamped Twist on cmd_vel
+(the planner's cmd_vel subscription follows its publishers' type) each moves the arm, and each
+stop is a ramp (issue 11 items 3-4).
 
 The motion is measured: the endpoint from forward kinematics (eqs 1-3 written out in
 test/nodes/reference.py) of the recorded joint states, against the commanded velocity.
@@ -12,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -33,7 +34,8 @@ S = 1_000_000_000
 MS = 1_000_000
 T = 10 * MS
 V_Y = np.array([0.0, 0.15, 0.0])  # [m/s] on cmd_twist
-V_Z = np.array([0.0, 0.0, 0.15])  # [m/s] on cmd_vel
+V_Z = np.array([0.0, 0.0, 0.15])  # [m/s] on cmd_vel (TwistStamped)
+V_X = np.array([0.15, 0.0, 0.0])  # [m/s] on cmd_vel (Twist)
 PUSH = 1000 * MS  # [ns] sim time each twist stream lasts
 SETTLE = 1700 * MS  # [ns] sim time after a push: hold, ramp, rest
 
@@ -44,11 +46,17 @@ def _zero_stamp_twist(v: np.ndarray) -> TwistStamped:
     return msg
 
 
-def _push(pub, v: np.ndarray, probe: Probe, clock: str) -> None:  # type: ignore[no-untyped-def]
+def _twist(v: np.ndarray) -> Twist:
+    msg = Twist()  # teleop_twist_keyboard's default (stamped:=false)
+    msg.linear.x, msg.linear.y, msg.linear.z = (float(x) for x in v)
+    return msg
+
+
+def _push(pub, msg: object, probe: Probe, clock: str) -> None:  # type: ignore[no-untyped-def]
     """A 50 Hz (wall) stream for PUSH of sim time (the plant may run behind under load)."""
     until, deadline = _sim_now(probe, clock) + PUSH, time.monotonic() + 60.0
     while _sim_now(probe, clock) < until and time.monotonic() < deadline:
-        pub.publish(_zero_stamp_twist(v))
+        pub.publish(msg)
         time.sleep(0.02)
 
 
@@ -86,16 +94,27 @@ def test_zero_stamp_twists_on_cmd_twist_and_cmd_vel_move_the_arm_and_stop_ramped
             # Past the 1 s stamp age limit: stamp 0 taken literally would be "from the past".
             probe.wait_until(lambda: _sim_now(probe, clock) >= 1500 * MS, 30.0, "sim time")
             t_y = _sim_now(probe, clock)
-            _push(twist, V_Y, probe, clock)
+            _push(twist, _zero_stamp_twist(V_Y), probe, clock)
             _settle(probe, clock)
             # The planner re-subscribes cmd_vel as TwistStamped once it sees this publisher.
             probe.wait_until(lambda: vel.get_subscription_count() >= 1, 10.0,
                              "the planner's cmd_vel subscription as TwistStamped")
             t_z = _sim_now(probe, clock)
-            _push(vel, V_Z, probe, clock)
+            _push(vel, _zero_stamp_twist(V_Z), probe, clock)
+            _settle(probe, clock)
+            t_x = _sim_now(probe, clock)
+        assert planner.cmd_vel_type == "twist_stamped"
+        # That publisher is gone; an unstamped Twist one (teleop_twist_keyboard's default) comes:
+        # the planner follows it back to Twist.
+        with ros_session(ros.domain_id) as keyboard:
+            kb = keyboard.probe("keyboard").publisher(topics.CMD_VEL, Twist)
+            probe.wait_until(lambda: kb.get_subscription_count() >= 1, 10.0,
+                             "the planner's cmd_vel subscription as Twist again")
+            t_x = _sim_now(probe, clock)
+            _push(kb, _twist(V_X), probe, clock)
             _settle(probe, clock)
             t_end = _sim_now(probe, clock)
-        assert planner.cmd_vel_type == "twist_stamped"
+        assert planner.cmd_vel_type == "twist"
         assert planner.core.counters["rejected"] == 0, planner.core.counters.snapshot()
         states = {s.stamp_ns: s for s in (JointSample.from_msg(m, arm.joint_names)
                                           for m in probe.get(js))}
@@ -107,7 +126,7 @@ def test_zero_stamp_twists_on_cmd_twist_and_cmd_vel_move_the_arm_and_stop_ramped
     def endpoint(t: int) -> np.ndarray:
         return dh_tool_position(cfg, states[t].position)
 
-    for v, start, end in ((V_Y, t_y, t_z), (V_Z, t_z, t_end)):
+    for v, start, end in ((V_Y, t_y, t_z), (V_Z, t_z, t_x), (V_X, t_x, t_end)):
         window = [t for t in grid if start <= t < end]
         cmd = np.array([commands[t].linear for t in window])
         moving = [t for t, c in zip(window, cmd, strict=True) if np.any(c)]
