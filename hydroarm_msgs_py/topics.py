@@ -48,7 +48,8 @@ CMD_TWIST = Topic(
     "Teleop endpoint velocity (MoveIt Servo convention); linear part used, angular ignored.")
 CMD_VEL = Topic(
     "cmd_vel", "geometry_msgs/msg/Twist", "reliable", "m/s, base frame",
-    "Teleop endpoint velocity as teleop_twist_keyboard sends it (unstamped).")
+    "Teleop endpoint velocity as teleop_twist_keyboard sends it: Twist, or TwistStamped with "
+    "stamped:=true (the planner follows the publishers' type; msg_type is the default).")
 EE_VELOCITY_CMD = Topic(
     "ee_velocity_cmd", "geometry_msgs/msg/TwistStamped", "reliable", "m/s, frame base_link",
     "Desired endpoint velocity xdot (eq 37 or teleop), from planner.")

@@ -310,7 +310,6 @@ class PlannerCore:
         return out, ramped
 
 
-
 def _hint(reason: str, settings: PlannerSettings) -> str:
     """What to send instead, for the first rejection of a joint state or target point."""
     if reason in ("stamp_past", "stamp_future"):
