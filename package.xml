@@ -11,16 +11,29 @@
   <maintainer email="hydroarm@example.com">hydroarm developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every runtime dependency. ROS packages first, then Python libraries by their rosdep keys
+       (checked against ros/rosdistro rosdep/python.yaml and jazzy/distribution.yaml). The pip
+       distribution names and pins are in requirements.txt and setup.py install_requires;
+       test/test_package_metadata.py checks that the three lists agree. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>pinocchio</exec_depend>  <!-- pip: pin -->
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>  <!-- pip: PyYAML -->
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>  <!-- rosdep: Debian/Ubuntu only -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>  <!-- pip: rosbags -->
+  <!-- pip only (no rosdep key in rosdistro): mcap, daqp. Install them with
+       `pip install -r requirements.txt` (or `pip install .`), as for a PyPI-only setup. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -25,6 +25,19 @@ EXECUTABLES = {
     "hydroarm-optimum": "hydroarm_control.optimum.cli:main",
 }
 
+# Runtime Python dependencies by pip distribution name (test/test_package_metadata.py checks
+# them against requirements.txt and package.xml).
+INSTALL_REQUIRES = [
+    "setuptools", "numpy", "pyyaml", "scipy", "daqp", "numba", "pin", "rosbags", "mcap",
+    "matplotlib",
+]
+EXTRAS_REQUIRE = {
+    # ROS 2 Jazzy from PyPI wheels, for an environment without a ROS install.
+    "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
+    # Tests and the colcon overlay of `make setup`.
+    "test": ["pytest", "pytest-rerunfailures", "colcon-common-extensions", "wheel"],
+}
+
 setup(
     name=PACKAGE,
     version="0.1.0",
@@ -37,12 +50,14 @@ setup(
         (f"share/{PACKAGE}/config/experiments", glob("config/experiments/*.yaml")),
         (f"share/{PACKAGE}/config/urdf", glob("config/urdf/*.urdf")),
     ],
-    install_requires=["setuptools", "numpy", "pyyaml"],
+    # The runtime set (pins in requirements.txt). ROS itself (rclpy, the message packages) comes
+    # from the ROS install, or from PyPI wheels with `pip install .[ros]`; test tools: `.[test]`.
+    install_requires=INSTALL_REQUIRES,
+    extras_require=EXTRAS_REQUIRE,
     zip_safe=True,
     maintainer="hydroarm developers",
     maintainer_email="hydroarm@example.com",
     description="Anti-saturation flow optimisation for a redundant hydraulic manipulator (ROS 2).",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
 )
