@@ -24,6 +24,10 @@ Records (frozen dataclasses; arrays are read-only float64 numpy, SI units):
                       geometry_msgs/Twist              cmd_vel via `from_twist(msg, stamp_ns)`
     FlowEstimate      diagnostic_msgs/DiagnosticArray  flow_estimate (FLOW_ESTIMATE_KEYS)
     HpsState          diagnostic_msgs/DiagnosticArray  hps_state (HPS_STATE_KEYS)
+      .to_values_msg  std_msgs/Float64MultiArray       flow_values, hps_values (*_VALUES_LAYOUT);
+                                                       `named_values(msg)` reads one by name
+    FlowEstimate      sensor_msgs/JointState           joint_flows via `to_joint_flows_msg(qdot)`
+                                                       (velocity rad/s, effort flow m^3/s)
     TargetSchedule    diagnostic_msgs/DiagnosticArray  target_schedule (TARGET_SCHEDULE_KEYS)
     status_msg / status_from_msg                       status (std_msgs/Int8, Status codes)
     clock_msg / clock_from_msg                         /clock (rosgraph_msgs/Clock)
@@ -57,14 +61,17 @@ from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from numpy.typing import NDArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Int8
+from std_msgs.msg import Float64MultiArray, Int8, MultiArrayDimension
 
 from hydroarm_control.model.errors import HydroarmError
 from hydroarm_msgs_py.status import Status
 from hydroarm_msgs_py.topics import (
     BASE_FRAME,
     FLOW_ESTIMATE_KEYS,
+    FLOW_VALUES_LAYOUT,
     HPS_STATE_KEYS,
+    HPS_VALUES_LAYOUT,
+    LAYOUT_SEPARATOR,
 )
 
 FloatArray = NDArray[np.float64]
@@ -566,6 +573,58 @@ def _array(stamp_ns: int, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
     return msg
 
 
+def _layout_value(record: object, key: str) -> float:
+    if key in ("stamp_sec", "stamp_nanosec"):
+        sec, nsec = divmod(record.stamp_ns, NS_PER_S)  # type: ignore[attr-defined]
+        return float(sec if key == "stamp_sec" else nsec)
+    value = getattr(record, key)
+    return 1.0 if value is True else 0.0 if value is False else float(value)
+
+
+def values_stamp_ns(values: Mapping[str, float]) -> int:
+    """The stamp of a *_VALUES_LAYOUT array (stamp_sec, stamp_nanosec) as integer ns."""
+    sec, nsec = values["stamp_sec"], values["stamp_nanosec"]
+    if not all(math.isfinite(x) and x >= 0 and x == int(x) for x in (sec, nsec)) or \
+            nsec >= NS_PER_S:
+        raise ConversionError("bad_stamp", f"stamp_sec={sec!r} stamp_nanosec={nsec!r}")
+    return int(sec) * NS_PER_S + int(nsec)
+
+
+def values_msg(layout: Sequence[str], values: Sequence[float]) -> Float64MultiArray:
+    """A Float64MultiArray whose one dimension's label names every value (the contract's
+    *_VALUES_LAYOUT convention: names joined by LAYOUT_SEPARATOR, size = stride = n)."""
+    if len(layout) != len(values):
+        raise ConversionError("wrong_length", f"{len(values)} values for {len(layout)} names")
+    msg = Float64MultiArray()
+    n = len(layout)
+    msg.layout.dim = [MultiArrayDimension(label=LAYOUT_SEPARATOR.join(layout), size=n,
+                                          stride=n)]
+    msg.layout.data_offset = 0
+    msg.data = _to_array(_frozen(values, n, "values"))
+    return msg
+
+
+def named_values(msg: Float64MultiArray, required: Sequence[str] = (), what: str = "values"
+                 ) -> dict[str, float]:
+    """The values of a *_VALUES_LAYOUT array by name; ConversionError when the layout is not
+    one labelled dimension matching the data, or lacks a `required` name."""
+    dims = list(msg.layout.dim)
+    if len(dims) != 1:
+        raise ConversionError("bad_value", f"{what} needs one labelled dimension, got "
+                                           f"{len(dims)}")
+    names = dims[0].label.split(LAYOUT_SEPARATOR)
+    offset = int(msg.layout.data_offset)
+    data = list(msg.data)[offset:]
+    if len(names) != len(data) or int(dims[0].size) != len(names):
+        raise ConversionError("wrong_length", f"{what} label names {len(names)} values, size "
+                                              f"{dims[0].size}, data has {len(data)}")
+    values = dict(zip(names, (float(x) for x in data), strict=True))
+    missing = [k for k in required if k not in values]
+    if missing:
+        raise ConversionError("missing_key", f"{what} has no {missing}")
+    return values
+
+
 JOINT_FLOW_PREFIX = "joint_flow/"
 _FLOW_FLOATS = ("demand_flow_before", "demand_flow_after", "q_f", "q_max", "q_leak", "k_n",
                 "scale", "compute_time", "manipulability")
@@ -633,6 +692,22 @@ class FlowEstimate(_Record):
                    f"{self.demand_flow_after * lpm:.2f} L/min, k_n {self.k_n:.3f}")
         return _array(self.stamp_ns, [_status(name, level, message, items)])
 
+    def to_values_msg(self) -> Float64MultiArray:
+        """flow_values: the numbers of `to_msg()` as one plottable array (FLOW_VALUES_LAYOUT)."""
+        return values_msg(FLOW_VALUES_LAYOUT, [_layout_value(self, k) for k in FLOW_VALUES_LAYOUT])
+
+    def to_joint_flows_msg(self, velocity: Sequence[float] | FloatArray | None = None
+                           ) -> JointState:
+        """joint_flows: effort = the per-joint flow of eq 19 [m^3/s], velocity = the commanded
+        joint velocity q_dot [rad/s] it was computed from (omitted when None)."""
+        msg = JointState()
+        msg.header.stamp = ns_to_stamp(self.stamp_ns)
+        msg.name = list(self.joint_names)
+        if velocity is not None:
+            msg.velocity = _to_array(_frozen(velocity, len(self.joint_names), "joint velocity"))
+        msg.effort = _to_array(self.joint_flows)
+        return msg
+
 
 @dataclass(frozen=True, eq=False)
 class HpsState(_Record):
@@ -661,6 +736,15 @@ class HpsState(_Record):
         message = (f"{self.supply_pressure / 1e6:.2f} MPa, {self.pump_flow * 60_000.0:.2f} "
                    "L/min")
         return _array(self.stamp_ns, [_status(name, DiagnosticStatus.OK, message, items)])
+
+    def to_values_msg(self) -> Float64MultiArray:
+        """hps_values: the numbers of `to_msg()` as one plottable array (HPS_VALUES_LAYOUT)."""
+        return values_msg(HPS_VALUES_LAYOUT, [_layout_value(self, k) for k in HPS_VALUES_LAYOUT])
+
+    @classmethod
+    def from_values_msg(cls, msg: Float64MultiArray) -> HpsState:
+        values = named_values(msg, HPS_VALUES_LAYOUT, "hps_values")
+        return cls(values_stamp_ns(values), *(values[k] for k in HPS_STATE_KEYS))
 
 
 @dataclass(frozen=True, eq=False)

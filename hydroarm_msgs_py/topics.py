@@ -72,6 +72,22 @@ VALVE_COMMAND = Topic(
 HPS_STATE = Topic(
     "hps_state", "diagnostic_msgs/msg/DiagnosticArray", "reliable", "Pa, m^3/s, J (keys say)",
     "Pump station: supply pressure, pump flow, relief flow, energy (eq 38), Q_max setting.")
+# Plottable twins of flow_estimate and hps_state (PlotJuggler and Foxglove cannot plot the
+# DiagnosticArray's value strings). Same stamps and numbers; the DiagnosticArrays stay for
+# compatibility. Layouts: FLOW_VALUES_LAYOUT, HPS_VALUES_LAYOUT below.
+JOINT_FLOWS = Topic(
+    "joint_flows", "sensor_msgs/msg/JointState", "reliable",
+    "velocity = commanded q_dot [rad/s], effort = flow [m^3/s]",
+    "Per joint: the commanded joint velocity of the step and its cylinder flow (eq 19), from "
+    "flow_optimizer (the joint_flow/<joint> values of flow_estimate).")
+FLOW_VALUES = Topic(
+    "flow_values", "std_msgs/msg/Float64MultiArray", "reliable", "s, m^3/s, 1 (layout says)",
+    "The numbers of flow_estimate as one float64 array (FLOW_VALUES_LAYOUT), from "
+    "flow_optimizer.")
+HPS_VALUES = Topic(
+    "hps_values", "std_msgs/msg/Float64MultiArray", "reliable", "s, Pa, m^3/s, J (layout says)",
+    "The numbers of hps_state as one float64 array (HPS_VALUES_LAYOUT), from sim_plant or "
+    "hardware_bridge.")
 CHAMBER_PRESSURES = Topic(
     "chamber_pressures", "sensor_msgs/msg/JointState", "reliable", "effort = Pa",
     "Cylinder chamber pressures: names <joint>/a (rodless) and <joint>/b (rod side), in effort.")
@@ -87,7 +103,7 @@ DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "reli
 ALL_TOPICS: tuple[Topic, ...] = (
     TARGET_POINT, CMD_TWIST, CMD_VEL, EE_VELOCITY_CMD, JOINT_STATES, JOINT_SETPOINT,
     FLOW_ESTIMATE, STATUS, VALVE_COMMAND, HPS_STATE, CHAMBER_PRESSURES, TARGET_SCHEDULE, CLOCK,
-    DIAGNOSTICS,
+    DIAGNOSTICS, JOINT_FLOWS, FLOW_VALUES, HPS_VALUES,
 )
 
 # Keys of the DiagnosticArray-based topics (one DiagnosticStatus each; values are repr(float)
@@ -112,6 +128,20 @@ HPS_STATE_KEYS = (
     "energy",  # E_c = integral of p Q dt at the pump outlet (eq 38) [J]
     "q_max",  # current maximum pump flow setting [m^3/s]
 )
+
+# Layouts of the std_msgs/Float64MultiArray topics: data[i] is the value named LAYOUT[i]. The
+# message says so itself: one MultiArrayDimension whose label is the names joined by ","
+# (size = stride = len(LAYOUT), data_offset 0), so a reader finds a value by name and a later
+# layout can append names without breaking old readers. "stamp_sec" and "stamp_nanosec" are the
+# header stamp of the DiagnosticArray twin (builtin_interfaces/Time, both exact in float64, so
+# stamps match other topics' exactly); booleans are 1.0 / 0.0; the rest as in the *_KEYS above.
+STAMP_VALUES = ("stamp_sec", "stamp_nanosec")
+FLOW_VALUES_LAYOUT = (
+    *STAMP_VALUES, "demand_flow_before", "demand_flow_after", "q_f", "q_max", "q_leak", "k_n",
+    "scale", "saturated", "compute_time", "manipulability", "fallback",
+)
+HPS_VALUES_LAYOUT = (*STAMP_VALUES, *HPS_STATE_KEYS)
+LAYOUT_SEPARATOR = ","
 
 TARGET_SCHEDULE_KEYS = (
     "start_time",  # first stamp that has a target point [s]

@@ -26,6 +26,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from hydroarm_control.model import LPM, MPA, load_config
 from hydroarm_control.model.errors import HydroarmError
@@ -142,6 +143,8 @@ class SimPlantNode(Node):
                                             qos.profile(topics.JOINT_STATES))
         self.hps_pub = self.create_publisher(DiagnosticArray, topics.HPS_STATE.resolve(prefix),
                                              qos.profile(topics.HPS_STATE))
+        self.hps_values_pub = self.create_publisher(  # plottable twin of hps_state
+            Float64MultiArray, topics.HPS_VALUES.resolve(prefix), qos.profile(topics.HPS_VALUES))
         self.chamber_pub = self.create_publisher(
             JointState, topics.CHAMBER_PRESSURES.resolve(prefix),
             qos.profile(topics.CHAMBER_PRESSURES))
@@ -236,6 +239,7 @@ class SimPlantNode(Node):
         self.clock_pub.publish(clock_msg(out.stamp_ns))
         self.js_pub.publish(out.joint_state.to_msg())
         self.hps_pub.publish(out.hps.to_msg())
+        self.hps_values_pub.publish(out.hps.to_values_msg())
         self.chamber_pub.publish(out.chambers.to_msg())
 
     def finish(self) -> None:
@@ -261,7 +265,8 @@ class SimPlantNode(Node):
 
         if not self.context.ok():  # stopped by a signal: the middleware is already gone
             return
-        for pub in (self.clock_pub, self.js_pub, self.hps_pub, self.chamber_pub):
+        for pub in (self.clock_pub, self.js_pub, self.hps_pub, self.chamber_pub,
+                    self.hps_values_pub):
             if not pub.wait_for_all_acked(Duration(seconds=2.0)):
                 self.get_logger().warning(f"{pub.topic_name}: not every subscriber acknowledged "
                                           "the last messages within 2 s")

@@ -48,6 +48,7 @@ from hydroarm_control.bags.reader import (
     DiagnosticSeries,
     JointSeries,
     ProgressFn,
+    ValuesSeries,
     decode_stamped_doubles,
 )
 from hydroarm_control.model.arm import ArmModel
@@ -69,6 +70,8 @@ class RunTopics:
     joint_setpoint: str
     flow_estimate: str
     hps_state: str
+    flow_values: str  # numeric twins, preferred when recorded (older bags have only the above)
+    hps_values: str
     ee_velocity_cmd: str
     target_point: str
 
@@ -79,6 +82,8 @@ class RunTopics:
             joint_setpoint=contract.JOINT_SETPOINT.resolve(prefix),
             flow_estimate=contract.FLOW_ESTIMATE.resolve(prefix),
             hps_state=contract.HPS_STATE.resolve(prefix),
+            flow_values=contract.FLOW_VALUES.resolve(prefix),
+            hps_values=contract.HPS_VALUES.resolve(prefix),
             ee_velocity_cmd=contract.EE_VELOCITY_CMD.resolve(prefix),
             target_point=contract.TARGET_POINT.resolve(prefix),
         )
@@ -220,6 +225,10 @@ def _load(bag: Bag, model: ArmModel | None, prefix: str | None,
     tp = RunTopics.under(prefix or str(info.get("prefix", contract.DEFAULT_PREFIX)))
     bag.require(tp.joint_states, "sensor_msgs/msg/JointState")
     wanted = [t for t in vars(tp).values() if bag.has(t)]
+    if bag.has(tp.hps_values):
+        wanted = [t for t in wanted if t != tp.hps_state]
+    if bag.has(tp.flow_values) and info.get("method"):  # else flow_estimate names the method
+        wanted = [t for t in wanted if t != tp.flow_estimate]
     raw = bag.collect(wanted, progress)
     names = model.joint_names
 
@@ -234,8 +243,13 @@ def _load(bag: Bag, model: ArmModel | None, prefix: str | None,
     js = joints(tp.joint_states)
     assert js is not None
     sp = joints(tp.joint_setpoint)
-    hps = diag(tp.hps_state)
-    fe = diag(tp.flow_estimate)
+    def values(topic: str) -> ValuesSeries | None:
+        return ValuesSeries.from_raw(*raw[topic]).last_per_stamp() if topic in raw else None
+
+    # The numeric topics when recorded, else the DiagnosticArrays of older bags (same numbers).
+    hps = values(tp.hps_values) or diag(tp.hps_state)
+    fe_diag = diag(tp.flow_estimate)
+    fe = values(tp.flow_values) or fe_diag
     cmd = decode_stamped_doubles(*raw[tp.ee_velocity_cmd], 6) if tp.ee_velocity_cmd in raw else None
     tgt = decode_stamped_doubles(*raw[tp.target_point], 3) if tp.target_point in raw else None
 
@@ -249,7 +263,8 @@ def _load(bag: Bag, model: ArmModel | None, prefix: str | None,
         return np.zeros(0) if ns is None else _seconds(ns, origin)
 
     empty2 = np.zeros((0, len(names)))
-    method = str(info.get("method") or (_majority(fe.strings("method")) if fe else "") or bag.name)
+    method = str(info.get("method") or (_majority(fe_diag.strings("method")) if fe_diag else "")
+                 or bag.name)
     return RunData(
         path=str(bag.path), name=bag.name, method=method, run_info=info, joint_names=names,
         t_state=t(js.time_ns), q=js.position, qdot=js.velocity,

@@ -198,3 +198,64 @@ def decode_diagnostic_array(raw: bytes) -> DiagnosticMessage:
     if pos > len(raw):
         raise BagError("malformed CDR DiagnosticArray (strings run past the end)")
     return DiagnosticMessage(sec * 1_000_000_000 + nsec, tuple(keys), tuple(values))
+
+
+@dataclass(frozen=True)
+class ValuesBatch:
+    """Many std_msgs/Float64MultiArray of one labelled layout (the contract's *_VALUES_LAYOUT:
+    one dimension whose label is the value names joined by ","): names and an (N, n) array."""
+
+    names: tuple[str, ...]
+    data: FloatArray
+
+    @classmethod
+    def decode(cls, raws: Sequence[bytes], separator: str = ",") -> ValuesBatch:
+        """Decode messages; BagError when a message is not one labelled dimension of doubles or
+        the layout changes within the topic."""
+        if not raws:
+            return cls((), np.zeros((0, 0)))
+        names, start, _ = _values_layout(raws[0], separator)
+        n = len(names)
+        ref = raws[0][:start]
+        size = len(raws[0])
+        out = np.full((len(raws), n), np.nan)
+        fast = [i for i, r in enumerate(raws) if len(r) == size and r[:start] == ref]
+        if fast and n:
+            block = np.frombuffer(b"".join([raws[i] for i in fast]), np.uint8)
+            block = block.reshape(len(fast), size)[:, start:start + 8 * n]
+            out[np.asarray(fast)] = block.copy().view("<f8")
+        if len(fast) < len(raws):
+            fast_set = set(fast)
+            for i, r in enumerate(raws):
+                if i in fast_set:
+                    continue
+                other, pos, count = _values_layout(r, separator)
+                if other != names:
+                    raise BagError(f"Float64MultiArray layout changed within a topic: "
+                                   f"{list(names)} then {list(other)}")
+                out[i] = np.frombuffer(r, "<f8", count=count, offset=pos)
+        return cls(names, out)
+
+
+def _values_layout(raw: bytes, separator: str) -> tuple[tuple[str, ...], int, int]:
+    """(names, byte offset of the first used double, count) of a labelled Float64MultiArray."""
+    _check_le(raw)
+    try:
+        (n_dims,) = _U32.unpack_from(raw, 4)
+        if n_dims != 1:
+            raise BagError(f"Float64MultiArray with {n_dims} dimensions, expected one labelled "
+                           "dimension (the *_VALUES_LAYOUT convention)")
+        label, pos = _string_at(raw, 8)
+        pos = _align(pos, 4)
+        size, _stride, offset, count = struct.unpack_from("<IIII", raw, pos)
+        pos += 16
+    except struct.error as err:
+        raise BagError(f"malformed CDR Float64MultiArray ({err})") from err
+    names = tuple(label.decode("utf-8", "replace").split(separator))
+    if count:
+        pos = _align(pos, 8)
+    used = count - offset
+    if size != len(names) or used != len(names) or pos + 8 * count > len(raw):
+        raise BagError(f"Float64MultiArray label names {len(names)} values, size {size}, "
+                       f"data holds {used} after offset {offset}")
+    return names, pos + 8 * offset, used

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from hydroarm_control.bags.decode import (
     JointStateBatch,
+    ValuesBatch,
     decode_diagnostic_array,
     stamp_ns,
 )
@@ -264,6 +265,12 @@ class Bag:
         times, raws = self.collect([topic])[topic]
         return DiagnosticSeries.from_raw(times, raws)
 
+    def values_series(self, topic: str) -> ValuesSeries:
+        """A labelled std_msgs/Float64MultiArray topic (flow_values, hps_values) by name."""
+        self.require(topic, VALUES_TYPE)
+        times, raws = self.collect([topic])[topic]
+        return ValuesSeries.from_raw(times, raws)
+
 
 def _stamp_or_log(stamps: NDArray[np.int64], log_ns: list[int]) -> NDArray[np.int64]:
     """Header stamps when the publisher sets them, else the recorder's log time.
@@ -421,6 +428,54 @@ class DiagnosticSeries:
     def strings(self, key: str) -> list[str]:
         col = self.columns.get(key) or [None] * len(self)
         return ["" if v is None else v.decode("utf-8", "replace") for v in col]
+
+
+VALUES_TYPE = "std_msgs/msg/Float64MultiArray"
+
+
+@dataclass(frozen=True)
+class ValuesSeries:
+    """A labelled Float64MultiArray topic (the contract's *_VALUES_LAYOUT) as float columns.
+
+    `time_ns` is stamp_sec * 1e9 + stamp_nanosec (the header stamp of the DiagnosticArray
+    twin), the log time when the layout has no stamp. Same reading interface as
+    `DiagnosticSeries` (`floats`, `bools`, `has`), so the analysis takes either.
+    """
+
+    time_ns: NDArray[np.int64]
+    columns: Mapping[str, FloatArray]
+
+    @classmethod
+    def from_raw(cls, log_ns: list[int], raws: list[bytes]) -> ValuesSeries:
+        batch = ValuesBatch.decode(raws)
+        columns = {name: batch.data[:, i] for i, name in enumerate(batch.names)}
+        sec, nsec = columns.get("stamp_sec"), columns.get("stamp_nanosec")
+        stamps = np.zeros(len(raws), np.int64)
+        if sec is not None and nsec is not None:
+            ok = np.isfinite(sec) & np.isfinite(nsec) & (sec >= 0) & (nsec >= 0)
+            stamps[ok] = sec[ok].astype(np.int64) * 1_000_000_000 + nsec[ok].astype(np.int64)
+        return cls(_stamp_or_log(stamps, log_ns), columns)
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+    def last_per_stamp(self) -> ValuesSeries:
+        i = _last_per_stamp(self.time_ns)
+        if len(i) == len(self.time_ns):
+            return self
+        return ValuesSeries(self.time_ns[i], {k: v[i] for k, v in self.columns.items()})
+
+    def has(self, key: str) -> bool:
+        return key in self.columns
+
+    def floats(self, key: str) -> FloatArray:
+        """A column (NaN when the layout lacks it)."""
+        col = self.columns.get(key)
+        return np.full(len(self), np.nan) if col is None else np.asarray(col, np.float64)
+
+    def bools(self, key: str) -> NDArray[np.bool_]:
+        col = self.columns.get(key)
+        return np.zeros(len(self), bool) if col is None else np.asarray(col) > 0.5
 
 
 def decode_stamped_doubles(log_ns: list[int], raws: list[bytes], count: int

@@ -22,7 +22,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Int8
+from std_msgs.msg import Float64MultiArray, Int8
 from std_srvs.srv import SetBool
 
 from hydroarm_control.chain.optimizer_core import (
@@ -131,6 +131,12 @@ class FlowOptimizerNode(Node):
             qos.profile(topics.FLOW_ESTIMATE))
         self.status_pub = self.create_publisher(Int8, topics.STATUS.resolve(prefix),
                                                 qos.profile(topics.STATUS))
+        # Plottable twins of flow_estimate (issue 15 item 6).
+        self.joint_flows_pub = self.create_publisher(
+            JointState, topics.JOINT_FLOWS.resolve(prefix), qos.profile(topics.JOINT_FLOWS))
+        self.values_pub = self.create_publisher(
+            Float64MultiArray, topics.FLOW_VALUES.resolve(prefix),
+            qos.profile(topics.FLOW_VALUES))
         self.create_subscription(JointState, topics.JOINT_STATES.resolve(prefix),
                                  self.on_joint_state, qos.profile(topics.JOINT_STATES))
         self.create_subscription(TwistStamped, topics.EE_VELOCITY_CMD.resolve(prefix),
@@ -196,6 +202,8 @@ class FlowOptimizerNode(Node):
             return
         self.setpoint_pub.publish(out.setpoint.to_msg())
         self.estimate_pub.publish(out.estimate.to_msg())
+        self.joint_flows_pub.publish(out.estimate.to_joint_flows_msg(out.setpoint.velocity))
+        self.values_pub.publish(out.estimate.to_values_msg())
         self.status_pub.publish(status_msg(out.status))
         if self.core.events:
             log_events(self, self.core.events)

@@ -32,6 +32,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from hydroarm_control.bridge import (
     BridgeConfig,
@@ -148,6 +149,8 @@ class HardwareBridgeNode(Node):
                                              qos.profile(topics.JOINT_STATES))
         self._pub_hps = self.create_publisher(DiagnosticArray, topics.HPS_STATE.resolve(prefix),
                                               qos.profile(topics.HPS_STATE))
+        self._pub_hps_values = self.create_publisher(  # plottable twin of hps_state
+            Float64MultiArray, topics.HPS_VALUES.resolve(prefix), qos.profile(topics.HPS_VALUES))
         self._pub_cp = self.create_publisher(JointState,
                                              topics.CHAMBER_PRESSURES.resolve(prefix),
                                              qos.profile(topics.CHAMBER_PRESSURES))
@@ -227,6 +230,7 @@ class HardwareBridgeNode(Node):
         self._pub_js.publish(js.to_msg())
         self._pub_cp.publish(cp.to_msg())
         self._pub_hps.publish(hps.to_msg())
+        self._pub_hps_values.publish(hps.to_values_msg())
 
     def _on_events(self, events: TimeoutEvents) -> None:
         """Runs in the UDP thread: say it once, and publish the health at once."""

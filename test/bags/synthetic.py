@@ -14,6 +14,7 @@ import numpy as np
 
 from hydroarm_control.bags.schemas import typestore
 from hydroarm_control.bags.writer import BagWriter
+from hydroarm_msgs_py.topics import FLOW_VALUES_LAYOUT, HPS_VALUES_LAYOUT
 
 LPM = 1e-3 / 60.0
 PREFIX = "/hydroarm"
@@ -29,6 +30,9 @@ KeyValue = _T.types["diagnostic_msgs/msg/KeyValue"]
 TwistStamped = _T.types["geometry_msgs/msg/TwistStamped"]
 Twist = _T.types["geometry_msgs/msg/Twist"]
 Vector3 = _T.types["geometry_msgs/msg/Vector3"]
+Float64MultiArray = _T.types["std_msgs/msg/Float64MultiArray"]
+MultiArrayLayout = _T.types["std_msgs/msg/MultiArrayLayout"]
+MultiArrayDimension = _T.types["std_msgs/msg/MultiArrayDimension"]
 
 
 def header(t_ns: int, frame: str = "base_link") -> object:
@@ -57,6 +61,14 @@ def diagnostic(t_ns: int, name: str, values: dict[str, object]) -> bytes:
         level=0, name=name, message="", hardware_id="", values=kvs)]))
 
 
+def values(t_ns: int, layout: Sequence[str], numbers: dict[str, object]) -> bytes:
+    """A labelled Float64MultiArray (the contract's *_VALUES_LAYOUT convention)."""
+    row = {"stamp_sec": t_ns // 10**9, "stamp_nanosec": t_ns % 10**9, **numbers}
+    data = np.array([float(row[k]) for k in layout])  # type: ignore[arg-type]
+    dim = MultiArrayDimension(label=",".join(layout), size=len(layout), stride=len(layout))
+    return ser(Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0), data=data))
+
+
 def twist(t_ns: int, v: Sequence[float]) -> bytes:
     return ser(TwistStamped(header=header(t_ns), twist=Twist(
         linear=Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2])),
@@ -82,6 +94,17 @@ class Run:
     xdot_cmd: np.ndarray | None = None
     method: str = "pseudo_inverse"
     run_info: dict[str, object] = field(default_factory=dict)
+    # Which twin carries flow and pump numbers: the DiagnosticArrays (older bags), the numeric
+    # arrays, or both with the DiagnosticArrays' numbers off by 3x (the numeric must win).
+    numbers: str = "diagnostic"
+
+
+def _off(numbers: dict[str, object], mode: str) -> dict[str, object]:
+    """The DiagnosticArray's numbers, 3x off when the numeric twin is recorded as well."""
+    if mode != "both":
+        return numbers
+    return {k: v * 3.0 if isinstance(v, float) and not isinstance(v, bool) else v
+            for k, v in numbers.items()}
 
 
 def write_run(path: Path, run: Run) -> Path:
@@ -103,24 +126,34 @@ def write_run(path: Path, run: Run) -> Path:
                 w.write(ch("joint_setpoint", "sensor_msgs/msg/JointState"), t_ns,
                         joint_state(t_ns, sq, run.setpoint_qdot[i]))
             if run.pump_flow is not None:
-                w.write(ch("hps_state", "diagnostic_msgs/msg/DiagnosticArray"), t_ns, diagnostic(
-                    t_ns, "hps", {"supply_pressure": run.pressure if run.measured_pressure is None
-                                  else run.measured_pressure[i], "pressure_setpoint":
-                                  run.pressure, "pump_flow": run.pump_flow[i],
-                                  "relief_flow": 0.0, "energy": 0.0, "q_max": 26.5 * LPM}))
+                hps = {"supply_pressure": run.pressure if run.measured_pressure is None
+                       else run.measured_pressure[i], "pressure_setpoint": run.pressure,
+                       "pump_flow": run.pump_flow[i], "relief_flow": 0.0, "energy": 0.0,
+                       "q_max": 26.5 * LPM}
+                if run.numbers != "numeric":
+                    w.write(ch("hps_state", "diagnostic_msgs/msg/DiagnosticArray"), t_ns,
+                            diagnostic(t_ns, "hps", _off(hps, run.numbers)))
+                if run.numbers != "diagnostic":
+                    w.write(ch("hps_values", "std_msgs/msg/Float64MultiArray"), t_ns,
+                            values(t_ns, HPS_VALUES_LAYOUT, hps))
             if run.demand_after is not None:
                 before = run.demand_before if run.demand_before is not None else run.demand_after
                 sat = run.saturated if run.saturated is not None else np.zeros(len(run.t), bool)
                 ct = run.compute_time if run.compute_time is not None else np.full(len(run.t), 1e-3)
-                values: dict[str, object] = {
+                fe: dict[str, object] = {
                     "method": run.method, "demand_flow_before": before[i],
                     "demand_flow_after": run.demand_after[i], "q_f": 25 * LPM,
                     "q_max": 26.5 * LPM, "q_leak": 0.5 * LPM, "k_n": 1.0, "scale": 1.0,
                     "saturated": bool(sat[i]), "compute_time": ct[i], "manipulability": 0.1,
                     "fallback": False}
-                values.update({f"joint_flow/{j}": 0.0 for j in JOINTS})
-                w.write(ch("flow_estimate", "diagnostic_msgs/msg/DiagnosticArray"), t_ns,
-                        diagnostic(t_ns, "flow_optimizer", values))
+                if run.numbers != "diagnostic":
+                    w.write(ch("flow_values", "std_msgs/msg/Float64MultiArray"), t_ns,
+                            values(t_ns, FLOW_VALUES_LAYOUT, fe))
+                if run.numbers != "numeric":
+                    fe = _off(fe, run.numbers)
+                    fe.update({f"joint_flow/{j}": 0.0 for j in JOINTS})
+                    w.write(ch("flow_estimate", "diagnostic_msgs/msg/DiagnosticArray"), t_ns,
+                            diagnostic(t_ns, "flow_optimizer", fe))
             if run.xdot_cmd is not None:
                 w.write(ch("ee_velocity_cmd", "geometry_msgs/msg/TwistStamped"), t_ns,
                         twist(t_ns, run.xdot_cmd[i]))

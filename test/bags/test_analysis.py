@@ -24,7 +24,11 @@ def line(start: np.ndarray, direction_deg: float, speed: float):  # type: ignore
     return lambda t: start[None, :] + speed * t[:, None] * d[None, :]
 
 
-def test_flow_energy_power_over_the_window(tmp_path):
+@pytest.mark.parametrize("numbers", ["diagnostic", "numeric", "both"])
+def test_flow_energy_power_over_the_window(tmp_path, numbers):
+    """The same answers from the DiagnosticArrays of older bags, from the numeric twins
+    (flow_values, hps_values), and from a bag with both whose DiagnosticArray numbers are off
+    by 3x: the numeric topics are preferred."""
     t = np.round(np.arange(0, 50 + DT / 2, DT), 10)
     inside = (t >= 10 - 1e-9) & (t <= 40 + 1e-9)
     flow = np.where(inside, 10 * LPM, 20 * LPM)  # 10 L/min in the window, 20 outside
@@ -36,7 +40,8 @@ def test_flow_energy_power_over_the_window(tmp_path):
     ct[np.flatnonzero(inside)[:5]] = 50e-3
     sagging = np.where(sat, 6e6, 12e6)  # the outlet pressure halves while saturated
     run = syn.still_run(t, pump_flow=flow, demand_after=demand, demand_before=demand * 1.5,
-                        saturated=sat, compute_time=ct, measured_pressure=sagging)
+                        saturated=sat, compute_time=ct, measured_pressure=sagging,
+                        numbers=numbers)
     bag = syn.write_run(tmp_path / "flow", run)
     a = analyse(bag, window="10:40", lower_bound=False)
     assert a["duration_s"] == pytest.approx(30.0)

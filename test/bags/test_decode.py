@@ -115,3 +115,27 @@ def test_stamped_doubles_read_twist_linear_part():
     t, v = decode_stamped_doubles([0] * 5, raws, 6)
     np.testing.assert_array_equal(t, [0, 10, 20, 30, 40])  # stamp 0 falls back to log time 0
     np.testing.assert_array_equal(v[:, :3], [[i, -i, 0.5] for i in range(5)])
+
+
+def test_values_batch_matches_rosbags_for_labelled_float64_multiarrays() -> None:
+    from hydroarm_control.bags.decode import ValuesBatch
+    from test.bags import synthetic as syn
+
+    rng = np.random.default_rng(11)
+    layout = ("stamp_sec", "stamp_nanosec", "a", "b", "c")
+    raws = [syn.values(int(t), layout, dict(zip("abc", rng.normal(size=3), strict=True)))
+            for t in rng.integers(0, 2 * 10**18, 50)]
+    # One message with data_offset 2 (two leading unused doubles): decoded on the slow path.
+    store = syn._T
+    msg = store.deserialize_cdr(raws[7], "std_msgs/msg/Float64MultiArray")
+    msg.layout.data_offset = 2
+    msg.data = np.concatenate([[99.0, 98.0], msg.data])
+    raws[7] = syn.ser(msg)
+    batch = ValuesBatch.decode(raws)
+    assert batch.names == layout
+    for i, raw in enumerate(raws):
+        ref = store.deserialize_cdr(raw, "std_msgs/msg/Float64MultiArray")
+        np.testing.assert_array_equal(batch.data[i], ref.data[ref.layout.data_offset:])
+    other = syn.values(0, ("stamp_sec", "stamp_nanosec", "x"), {"x": 1.0})
+    with pytest.raises(BagError, match="layout changed"):
+        ValuesBatch.decode(raws[:3] + [other])

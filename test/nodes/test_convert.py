@@ -330,3 +330,59 @@ def test_records_are_immutable() -> None:
         s.position[0] = 1.0
     with pytest.raises(AttributeError):
         s.stamp_ns = 2  # type: ignore[misc]
+
+
+# ---- numeric twins (flow_values, hps_values, joint_flows) --------------------------------
+
+
+def test_flow_values_carry_every_number_of_flow_estimate_by_the_layout_label() -> None:
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from hydroarm_msgs_py.convert import named_values, values_stamp_ns
+
+    for _ in range(30):
+        fe = _flow_estimate(_stamp())
+        msg = deserialize_message(serialize_message(fe.to_values_msg()), Float64MultiArray)
+        (dim,) = msg.layout.dim
+        assert dim.label.split(",") == list(topics.FLOW_VALUES_LAYOUT)
+        assert dim.size == dim.stride == len(msg.data) == len(topics.FLOW_VALUES_LAYOUT)
+        values = named_values(msg)
+        # Every number of the DiagnosticArray twin, parsed from its strings, is in the array.
+        kv = {k.key: k.value for k in fe.to_msg().status[0].values}
+        for key in topics.FLOW_VALUES_LAYOUT[2:]:
+            expected = {"true": 1.0, "false": 0.0}.get(kv[key]) if key in (
+                "saturated", "fallback") else float(kv[key])
+            assert values[key] == expected, key
+        assert values_stamp_ns(values) == fe.stamp_ns
+
+
+def test_hps_values_round_trip_and_a_mislabelled_array_is_rejected() -> None:
+    from std_msgs.msg import MultiArrayDimension
+
+    for _ in range(30):
+        h = HpsState(int(RNG.integers(0, 2 * 10**18)), *RNG.uniform(0, 2e7, 6))
+        assert HpsState.from_values_msg(h.to_values_msg()) == h  # wall-clock stamps exactly
+    msg = HpsState(1, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0).to_values_msg()
+    msg.layout.dim = [MultiArrayDimension(label="stamp_sec,stamp_nanosec,pump_flow", size=3,
+                                          stride=3)]
+    with pytest.raises(ConversionError) as e:
+        HpsState.from_values_msg(msg)
+    assert _reasons(e) == "wrong_length"
+    msg.data = array.array("d", [0.0, 1.0, 2.0])
+    with pytest.raises(ConversionError) as e:
+        HpsState.from_values_msg(msg)
+    assert _reasons(e) == "missing_key"
+
+
+def test_joint_flows_put_the_flow_in_effort_and_the_commanded_velocity_in_velocity() -> None:
+    fe = _flow_estimate(_stamp())
+    qdot = _vec()
+    msg = fe.to_joint_flows_msg(qdot)
+    assert list(msg.name) == list(NAMES)
+    np.testing.assert_array_equal(np.array(msg.effort), fe.joint_flows)
+    np.testing.assert_array_equal(np.array(msg.velocity), qdot)
+    assert len(msg.position) == 0
+    assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == fe.stamp_ns
+    with pytest.raises(ConversionError):
+        fe.to_joint_flows_msg(qdot[:3])

@@ -13,7 +13,7 @@ from geometry_msgs.msg import PointStamped, TwistStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Int8
+from std_msgs.msg import Float64MultiArray, Int8
 from std_srvs.srv import SetBool
 
 from hydroarm_control.model import ArmModel
@@ -32,6 +32,8 @@ from hydroarm_msgs_py.convert import (
     TargetPoint,
     ValveCommand,
     health_values,
+    named_values,
+    values_stamp_ns,
     stamp_to_ns,
 )
 from hydroarm_msgs_py.status import Status
@@ -57,6 +59,8 @@ def chain() -> Iterator[ChainFixture]:
                             (topics.JOINT_SETPOINT, JointState),
                             (topics.VALVE_COMMAND, JointState),
                             (topics.FLOW_ESTIMATE, DiagnosticArray),
+                            (topics.JOINT_FLOWS, JointState),
+                            (topics.FLOW_VALUES, Float64MultiArray),
                             (topics.STATUS, Int8), (topics.DIAGNOSTICS, DiagnosticArray)):
             probe.subscribe(topic, kind)
         js = probe.publisher(topics.JOINT_STATES, JointState)
@@ -118,6 +122,21 @@ def test_a_joint_state_yields_eq37_a_matching_setpoint_and_a_finite_valve_comman
                                 arm.joint_names)
     assert est.method == "pseudo_inverse"
     np.testing.assert_allclose(est.joint_flows, arm.joint_flows(q, sp.velocity))
+    # The plottable twins: eq 19 flows in effort beside the commanded velocity, and the
+    # scalars by the layout label, at the same stamp.
+    jf = _by_stamp(probe, "/hydroarm/joint_flows", stamp)
+    np.testing.assert_allclose(np.array(jf.effort), arm.joint_flows(q, sp.velocity))
+    np.testing.assert_array_equal(np.array(jf.velocity), sp.velocity)
+    found: list = []
+
+    def has_values() -> bool:
+        found[:] = [v for v in (named_values(m) for m in probe.get("/hydroarm/flow_values"))
+                    if values_stamp_ns(v) == stamp]
+        return bool(found)
+
+    probe.wait_until(has_values, 5.0, f"flow_values stamped {stamp}")
+    for key in ("demand_flow_before", "demand_flow_after", "q_f", "q_max", "k_n", "scale"):
+        assert found[-1][key] == getattr(est, key), key
 
 
 def test_the_method_parameter_changes_at_run_time_and_refuses_unknown_names(
