@@ -3,25 +3,26 @@
 Columns: `log_time_ns` (recorder time), then for stamped messages `stamp_ns`, then the fields.
 JointState gets `position/<joint>`, `velocity/<joint>`, `effort/<joint>` columns; DiagnosticArray
 one column per key (values as published: SI numbers as text, true/false); other types are
-flattened field by field (`twist.linear.x`), arrays by index (`data[3]`).
+flattened field by field from the type's definition in the bag's own schema (`twist.linear.x`):
+constants are no columns, fixed-size arrays one column per element (`covariance[3]`),
+variable-length sequences one column holding the list as JSON (so empty lists keep their
+column and every row has the same columns).
 File names are the topic with '/' replaced by '__' (`hydroarm__joint_states.csv`).
 """
 
 from __future__ import annotations
 
 import csv
-import json
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.reader import Bag, DiagnosticSeries, JointSeries, ProgressFn
-from hydroarm_control.bags.schemas import typestore
+from hydroarm_control.bags.types import BagTypes
 
 
 @dataclass(frozen=True)
@@ -35,34 +36,11 @@ def csv_name(topic: str) -> str:
     return topic.strip("/").replace("/", "__") + ".csv"
 
 
-def _flatten(prefix: str, value: Any) -> Iterator[tuple[str, Any]]:
-    if hasattr(value, "__dataclass_fields__"):
-        for name in value.__dataclass_fields__:
-            if name == "__msgtype__":
-                continue
-            yield from _flatten(f"{prefix}.{name}" if prefix else name, getattr(value, name))
-    elif isinstance(value, np.ndarray):
-        for i, x in enumerate(value.tolist()):
-            yield f"{prefix}[{i}]", x
-    elif isinstance(value, (list, tuple)):
-        if all(isinstance(x, (int, float, str, bool)) for x in value):
-            for i, x in enumerate(value):
-                yield f"{prefix}[{i}]", x
-        else:
-            yield prefix, json.dumps([_plain(x) for x in value])
-    else:
-        yield prefix, value
-
-
-def _plain(value: Any) -> Any:
-    if hasattr(value, "__dataclass_fields__"):
-        return {k: _plain(getattr(value, k)) for k in value.__dataclass_fields__
-                if k != "__msgtype__"}
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (list, tuple)):
-        return [_plain(x) for x in value]
-    return value
+def _rows(logs: list[int], raws: list[bytes], msgtype: str, types: BagTypes,
+          columns: list[tuple[str, Callable[[Any], Any]]]) -> Iterator[list[Any]]:
+    for log, raw in zip(logs, raws, strict=True):
+        msg = types.deserialize(raw, msgtype)
+        yield [log] + [get(msg) for _, get in columns]
 
 
 def _write(path: Path, header: list[str], rows: Iterable[list[Any]]) -> int:
@@ -114,11 +92,9 @@ def export_csv(bag_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]
                 rows = ([logs[i], int(ds.time_ns[i])] + [c[i] for c in cols]
                         for i in range(len(ds)))
             else:
-                store = typestore()
-                msgs = [store.deserialize_cdr(r, msgtype) for r in raws]
-                flat = [dict(_flatten("", msg)) for msg in msgs]
-                keys = list(dict.fromkeys(k for f in flat for k in f))
-                header = ["log_time_ns"] + keys
-                rows = ([logs[i]] + [flat[i].get(k, "") for k in keys] for i in range(len(flat)))
+                types = bag.types
+                columns = types.columns(msgtype)
+                header = ["log_time_ns"] + [name for name, _ in columns]
+                rows = _rows(logs, raws, msgtype, types, columns)
             results.append(ExportedFile(topic, str(path), _write(path, header, rows)))
     return results

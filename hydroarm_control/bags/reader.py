@@ -41,7 +41,7 @@ from hydroarm_control.bags.metadata import (
     decode_run_info,
     read_metadata,
 )
-from hydroarm_control.bags.schemas import typestore
+from hydroarm_control.bags.types import BagTypes, Definition
 
 FloatArray = NDArray[np.float64]
 ProgressFn = Callable[[int, int], None]  # (messages done, messages total)
@@ -133,6 +133,7 @@ class Bag:
         except BagError:
             self.close()
             raise
+        self._types: BagTypes | None = None
         self._topics: dict[str, TopicSummary] = {}
         self._connections: dict[str, list[tuple[Any, Any]]] = {}
         for storage in self._storages:
@@ -246,12 +247,23 @@ class Bag:
             raws.append(data)
         return out
 
+    @property
+    def types(self) -> BagTypes:
+        """The bag's message types, registered from its own schemas (`bags.types`)."""
+        if self._types is None:
+            defs = [Definition(conn.msgtype, conn.msgdef.format.name, conn.msgdef.data)
+                    for conns in self._connections.values() for _, conn in conns]
+            self._types = BagTypes(defs, str(self.path))
+        return self._types
+
     def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
-        """(log time [ns], deserialised rosbags message) for one topic."""
+        """(log time [ns], deserialised rosbags message) for one topic, decoded with the
+        bag's own schema of its type."""
         msgtype = self.require(topic).msgtype
-        store = typestore()
+        types = self.types
+        types.store(msgtype)  # fail before reading when the type cannot be decoded
         for _, ts, data in self.raw_messages([topic]):
-            yield ts, store.deserialize_cdr(data, msgtype)
+            yield ts, types.deserialize(data, msgtype)
 
     # ---- columns ------------------------------------------------------------------------
 
