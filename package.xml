@@ -32,6 +32,7 @@
   <exec_depend>python3-numba</exec_depend>  <!-- rosdep: Debian/Ubuntu only -->
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>  <!-- pip: rosbags -->
+  <exec_depend>casadi-pip</exec_depend>  <!-- pip: casadi -->
   <!-- pip only (no rosdep key in rosdistro): mcap, daqp. Install them with
        `pip install -r requirements.txt` (or `pip install .`), as for a PyPI-only setup. -->
 

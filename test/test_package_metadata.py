@@ -87,7 +87,7 @@ def test_runtime_dependencies_are_in_package_xml() -> None:
     missing = []
     for dist in sorted(runtime - NOT_A_DEPENDENCY):
         key = ROSDEP_KEYS.get(dist, f"python3-{dist}")
-        if key not in keys and f"{key}-pip" not in keys and dist not in pip_only:
+        if not {key, f"{key}-pip", f"{dist}-pip"} & keys and dist not in pip_only:
             missing.append(f"{dist} (rosdep key {key}, or a 'pip only: {dist}' comment)")
     assert not missing, f"package.xml lacks exec_depend for {missing}"
 
