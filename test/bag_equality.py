@@ -4,9 +4,10 @@ chain's, the in-process runner's).
 Each topic's messages are keyed by their header stamp (the step they belong to); a stamp recorded
 more than once (the plant re-sends step 0 while the chain starts) must hold identical bytes each
 time and counts once. Unstamped topics (status: Int8) are compared in order. Every field must
-be bit-identical (`canonical`), except flow_estimate's `compute_time` (the wall time a solve
-took), which is checked to be a finite number only. /diagnostics (1 Hz wall-clock health) is
-not compared.
+be bit-identical (`canonical`), except flow_estimate's and flow_values' `compute_time` (the
+wall time a solve took), which is checked to be a finite number only. flow_values and
+hps_values (no header) are keyed by their stamp_sec/stamp_nanosec values. /diagnostics (1 Hz
+wall-clock health) is not compared.
 """
 
 from __future__ import annotations
@@ -16,13 +17,14 @@ from collections import defaultdict
 from dataclasses import replace
 from pathlib import Path
 
-from hydroarm_control.bags.decode import stamp_ns
+from hydroarm_control.bags.decode import ValuesBatch, stamp_ns
 from hydroarm_control.bags.reader import Bag
 from hydroarm_control.bags.schemas import typestore
 
 IGNORED = ("/diagnostics",)
 UNSTAMPED = ("std_msgs/msg/Int8",)
 TIMING_KEYS = ("compute_time",)
+VALUES = "std_msgs/msg/Float64MultiArray"  # flow_values, hps_values
 
 
 def canonical(raw: bytes, msgtype: str) -> bytes:
@@ -31,6 +33,15 @@ def canonical(raw: bytes, msgtype: str) -> bytes:
     flow_estimate's wall-time keys blanked after checking they hold finite numbers."""
     store = typestore()
     msg = store.deserialize_cdr(raw, msgtype)
+    if msgtype == VALUES:  # flow_values: its compute_time is wall time too
+        names = msg.layout.dim[0].label.split(",")
+        data = msg.data.copy()
+        for key in TIMING_KEYS:
+            if key in names:
+                i = msg.layout.data_offset + names.index(key)
+                assert math.isfinite(data[i])
+                data[i] = 0.0
+        msg = replace(msg, data=data)
     if msgtype == "diagnostic_msgs/msg/DiagnosticArray":
         for st in msg.status:
             for i, kv in enumerate(st.values):
@@ -53,6 +64,10 @@ def bag_steps(path: Path) -> dict[str, dict[int, bytes]]:
             if msgtype in UNSTAMPED:
                 key = counters[topic]
                 counters[topic] += 1
+            elif msgtype == VALUES:  # no header: the layout's stamp_sec, stamp_nanosec
+                values = ValuesBatch.decode([raw])
+                row = dict(zip(values.names, values.data[0], strict=True))
+                key = int(row["stamp_sec"]) * 1_000_000_000 + int(row["stamp_nanosec"])
             else:
                 key = stamp_ns(raw)  # header.stamp, or Clock.clock: both come first
             value = canonical(raw, msgtype)

@@ -111,6 +111,20 @@ def point_stamped(stamp_ns: int, point: Sequence[float], frame_id: str = "base_l
     return w.bytes()
 
 
+def float64_multiarray(dims: Sequence[tuple[str, int, int]], data: Sequence[float] | np.ndarray,
+                       data_offset: int = 0) -> bytes:
+    """std_msgs/msg/Float64MultiArray; dims are (label, size, stride)."""
+    w = _Cdr()
+    w.u32(len(dims))
+    for label, size, stride in dims:
+        w.string(label)
+        w.u32(size)
+        w.u32(stride)
+    w.u32(data_offset)
+    w.doubles(data)
+    return w.bytes()
+
+
 def int8(value: int) -> bytes:
     """std_msgs/msg/Int8."""
     return _HDR + struct.pack("<b", value)

@@ -183,6 +183,10 @@ def _cdr(msg: Any) -> bytes:
     if kind == "PointStamped":
         p = msg.point
         return encode.point_stamped(_stamp(msg.header), (p.x, p.y, p.z), msg.header.frame_id)
+    if kind == "Float64MultiArray":
+        return encode.float64_multiarray(
+            [(d.label, d.size, d.stride) for d in msg.layout.dim], msg.data,
+            msg.layout.data_offset)
     if kind == "Int8":
         return encode.int8(int(msg.data))
     if kind == "Clock":
@@ -194,7 +198,8 @@ class _Bag:
     TOPICS = (topics.CLOCK, topics.JOINT_STATES, topics.HPS_STATE, topics.CHAMBER_PRESSURES,
               topics.TARGET_SCHEDULE, topics.TARGET_POINT, topics.CMD_TWIST,
               topics.EE_VELOCITY_CMD, topics.JOINT_SETPOINT, topics.FLOW_ESTIMATE,
-              topics.STATUS, topics.VALVE_COMMAND)
+              topics.STATUS, topics.VALVE_COMMAND, topics.HPS_VALUES, topics.JOINT_FLOWS,
+              topics.FLOW_VALUES)
 
     def __init__(self, path: Path, run_info: Mapping[str, Any] | None, prefix: str) -> None:
         self.writer = BagWriter(path, run_info=dict(run_info) if run_info else None).open()
@@ -289,6 +294,7 @@ def run_inprocess(run: InProcessRun) -> InProcessResult:
                 bag.write(topics.CLOCK, t, clock_msg(t))
                 bag.write(topics.JOINT_STATES, t, out.joint_state.to_msg())
                 bag.write(topics.HPS_STATE, t, out.hps.to_msg())
+                bag.write(topics.HPS_VALUES, t, out.hps.to_values_msg())
                 bag.write(topics.CHAMBER_PRESSURES, t, out.chambers.to_msg())
             target = target_core.on_tick(t) if target_core is not None else None
             if target is not None and bag is not None:
@@ -311,6 +317,10 @@ def run_inprocess(run: InProcessRun) -> InProcessResult:
                 if step.optimizer is not None:
                     bag.write(topics.JOINT_SETPOINT, t, step.optimizer.setpoint.to_msg())
                     bag.write(topics.FLOW_ESTIMATE, t, step.optimizer.estimate.to_msg())
+                    estimate = step.optimizer.estimate
+                    bag.write(topics.JOINT_FLOWS, t,
+                              estimate.to_joint_flows_msg(step.optimizer.setpoint.velocity))
+                    bag.write(topics.FLOW_VALUES, t, estimate.to_values_msg())
                     bag.write(topics.STATUS, t, status_msg(step.optimizer.status))
                 if step.controller is not None:
                     bag.write(topics.VALVE_COMMAND, t, valve.to_msg())

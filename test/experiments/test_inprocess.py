@@ -109,5 +109,6 @@ def test_the_in_process_bag_equals_the_node_graphs_bag(circle_run, tmp_path: Pat
     domain = int(quiet_domain_environment()["ROS_DOMAIN_ID"])
     graph = lockstep_bag(tmp_path, domain, "separate")
     compared = assert_same_bags(graph, circle_run.bag)
-    # nine topics at each of the 201 steps, 151 target points (0.3 s .. 1.8 s), the schedule
-    assert compared == 201 * 9 + 151 + 1
+    # twelve topics at each of the 201 steps (nine + the numeric twins hps_values, joint_flows,
+    # flow_values), 151 target points (0.3 s .. 1.8 s), the schedule
+    assert compared == 201 * 12 + 151 + 1
