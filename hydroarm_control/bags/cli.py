@@ -213,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except (BagError, HydroarmError) as err:
-        print(f"ERROR: {err}", file=sys.stderr)
+        print(f"ERROR: {' '.join(str(err).split())}", file=sys.stderr)  # always one line
         return 1
     except KeyboardInterrupt:
         print("ERROR: interrupted", file=sys.stderr)

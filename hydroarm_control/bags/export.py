@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-
 from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.reader import Bag, DiagnosticSeries, JointSeries, ProgressFn
 from hydroarm_control.bags.types import BagTypes

@@ -22,6 +22,8 @@ from hydroarm_control.bags.schemas import QosProfile
 METADATA_FILE = "metadata.yaml"
 METADATA_VERSION = 9
 RUN_INFO_KEY = "hydroarm.run_info"  # custom_data key holding the run-info JSON object
+ROSBAG2_RECORD = "rosbag2"  # rosbag2_storage_mcap's MCAP metadata record name
+ROS_DISTRO = "jazzy"
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,7 @@ class BagMetadata:
     end_ns: int
     compression: str = ""  # chunk compression inside the MCAP ("zstd", "lz4", "")
     custom_data: Mapping[str, str] = field(default_factory=dict)
+    ros_distro: str = ROS_DISTRO
 
     @property
     def message_count(self) -> int:
@@ -89,9 +92,31 @@ class BagMetadata:
                 for f in self.files
             ],
             "custom_data": dict(self.custom_data) or None,
-            "ros_distro": "jazzy",
+            "ros_distro": self.ros_distro,
         }
         return {"rosbag2_bagfile_information": info}
+
+
+def rosbag2_record(meta: BagMetadata) -> dict[str, str]:
+    """The MCAP metadata record rosbag2_storage_mcap writes (`update_metadata`): name
+    ROSBAG2_RECORD, key "serialized_metadata" = the bag metadata YAML without the
+    rosbag2_bagfile_information wrapper (what rosbag2's MetadataIo::serialize_metadata gives)."""
+    inner = meta.as_dict()["rosbag2_bagfile_information"]
+    return {"serialized_metadata": yaml.safe_dump(inner, sort_keys=False)}
+
+
+def parse_rosbag2_record(fields: Mapping[str, str]) -> dict[str, Any] | None:
+    """The bag metadata dict of a "rosbag2" record, None when absent or unreadable."""
+    text = fields.get("serialized_metadata", "")
+    try:
+        data = yaml.safe_load(text) if text else None
+    except yaml.YAMLError:
+        return None
+    if not isinstance(data, dict):
+        return None
+    if "ROS_DISTRO" in fields and not data.get("ros_distro"):  # older rosbag2 (Iron)
+        data["ros_distro"] = fields["ROS_DISTRO"]
+    return data
 
 
 def dump_metadata(meta: BagMetadata) -> str:
@@ -119,7 +144,13 @@ def read_metadata(bag_dir: Path) -> BagMetadata:
     except OSError as err:
         raise BagError(f"cannot read {path}: {err.strerror or err}") from err
     except yaml.YAMLError as err:
-        raise BagError(f"{path} is not valid YAML: {err}") from err
+        raise BagError(f"{path} is not valid YAML ({_one_line(err)})") from err
+    except UnicodeDecodeError as err:
+        raise BagError(f"{path} is not text ({err.reason} at byte {err.start})") from err
+    if not isinstance(data, dict) or not isinstance(data.get("rosbag2_bagfile_information"),
+                                                    dict):
+        raise BagError(f"{path} is not rosbag2 metadata (no rosbag2_bagfile_information "
+                       "mapping)")
     try:
         info = data["rosbag2_bagfile_information"]
         storage = info.get("storage_identifier", "")
@@ -143,9 +174,18 @@ def read_metadata(bag_dir: Path) -> BagMetadata:
             files=files, topics=tuple(topics), start_ns=start, end_ns=start + duration,
             compression=str(info.get("compression_format") or ""),
             custom_data={str(k): str(v) for k, v in (info.get("custom_data") or {}).items()},
+            ros_distro=str(info.get("ros_distro") or ""),
         )
     except (KeyError, TypeError, ValueError, AttributeError) as err:
         raise BagError(f"{path} is not rosbag2 metadata ({type(err).__name__}: {err})") from err
+
+
+def _one_line(err: yaml.YAMLError) -> str:
+    """A YAML error as one line: the problem and where (PyYAML's message spans lines)."""
+    mark = getattr(err, "problem_mark", None)
+    problem = getattr(err, "problem", None) or str(err)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return " ".join(f"{problem}{where}".split())
 
 
 def encode_run_info(run_info: Mapping[str, Any] | str) -> str:

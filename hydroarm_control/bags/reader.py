@@ -13,6 +13,7 @@ columns are decoded by `hydroarm_control.bags.decode`. A file without its MCAP s
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +56,31 @@ class TopicSummary:
     count: int
 
 
+_SPLIT = re.compile(r"^(?P<stem>.+)_(?P<index>\d+)\.mcap$")
+
+
+def split_files(directory: Path) -> list[Path]:
+    """The .mcap files of a directory without (usable) metadata.yaml, if they are one bag: a
+    single file, or rosbag2's split files `<stem>_0.mcap`, `<stem>_1.mcap`, ... (one stem,
+    indices 0..n-1, in index order). BagError naming the files otherwise: unrelated recordings
+    in one directory are not one bag."""
+    files = sorted(directory.glob("*.mcap"))
+    if len(files) <= 1:
+        return files
+    parts = [_SPLIT.match(f.name) for f in files]
+    if all(parts):
+        stems = {m.group("stem") for m in parts if m}
+        indices = sorted(int(m.group("index")) for m in parts if m)
+        if len(stems) == 1 and indices == list(range(len(files))):
+            stem = stems.pop()
+            return [directory / f"{stem}_{i}.mcap" for i in indices]
+    names = ", ".join(f.name for f in files)
+    raise BagError(
+        f"{directory}: {len(files)} .mcap files that are not one bag ({names}); a split "
+        f"rosbag2 bag names them <name>_0.mcap, <name>_1.mcap, ... Open or recover one file at "
+        f"a time (e.g. {files[0]})")
+
+
 def find_mcap_files(path: Path) -> tuple[Path | None, list[Path]]:
     """(bag directory or None, its MCAP files in order) for a directory or an .mcap path."""
     if not path.exists():
@@ -72,9 +98,9 @@ def find_mcap_files(path: Path) -> tuple[Path | None, list[Path]]:
         if missing:
             raise BagError(f"{path}: metadata.yaml lists missing files: {', '.join(missing)}")
         if not files:
-            files = sorted(path.glob("*.mcap"))
+            files = split_files(path)
         return path, files
-    files = sorted(path.glob("*.mcap"))
+    files = split_files(path)
     if not files:
         raise BagNotFoundError(f"{path}: not a bag (no metadata.yaml and no .mcap file)")
     return path, files
@@ -101,20 +127,34 @@ def _open_storage(file: Path) -> Any:
     return reader
 
 
-def _mcap_run_info(file: Path) -> str | None:
-    """Run info from the MCAP metadata record (for bags without metadata.yaml)."""
+@dataclass(frozen=True)
+class McapRecords:
+    """What an MCAP file's metadata records say about its bag (for a lone .mcap)."""
+
+    run_info: str | None = None  # hydroarm's run-info record (JSON)
+    rosbag2: dict[str, Any] | None = None  # the last "rosbag2" record's bag metadata
+
+
+def mcap_records(file: Path) -> McapRecords:
+    """The hydroarm_run_info and rosbag2 metadata records (best effort: a file without
+    summary is scanned from the start; unreadable records are skipped)."""
     from mcap.reader import make_reader
 
+    from hydroarm_control.bags.metadata import ROSBAG2_RECORD, parse_rosbag2_record
     from hydroarm_control.bags.writer import RUN_INFO_RECORD
 
+    run_info: str | None = None
+    rosbag2: dict[str, Any] | None = None
     try:
         with open(file, "rb") as fh:
             for rec in make_reader(fh).iter_metadata():
                 if rec.name == RUN_INFO_RECORD:
-                    return rec.metadata.get("json")
-    except Exception:  # noqa: BLE001 (best effort: run info is optional)
-        return None
-    return None
+                    run_info = rec.metadata.get("json", run_info)
+                elif rec.name == ROSBAG2_RECORD:
+                    rosbag2 = parse_rosbag2_record(rec.metadata) or rosbag2
+    except Exception:  # noqa: BLE001 (best effort: these records are optional)
+        pass
+    return McapRecords(run_info, rosbag2)
 
 
 class Bag:
@@ -134,6 +174,7 @@ class Bag:
             self.close()
             raise
         self._types: BagTypes | None = None
+        self._records: McapRecords | None = None
         self._topics: dict[str, TopicSummary] = {}
         self._connections: dict[str, list[tuple[Any, Any]]] = {}
         for storage in self._storages:
@@ -185,11 +226,30 @@ class Bag:
         return max(0, self.end_ns - self.start_ns) / 1e9 if self.message_count else 0.0
 
     @property
+    def records(self) -> McapRecords:
+        """The first file's MCAP metadata records (read once)."""
+        if self._records is None:
+            self._records = mcap_records(self.files[0]) if self.files else McapRecords()
+        return self._records
+
+    @property
     def custom_data(self) -> dict[str, str]:
+        """metadata.yaml's custom_data; for a lone .mcap the rosbag2 record's, else the
+        hydroarm run-info record."""
         if self.metadata is not None and self.metadata.custom_data:
             return dict(self.metadata.custom_data)
-        text = _mcap_run_info(self.files[0]) if self.files else None
-        return {RUN_INFO_KEY: text} if text else {}
+        rec = self.records
+        if rec.rosbag2 is not None and isinstance(rec.rosbag2.get("custom_data"), dict):
+            return {str(k): str(v) for k, v in rec.rosbag2["custom_data"].items()}
+        return {RUN_INFO_KEY: rec.run_info} if rec.run_info else {}
+
+    @property
+    def ros_distro(self) -> str:
+        """The ROS distro that recorded the bag ("" when nothing says)."""
+        if self.metadata is not None and self.metadata.ros_distro:
+            return self.metadata.ros_distro
+        rec = self.records.rosbag2
+        return str(rec.get("ros_distro") or "") if rec else ""
 
     @property
     def run_info(self) -> dict[str, Any]:

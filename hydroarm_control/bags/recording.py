@@ -3,7 +3,8 @@
 The node (`hydroarm_control.nodes.bag_recorder`) only discovers topics, creates raw
 subscriptions and hands every received CDR buffer to `Recording.record`. Everything that can be
 decided without ROS is here and tested without ROS: the topic filter (prefix, extras,
-exclusions, explicit list), QoS chosen from what the publishers offer, the run-info object,
+exclusions, explicit list), QoS chosen from what the publishers offer, the offered QoS of every
+publisher for the metadata (rosbag2's offered_qos_profiles), the run-info object,
 counting, and turning a write failure (disk full, ...) into one clear fatal error.
 """
 
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -107,7 +108,8 @@ class Recording:
     def __init__(self, path: str | os.PathLike[str], *, filter: TopicFilter | None = None,
                  run_info: Mapping[str, Any] | None = None, compression: Compression = "zstd",
                  flush_period: float = 0.25, min_free_bytes: int = 0,
-                 writer: BagWriter | None = None) -> None:
+                 writer: BagWriter | None = None,
+                 offered: Callable[[str], Sequence[QosProfile]] | None = None) -> None:
         self.filter = filter or TopicFilter()
         self.writer = writer or BagWriter(path, compression=compression,
                                           flush_period=flush_period, run_info=run_info or {},
@@ -117,6 +119,9 @@ class Recording:
         self._channels: dict[str, int] = {}
         self._types: dict[str, str] = {}
         self._qos: dict[str, QosProfile] = {}
+        # topic -> the QoS of each of its publishers now (the node asks the ROS graph): what
+        # metadata.yaml's offered_qos_profiles lists, one entry per publisher, as rosbag2 does.
+        self._offered = offered
 
     def open(self) -> Recording:
         self.writer.open()
@@ -145,8 +150,9 @@ class Recording:
         try:
             cid = self._channels.get(topic)
             if cid is None:
+                offered = tuple(self._offered(topic)) if self._offered is not None else ()
                 cid = self.writer.add_topic(topic, self._types[topic],
-                                            self._qos.get(topic, QosProfile()))
+                                            offered or (self._qos.get(topic, QosProfile()),))
                 self._channels[topic] = cid
             self.writer.write(cid, log_time_ns, data)
         except BagWriteError as err:
@@ -154,6 +160,11 @@ class Recording:
             raise
         self.stats.written += 1
         self.stats.per_topic[topic] = self.stats.per_topic.get(topic, 0) + 1
+
+    def update_offered(self, topic: str, offered: Sequence[QosProfile]) -> None:
+        """Publishers that appeared after the topic's first message (metadata.yaml only)."""
+        if topic in self._channels and offered:
+            self.writer.set_offered(topic, offered)
 
     def tick(self) -> None:
         if self.failed is not None:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.reader import Bag
-from hydroarm_control.bags.schemas import QosProfile, qos_for_class
+from hydroarm_control.bags.schemas import QosProfile, playback_qos, qos_for_class
 from hydroarm_msgs_py import topics as contract
 
 
@@ -49,11 +49,9 @@ def replay_topics(bag: Bag, topics: Iterable[str] | None = None) -> list[ReplayT
     out = []
     for n in names:
         summary = bag.require(n)
-        qos = QosProfile()
-        if n in recorded and recorded[n].qos:
-            qos = recorded[n].qos[0]
-        elif n in by_name:
-            qos = qos_for_class(by_name[n].qos)
+        qos = qos_for_class(by_name[n].qos) if n in by_name else QosProfile()
+        if n in recorded and recorded[n].qos:  # one entry per recorded publisher
+            qos = playback_qos(recorded[n].qos, qos)
         out.append(ReplayTopic(n, summary.msgtype, qos, summary.count))
     return out
 

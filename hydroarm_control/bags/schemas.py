@@ -7,6 +7,7 @@ RIHS01 type hash, so Foxglove and `ros2 bag` decode our bags without the message
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Literal
@@ -49,38 +50,101 @@ def is_known_type(msgtype: str) -> bool:
     return msgtype in typestore().types
 
 
+Duration = tuple[int, int]  # (sec, nsec) as rosbag2 stores QoS durations; (0, 0) = unspecified
+
+# rmw enum values of rosbag2 metadata version <= 8 (integers) -> version 9 names (strings).
+_HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
+_RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown",
+                4: "best_available"}
+_DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown",
+               4: "best_available"}
+_LIVELINESS = {0: "system_default", 1: "automatic", 2: "manual_by_node", 3: "manual_by_topic",
+               4: "unknown", 5: "best_available"}
+
+
+def _policy(value: Any, names: dict[int, str], default: str) -> str:
+    if value is None:
+        return default
+    if isinstance(value, bool):
+        return default
+    if isinstance(value, int):
+        return names.get(value, "unknown")
+    text = str(value).strip().lower()
+    if text.isdigit():
+        return names.get(int(text), "unknown")
+    return text or default
+
+
+def _duration(value: Any) -> Duration:
+    if isinstance(value, dict):
+        return int(value.get("sec", 0) or 0), int(value.get("nsec", 0) or 0)
+    return 0, 0
+
+
 @dataclass(frozen=True)
 class QosProfile:
-    """The QoS a topic was recorded with (rosbag2 metadata version 9 `offered_qos_profiles`)."""
+    """One offered QoS profile (rosbag2 metadata version 9 `offered_qos_profiles` entry).
 
-    reliability: Reliability = "reliable"
-    durability: Durability = "volatile"
+    Every field rosbag2 stores is kept, so a bag's QoS survives a read and a rewrite; policies
+    are rosbag2's names ("reliable", "best_effort", "system_default", "best_available", ...).
+    """
+
+    reliability: Reliability | str = "reliable"
+    durability: Durability | str = "volatile"
     depth: int = 100
+    history: str = "keep_last"
+    deadline: Duration = (0, 0)
+    lifespan: Duration = (0, 0)
+    liveliness: str = "automatic"
+    liveliness_lease_duration: Duration = (0, 0)
+    avoid_ros_namespace_conventions: bool = False
 
     def as_metadata(self) -> dict[str, Any]:
-        """One entry of metadata v9 `offered_qos_profiles` (durations 0 = unspecified)."""
-        zero = {"sec": 0, "nsec": 0}
+        """One entry of metadata v9 `offered_qos_profiles`, in rosbag2's key order."""
+        def dur(d: Duration) -> dict[str, int]:
+            return {"sec": int(d[0]), "nsec": int(d[1])}
+
         return {
-            "history": "keep_last",
+            "history": self.history,
             "depth": self.depth,
             "reliability": self.reliability,
             "durability": self.durability,
-            "deadline": dict(zero),
-            "lifespan": dict(zero),
-            "liveliness": "automatic",
-            "liveliness_lease_duration": dict(zero),
-            "avoid_ros_namespace_conventions": False,
+            "deadline": dur(self.deadline),
+            "lifespan": dur(self.lifespan),
+            "liveliness": self.liveliness,
+            "liveliness_lease_duration": dur(self.liveliness_lease_duration),
+            "avoid_ros_namespace_conventions": bool(self.avoid_ros_namespace_conventions),
         }
 
     @classmethod
     def from_metadata(cls, entry: dict[str, Any]) -> QosProfile:
-        rel = str(entry.get("reliability", "reliable")).lower()
-        dur = str(entry.get("durability", "volatile")).lower()
+        """From a v9 entry (policy names) or a v8-and-older one (rmw enum integers)."""
         return cls(
-            reliability="best_effort" if rel in ("best_effort", "2") else "reliable",
-            durability="transient_local" if dur in ("transient_local", "1") else "volatile",
-            depth=int(entry.get("depth", 100) or 100),
+            reliability=_policy(entry.get("reliability"), _RELIABILITY, "reliable"),
+            durability=_policy(entry.get("durability"), _DURABILITY, "volatile"),
+            depth=int(entry.get("depth", 0) or 0),
+            history=_policy(entry.get("history"), _HISTORY, "keep_last"),
+            deadline=_duration(entry.get("deadline")),
+            lifespan=_duration(entry.get("lifespan")),
+            liveliness=_policy(entry.get("liveliness"), _LIVELINESS, "automatic"),
+            liveliness_lease_duration=_duration(entry.get("liveliness_lease_duration")),
+            avoid_ros_namespace_conventions=bool(entry.get("avoid_ros_namespace_conventions",
+                                                           False)),
         )
+
+
+def playback_qos(offered: Sequence[QosProfile], default: QosProfile) -> QosProfile:
+    """One profile to republish a topic recorded from several publishers (rosbag2 play's
+    rule): reliable only if every publisher was, transient_local only if every one was."""
+    if not offered:
+        return default
+    if len(set(offered)) == 1:
+        return offered[0]
+    reliable = all(q.reliability == "reliable" for q in offered)
+    latched = all(q.durability == "transient_local" for q in offered)
+    return QosProfile("reliable" if reliable else "best_effort",
+                      "transient_local" if latched else "volatile",
+                      max(max(q.depth for q in offered), 1))
 
 
 RELIABLE = QosProfile()

@@ -8,6 +8,8 @@ Why not rosbags' `Writer`: it buffers 1 MiB chunks and writes metadata.yaml only
 - writes metadata.yaml at open and refreshes it every `metadata_period` (1 s), atomically,
 - writes run information as an MCAP metadata record at open (so `recover` finds it), and in
   metadata.yaml `custom_data` (rosbag2 metadata version 9),
+- writes rosbag2's own "rosbag2" metadata record (serialized_metadata) at open and at close, as
+  rosbag2_storage_mcap does, so a lone .mcap keeps custom_data and ros_distro,
 - on close writes the MCAP summary (chunk indexes, statistics) and the final metadata.yaml.
 
 After a crash the MCAP lacks its summary and footer; `hydroarm_control.bags.recover` rebuilds
@@ -21,7 +23,7 @@ import errno
 import os
 import shutil
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO, Literal
@@ -32,10 +34,12 @@ from mcap.writer import Writer as McapWriter
 
 from hydroarm_control.bags.errors import BagWriteError
 from hydroarm_control.bags.metadata import (
+    ROSBAG2_RECORD,
     RUN_INFO_KEY,
     BagMetadata,
     TopicRecord,
     encode_run_info,
+    rosbag2_record,
     write_metadata,
 )
 from hydroarm_control.bags.schemas import RELIABLE, QosProfile, message_schema
@@ -130,6 +134,7 @@ class BagWriter:
             self._mcap.start(profile="ros2", library=LIBRARY)
             if RUN_INFO_KEY in self.custom_data:
                 self._mcap.add_metadata(RUN_INFO_RECORD, {"json": self.custom_data[RUN_INFO_KEY]})
+            self._write_rosbag2_record()  # custom_data and ros_distro survive a crash
             self._stream.flush()
         except OSError as err:
             raise self._fail("cannot create", err) from err
@@ -160,8 +165,10 @@ class BagWriter:
     def channel(self, topic: str) -> int | None:
         return self._channels.get(topic)
 
-    def add_topic(self, topic: str, msgtype: str, qos: QosProfile = RELIABLE) -> int:
-        """Register a topic (once) and return its channel id for `write`."""
+    def add_topic(self, topic: str, msgtype: str,
+                  qos: QosProfile | Sequence[QosProfile] = RELIABLE) -> int:
+        """Register a topic (once) and return its channel id for `write`. `qos`: the profile
+        of each publisher (rosbag2's offered_qos_profiles: one entry per publisher)."""
         self._check_open()
         assert self._mcap is not None
         if topic in self._channels:
@@ -176,17 +183,30 @@ class BagWriter:
             if msgtype not in self._schemas:
                 self._schemas[msgtype] = self._mcap.register_schema(
                     name=msgtype, encoding="ros2msg", data=schema.definition.encode())
-            qos_yaml = yaml.safe_dump([qos.as_metadata()], sort_keys=False).strip()
+            offered = (qos,) if isinstance(qos, QosProfile) else tuple(qos)
+            qos_yaml = yaml.safe_dump([q.as_metadata() for q in offered],
+                                      sort_keys=False).strip()
             cid = self._mcap.register_channel(
                 topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
                 metadata={"offered_qos_profiles": qos_yaml, "topic_type_hash": schema.rihs01})
         except OSError as err:
             raise self._fail("cannot write", err) from err
         self._channels[topic] = cid
-        self._topics[cid] = TopicRecord(topic, msgtype, schema.rihs01, (qos,), 0)
+        self._topics[cid] = TopicRecord(topic, msgtype, schema.rihs01, offered, 0)
         self._counts[cid] = 0
         self._dirty = True
         return cid
+
+    def set_offered(self, topic: str, qos: Sequence[QosProfile]) -> None:
+        """Publishers found after the channel was written: metadata.yaml lists them all (the
+        MCAP channel keeps the profiles known when its first message came)."""
+        cid = self._channels.get(topic)
+        if cid is None or not qos:
+            return
+        t = self._topics[cid]
+        if t.qos != tuple(qos):
+            self._topics[cid] = TopicRecord(t.name, t.msgtype, t.rihs01, tuple(qos), t.count)
+            self._dirty = True
 
     def write(self, channel: int, log_time_ns: int, data: bytes | memoryview,
               publish_time_ns: int | None = None) -> None:
@@ -244,6 +264,7 @@ class BagWriter:
             return
         try:
             if self._error is None:
+                self._write_rosbag2_record()  # the final one: rosbag2 reads the last
                 self._mcap.finish()
                 self._stream.flush()
         except OSError as err:
@@ -267,6 +288,13 @@ class BagWriter:
             compression="" if self.compression == "none" else self.compression,
             custom_data=dict(self.custom_data),
         )
+
+    def _write_rosbag2_record(self) -> None:
+        """rosbag2's MCAP storage record: Metadata "rosbag2", key "serialized_metadata", the
+        bag's metadata as rosbag2 serialises it (so a lone .mcap keeps custom_data and
+        ros_distro; rosbag2_storage_mcap reads the last such record)."""
+        assert self._mcap is not None
+        self._mcap.add_metadata(ROSBAG2_RECORD, rosbag2_record(self.metadata()))
 
     def _write_metadata(self) -> None:
         try:

@@ -55,7 +55,7 @@ def message_class(msgtype: str) -> Any:
 
 def rclpy_qos(q: QosProfile) -> QoSProfile:
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=q.depth,
+        history=HistoryPolicy.KEEP_LAST, depth=max(1, q.depth),
         reliability=(ReliabilityPolicy.RELIABLE if q.reliability == "reliable"
                      else ReliabilityPolicy.BEST_EFFORT),
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.durability == "transient_local"
@@ -63,11 +63,18 @@ def rclpy_qos(q: QosProfile) -> QoSProfile:
 
 
 def _offered(info: Any) -> QosProfile:
+    """A publisher's offered QoS, every field rosbag2 records (policies by rmw's names)."""
     p = info.qos_profile
+
+    def dur(d: Any) -> tuple[int, int]:
+        return divmod(int(d.nanoseconds), 1_000_000_000)
+
     return QosProfile(
-        "reliable" if p.reliability == ReliabilityPolicy.RELIABLE else "best_effort",
-        "transient_local" if p.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile",
-        max(1, int(p.depth or 1)))
+        p.reliability.name.lower(), p.durability.name.lower(), int(p.depth or 0),
+        history=p.history.name.lower(), deadline=dur(p.deadline), lifespan=dur(p.lifespan),
+        liveliness=p.liveliness.name.lower(),
+        liveliness_lease_duration=dur(p.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(p.avoid_ros_namespace_conventions))
 
 
 _STRINGS = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
@@ -101,7 +108,8 @@ class BagRecorder(Node):
                                   exclude=tuple(exclude))
         self.recording = Recording(output, filter=self.filter, run_info=info,
                                    compression=compression, flush_period=flush_period,
-                                   min_free_bytes=int(min_free_mb * 1e6)).open()
+                                   min_free_bytes=int(min_free_mb * 1e6),
+                                   offered=self._offered_profiles).open()
         self._subs: dict[str, Any] = {}
         self.failure: BagWriteError | None = None
         for name, msgtype, qos in self.filter.contract_topics():
@@ -122,14 +130,20 @@ class BagRecorder(Node):
         except (ImportError, AttributeError, ValueError) as err:
             self.get_logger().warning(f"not recording {topic}: no Python type {msgtype} ({err})")
             return
-        offered = [_offered(i) for i in self.get_publishers_info_by_topic(topic)]
+        offered = self._offered_profiles(topic)
         chosen = subscription_qos(offered, qos, self.depth)
         self.recording.declare(topic, msgtype, qos if not offered else chosen)
         self._subs[topic] = self.create_subscription(
             cls, topic, lambda data, t=topic: self._on_message(t, data), rclpy_qos(chosen),
             raw=True)
 
+    def _offered_profiles(self, topic: str) -> list[QosProfile]:
+        return [_offered(i) for i in self.get_publishers_info_by_topic(topic)]
+
     def _discover(self) -> None:
+        for topic, sub in self._subs.items():  # publishers that came later: one entry each
+            if sub is not None:
+                self.recording.update_offered(topic, self._offered_profiles(topic))
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subs or not self.filter.wants(topic):
                 continue

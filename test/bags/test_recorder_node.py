@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from hydroarm_control.bags.reader import Bag
 from hydroarm_control.bags.recover import recover
@@ -52,6 +53,11 @@ class _Publishers:
                                  Int8),
         }
         self.extra = self.node.create_publisher(Int8, "/hydroarm/not_in_contract", RELIABLE)
+        # A second, silent publisher on status with other QoS: metadata.yaml lists one
+        # offered profile per publisher, as rosbag2 does.
+        self.second = self.node.create_publisher(Int8, "/hydroarm/status", QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=7, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
 
     def wait_matched(self, timeout: float = 20.0) -> None:
         end = time.monotonic() + timeout
@@ -116,6 +122,14 @@ def test_every_message_is_recorded_and_sigterm_closes_the_bag(tmp_path):
         np.testing.assert_array_equal(steps, np.arange(n))
         assert bag.run_info == {"method": "flow_optimization", "q_max_lpm": 26.5,
                                 "prefix": "/hydroarm"}
+    meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    offered = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+               for t in meta["topics_with_message_count"]}
+    # (The middleware's discovery does not carry history and depth: rosbag2 records the same.)
+    assert sorted(q["durability"] for q in offered["/hydroarm/status"]) == \
+        ["transient_local", "volatile"]
+    assert [q["reliability"] for q in offered["/hydroarm/joint_states"]] == ["reliable"]
+    assert offered["/hydroarm/joint_states"][0]["deadline"]["sec"] > 0  # infinite, as offered
 
 
 def test_kill_9_loses_at_most_the_last_second(tmp_path):
