@@ -18,6 +18,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from hydroarm_control.bags.encode import clock as clock_cdr
+from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.replay import ReplayTopic, check_rate, open_for_replay, schedule
 from hydroarm_control.nodes.bag_recorder import message_class, rclpy_qos
 from hydroarm_msgs_py import topics as contract
@@ -44,6 +45,16 @@ def play(path: str, *, rate: float = 1.0, topics: Sequence[str] | None = None,
     """Replay `path`; returns the number of messages published. Blocks until done."""
     check_rate(rate)
     bag, selected = open_for_replay(path, topics)
+    missing = []
+    for t in selected:  # raw publishing still needs the type's Python package
+        try:
+            message_class(t.msgtype)
+        except (ImportError, AttributeError, ValueError):
+            missing.append(f"{t.name} ({t.msgtype})")
+    if missing:
+        bag.close()
+        raise BagError(f"cannot replay {', '.join(missing)}: no Python message package for "
+                       "the type in this environment; choose other topics with --topics")
     total = sum(t.count for t in selected)
     own_context = not rclpy.ok()
     if own_context:

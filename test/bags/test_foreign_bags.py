@@ -253,3 +253,10 @@ def test_qos_profiles_round_trip_every_field_and_read_metadata_v8_integers() -> 
     q = QosProfile.from_metadata(v8)
     assert (q.history, q.reliability, q.durability, q.liveliness) == (
         "keep_last", "best_effort", "transient_local", "automatic")
+
+
+def test_replay_of_a_type_without_its_python_package_is_a_one_line_error(bag, capsys) -> None:
+    assert main(["replay", str(bag.path), "--wait", "0"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "/arrays (hydroarm_test_msgs/msg/Arrays)" in err
+    assert "/rosout" not in err  # rcl_interfaces/Log is importable: only the custom type
