@@ -28,22 +28,31 @@ control period; one later than the period counts as a deadline miss on valve_con
 
 from __future__ import annotations
 
+import array
+import gc
 import os
 import sys
 import time
 from collections.abc import Sequence
 from typing import Any
 
+from geometry_msgs.msg import TwistStamped
 from sensor_msgs.msg import JointState
 
 from hydroarm_control.chain.composed import ComposedChain
 from hydroarm_control.chain.planner_core import PlannerOutput
-from hydroarm_control.nodes.common import ros_now_ns, run_node
+from hydroarm_control.nodes.common import log_events, ros_now_ns, run_node
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
 from hydroarm_control.nodes.planner import PlannerNode
 from hydroarm_control.nodes.valve_controller import ValveControllerNode
 from hydroarm_msgs_py import topics
-from hydroarm_msgs_py.convert import ConversionError, JointSample, seconds_to_ns
+from hydroarm_msgs_py.convert import (
+    ConversionError,
+    EndpointVelocity,
+    JointSample,
+    ValveCommand,
+    seconds_to_ns,
+)
 
 # Topics a node of the composed chain does not subscribe to (the hand-off is a direct call).
 _HANDOFF = {
@@ -82,9 +91,8 @@ class DeadlineMonitor:
         self.counters = counters
         self.period_ns = period_ns
         self.max_ns = 0
-        counters.inc("deadline_misses", 0)
-        counters.inc("steps_timed", 0)
-        counters.inc("latency_max_us", 0)
+        for key in ("deadline_misses", "steps_timed", "latency_max_us"):
+            counters.inc(key, 0)
 
     def observe(self, latency_ns: int) -> None:
         self.counters.inc("steps_timed")
@@ -95,18 +103,93 @@ class DeadlineMonitor:
             self.max_ns = latency_ns
 
 
+class GcOutsideStep:
+    """Keeps the garbage collector out of the step: automatic collection off, the same
+    generational schedule run right after a step's outputs are out (the idle part of the
+    period). Collections that still happen inside a step (a long burst of callbacks) are
+    counted on /diagnostics (`gc_in_step`, with their total time `gc_in_step_us`)."""
+
+    def __init__(self, counters: Any, *, enabled: bool = True) -> None:
+        self.counters = counters
+        self.enabled = enabled
+        self.in_step = False
+        self._t0 = 0
+        self._threshold = gc.get_threshold()
+        counters.inc("gc_in_step", 0)
+        counters.inc("gc_in_step_us", 0)
+        gc.callbacks.append(self._on_gc)
+        if enabled:
+            gc.disable()
+
+    def _on_gc(self, phase: str, info: dict[str, int]) -> None:
+        if not self.in_step:
+            return
+        if phase == "start":
+            self._t0 = time.perf_counter_ns()
+        else:
+            self.counters.inc("gc_in_step")
+            self.counters.inc("gc_in_step_us", (time.perf_counter_ns() - self._t0) // 1000)
+
+    def after_step(self) -> None:
+        """Python's own thresholds (gc.get_threshold), applied between steps."""
+        self.in_step = False
+        if not self.enabled:
+            return
+        c0, c1, c2 = gc.get_count()
+        t0, t1, t2 = self._threshold
+        if c0 < t0:
+            return
+        gc.collect(2 if c1 >= t1 and c2 >= t2 else 1 if c1 >= t1 else 0)
+
+    def close(self) -> None:
+        if self._on_gc in gc.callbacks:
+            gc.callbacks.remove(self._on_gc)
+        if self.enabled:
+            gc.enable()
+
+
+class _Messages:
+    """Preallocated messages of the hot path (rclpy serialises on publish, so one message
+    object per topic can be refilled every step): the valve command and ee_velocity_cmd.
+    They are field for field what ValveCommand.to_msg / EndpointVelocity.to_msg give."""
+
+    def __init__(self, names: Sequence[str], frame_id: str) -> None:
+        self.valve = JointState()
+        self.valve.name = list(names)
+        self.twist = TwistStamped()
+        self.twist.header.frame_id = frame_id
+
+    def valve_command(self, command: ValveCommand) -> JointState:
+        m = self.valve
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(command.stamp_ns, 1_000_000_000)
+        m.effort = array.array("d", command.opening.tobytes())
+        return m
+
+    def ee_velocity(self, command: EndpointVelocity) -> TwistStamped:
+        m = self.twist
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(command.stamp_ns, 1_000_000_000)
+        m.header.frame_id = command.frame_id
+        lin = m.twist.linear
+        lin.x, lin.y, lin.z = (float(v) for v in command.linear)
+        return m
+
+
 class ControlChainNode(PlannerNode):
     """The planner node, owning the optimizer and controller nodes of the same process."""
 
-    def __init__(self, **node_kwargs: Any) -> None:
+    def __init__(self, *, gc_outside_step: bool = True, **node_kwargs: Any) -> None:
         super().__init__(**node_kwargs)
         self.optimizer_node = ChainOptimizerNode(**node_kwargs)
         self.controller_node = ChainControllerNode(**node_kwargs)
         self.companions = (self.optimizer_node, self.controller_node)
         self.chain = ComposedChain(self.core, self.optimizer_node.core, self.controller_node.core)
         period = float(self.get_parameter("control_period_s").value)
-        self.deadline = DeadlineMonitor(self.controller_node.core.counters, seconds_to_ns(period))
+        counters = self.controller_node.core.counters
+        self.deadline = DeadlineMonitor(counters, seconds_to_ns(period))
+        self.gc = GcOutsideStep(counters, enabled=gc_outside_step)
+        self.messages = _Messages(self.names, self.frame_id)
         self._arrived_ns: dict[int, int] = {}  # joint-state stamp -> arrival (perf counter)
+        self._now: int | None = None  # the node clock read at this callback's start
         self.get_logger().info("control_chain: planner, flow_optimizer and valve_controller "
                                "in one process, handing off by direct calls")
 
@@ -114,13 +197,15 @@ class ControlChainNode(PlannerNode):
 
     def on_joint_state(self, msg: JointState) -> None:
         arrived = time.perf_counter_ns()
-        now = ros_now_ns(self)
+        self.gc.in_step = True
+        now = self._now = ros_now_ns(self)
         try:
             sample = JointSample.from_msg(msg, self.names)
         except ConversionError as err:  # each node counts it, as three subscribers would
             for core in (self.core, self.optimizer_node.core, self.controller_node.core):
                 core.reject("joint_states", err)
             self.log_core()  # the planner's first rejection of each reason, said once
+            self.gc.after_step()
             return
         self.mismatch.check("joint_states", sample.stamp_ns, now)
         if len(self._arrived_ns) > 16:
@@ -128,14 +213,21 @@ class ControlChainNode(PlannerNode):
         self._arrived_ns[sample.stamp_ns] = arrived
         self.chain.on_sample(sample, now)
         self.on_sample(sample, now)  # the planner node's step; its output comes to publish()
+        self._now = None
+        self.gc.after_step()
 
     def publish(self, out: PlannerOutput) -> None:
         """The planner's output: down the chain, valve command out first, then the rest."""
-        opt, ctl = self.chain.hand_off(out, ros_now_ns(self))
+        now = self._now if self._now is not None else ros_now_ns(self)
+        opt, ctl = self.chain.hand_off(out, now)
         if ctl is not None:
-            self.controller_node.publish(ctl)
+            self.controller_node.pub.publish(self.messages.valve_command(ctl.command))
             self._time(out.command.stamp_ns)
-        super().publish(out)
+            if self.controller_node.core.events:
+                log_events(self.controller_node, self.controller_node.core.events,
+                           warn=ctl.reason != "pid")
+        self.wait_timer.cancel()
+        self.pub.publish(self.messages.ee_velocity(out.command))
         if opt is not None:
             self.optimizer_node.publish(opt)
 
@@ -149,6 +241,9 @@ class ControlChainNode(PlannerNode):
             if now is not None:
                 latency = max(latency, now - stamp_ns)
         self.deadline.observe(latency)
+
+    def close(self) -> None:
+        self.gc.close()
 
 
 # ---- real-time scheduling ----------------------------------------------------------------
