@@ -48,7 +48,7 @@ def test_composed_separate_and_in_process_forms_give_bit_identical_bags(tmp_path
     composed = lockstep_bag(tmp_path / "composed", domain, "composed")
     inprocess = run_inprocess(InProcessRun(bag=tmp_path / "inprocess", **RUN)).bag
     assert inprocess is not None
-    every = 201 * 9 + 151 + 1  # nine topics per step, 151 targets, the target schedule
+    every = 201 * 12 + 151 + 1  # twelve topics per step, 151 targets, the target schedule
     assert assert_same_bags(separate, composed) == every
     assert assert_same_bags(composed, inprocess) == every
 
