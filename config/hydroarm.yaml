@@ -46,13 +46,21 @@ cylinders:
 # Q_i the joint's eq 19 flow at the desired joint velocity and ff_flow_lpm the valve's flow at
 # full command under a typical load (config/sim.yaml rated flow at 3.5 MPa per edge, times the
 # root of the ~7 MPa supply-edge drop seen when moving: x1.4). integral_limit bounds the I term.
+# Pose gain schedule (hydroarm_control.valve_control.schedule, docs/stability.md): joint 2's P, I
+# and D are scaled by min(1, rho(q) / (schedule_floor * rho(q_start))), rho = V_B / M_22 (rod-side
+# chamber volume over the joint inertia), so every pose keeps the start pose's hold margin; at the
+# start pose the gains are Table 3's. Without it, joint 2 near its upper limit with the arm
+# stretched holds in a sustained 8-11 Hz limit cycle (24-46 mm at the endpoint). The floor 1.0 was
+# chosen from the critical gains measured at 32 poses (not from the sweep it is checked on);
+# schedule_dead_volume_cm3 is the rod-side dead volume the controller assumes (config/sim.yaml
+# cylinders.dead_volume_cm3). Joints 1, 3-7 keep >= 2.5x gain margin everywhere measured: off.
 pid:
   units: percent_per_degree
   feedforward_gain: 1.0
   integral_limit: 0.3
   gains:
     - {joint: joint1, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 16.8}
-    - {joint: joint2, p: 42, i: 1.07, d: 0.0,  source: table3,  ff_flow_lpm: 33.6}
+    - {joint: joint2, p: 42, i: 1.07, d: 0.0,  source: table3,  ff_flow_lpm: 33.6, schedule_floor: 1.0, schedule_dead_volume_cm3: 150.0}
     - {joint: joint3, p: 20, i: 1.0,  d: 0.0,  source: assumed, ff_flow_lpm: 4.2}
     - {joint: joint4, p: 22, i: 2.27, d: 0.06, source: table3,  ff_flow_lpm: 25.2}
     - {joint: joint5, p: 19, i: 0.77, d: 0.2,  source: table3,  ff_flow_lpm: 12.6}

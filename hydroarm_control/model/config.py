@@ -233,6 +233,8 @@ class PidGains:
     d: float
     source: str
     ff_flow: float = 0.0  # [m^3/s] valve flow at full command the feed-forward assumes (0: off)
+    schedule_floor: float = 0.0  # [-] gain schedule floor (valve_control.schedule; 0: off)
+    schedule_dead_volume: float = 0.0  # [m^3] rod-side dead volume the schedule assumes
 
 
 @dataclass(frozen=True)
@@ -442,6 +444,9 @@ def _parse_pid(sec: Section, names: list[str]) -> PidConfig:
                 d=row.number("d", lo=0.0),
                 source=row.string("source", choices=("table3", "assumed")),
                 ff_flow=row.number("ff_flow_lpm", 0.0, lo=0.0) * LPM,
+                schedule_floor=row.number("schedule_floor", 0.0, lo=0.0, hi=10.0),
+                schedule_dead_volume=row.number("schedule_dead_volume_cm3", 0.0, lo=0.0,
+                                                hi=1.0e5) * 1e-6,
             )
         )
     return PidConfig(units=units, gains=tuple(gains),

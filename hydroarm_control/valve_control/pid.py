@@ -16,6 +16,16 @@ Units of Table 3 (`pid.units`): `percent_per_degree` reads P, I, D as percent of
 opening per degree of error (per degree-second, per degree/second); in SI that is
 kp = P / 100 * 180 / pi [1/rad] (the same for I and D). `per_radian` takes them as SI.
 
+Gain schedule (`hydroarm_control.valve_control.schedule`): P, I and D of joint i are scaled by
+s_i(q) in (0, 1] at the measured pose, so that every pose keeps the hold margin the loop has at
+the start pose; where the rod-side chamber is small and the inertia large (joint 2 near its upper
+limit with the arm stretched) the Table 3 gains would drive a sustained 8-11 Hz limit cycle.
+s_i = 1 at the start pose and wherever the margin index is at least as large: there the gains
+are exactly the configured (Table 3) ones. The integral accumulates s_i e dt, so a changing s_i
+never makes the I term jump:
+
+    u = s (kp e + kd (q_dot_set - q_dot)) + ki int(s e) dt + u_ff
+
 Anti-windup: conditional integration (the integral does not grow while the output is saturated
 in the direction the error pushes) plus a hard bound on the I term (`pid.integral_limit`).
 Bad inputs never produce a bad command: a joint whose inputs are NaN/inf gets command 0 (valve
@@ -33,6 +43,7 @@ from numpy.typing import NDArray
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import HydroarmConfig, PidConfig, load_config
 from hydroarm_control.model.errors import InputError
+from hydroarm_control.valve_control.schedule import HoldMarginSchedule
 
 FloatArray = NDArray[np.float64]
 PERCENT_PER_DEGREE = 180.0 / math.pi / 100.0  # (percent/deg) -> (1/rad)
@@ -53,6 +64,8 @@ class PidParams:
     ff_flow: FloatArray  # [m^3/s] flow at full command assumed by the feed-forward (0 = off)
     ff_gain: float  # [-]
     integral_limit: float  # [-] largest |I term|
+    schedule_floor: FloatArray | None = None  # [-] per joint (valve_control.schedule; 0: off)
+    schedule_dead_volume: FloatArray | None = None  # [m^3] per joint, for the schedule
 
     @classmethod
     def from_config(cls, pid: PidConfig) -> PidParams:
@@ -65,6 +78,8 @@ class PidParams:
             ff_flow=_ro(np.array([x.ff_flow for x in g])),
             ff_gain=pid.feedforward_gain,
             integral_limit=pid.integral_limit,
+            schedule_floor=_ro(np.array([x.schedule_floor for x in g])),
+            schedule_dead_volume=_ro(np.array([x.schedule_dead_volume for x in g])),
         )
 
 
@@ -78,6 +93,7 @@ class PidTerms:
     ff: FloatArray
     command: FloatArray
     saturated: NDArray[np.bool_]
+    schedule: FloatArray | None = None  # gain factors s_i(q) of the step
 
 
 class JointPid:
@@ -89,6 +105,11 @@ class JointPid:
         self.n = model.n
         if params.kp.shape != (self.n,):
             raise InputError(f"PID gains for {params.kp.shape[0]} joints, model has {self.n}")
+        zeros = np.zeros(self.n)
+        self.schedule = HoldMarginSchedule(
+            model, zeros if params.schedule_floor is None else params.schedule_floor,
+            zeros if params.schedule_dead_volume is None else params.schedule_dead_volume,
+            model.config.planner.start_joints)
         self.rejected_inputs = 0
         self.reset()
 
@@ -103,7 +124,7 @@ class JointPid:
 
     def reset(self) -> None:
         """Zero the integrators (start of a run, or after a pause)."""
-        self.integral = np.zeros(self.n)  # [rad s]
+        self.integral = np.zeros(self.n)  # [rad s] int(s e) dt
         self.last: PidTerms | None = None
 
     def feedforward(self, q_set: FloatArray, qdot_set: FloatArray) -> FloatArray:
@@ -127,11 +148,12 @@ class JointPid:
         qs, vs, qm, vm = (np.where(good, a, 0.0) for a in arrays)
         p = self.params
         err = qs - qm
-        u_p = p.kp * err
-        u_d = p.kd * (vs - vm)
+        gain = self.schedule.factor(qm)
+        u_p = gain * p.kp * err
+        u_d = gain * p.kd * (vs - vm)
         u_ff = self.feedforward(qs, vs)
         # conditional integration: integrate unless saturated in the error's direction
-        trial = self.integral + err * dt
+        trial = self.integral + gain * err * dt
         u_i = np.clip(p.ki * trial, -p.integral_limit, p.integral_limit)
         raw = u_p + u_i + u_d + u_ff
         winding = (np.abs(raw) > 1.0) & (np.sign(raw) == np.sign(err))
@@ -144,7 +166,8 @@ class JointPid:
         raw = u_p + u_i + u_d + u_ff
         cmd = np.where(good, np.clip(raw, -1.0, 1.0), 0.0)
         self.last = PidTerms(p=_ro(u_p), i=_ro(u_i), d=_ro(u_d), ff=_ro(u_ff),
-                             command=_ro(cmd.copy()), saturated=_ro(np.abs(raw) > 1.0))
+                             command=_ro(cmd.copy()), saturated=_ro(np.abs(raw) > 1.0),
+                             schedule=_ro(gain))
         return cmd
 
     def _vector(self, value: object, name: str) -> FloatArray:

@@ -20,20 +20,26 @@ def config():
     return load_config()
 
 
+def unscheduled(pc):
+    """The PID law without the pose gain schedule (test_schedule.py checks the schedule)."""
+    return replace(pc, gains=tuple(replace(g, schedule_floor=0.0) for g in pc.gains))
+
+
 @pytest.fixture()
 def pid(config, arm):
-    return JointPid(PidParams.from_config(config.pid), arm)
+    return JointPid(PidParams.from_config(unscheduled(config.pid)), arm)
 
 
-def no_ff(config, arm, **pid_changes):
+def no_ff(config, arm, schedule=False, **pid_changes):
     pc = replace(config.pid, feedforward_gain=0.0, **pid_changes)
-    return JointPid(PidParams.from_config(pc), arm)
+    return JointPid(PidParams.from_config(pc if schedule else unscheduled(pc)), arm)
 
 
 def test_table3_gains_are_percent_of_opening_per_degree(config, arm) -> None:
-    pid = no_ff(config, arm)
-    q = np.zeros(7)
-    q_set = np.radians([1.0] * 7)
+    # at the start pose the shipped schedule keeps the gains exactly (valve_control.schedule)
+    pid = no_ff(config, arm, schedule=True)
+    q = np.array(config.planner.start_joints)
+    q_set = q + np.radians([1.0] * 7)
     u = pid.update(q_set, np.zeros(7), q, np.zeros(7), DT)
     p = np.array([g.p for g in config.pid.gains])
     i = np.array([g.i for g in config.pid.gains])
@@ -43,8 +49,8 @@ def test_table3_gains_are_percent_of_opening_per_degree(config, arm) -> None:
 
 
 def test_per_radian_units_take_the_gains_as_si(config, arm) -> None:
-    pid = JointPid(PidParams.from_config(replace(config.pid, units="per_radian",
-                                                 feedforward_gain=0.0)), arm)
+    pid = JointPid(PidParams.from_config(unscheduled(replace(config.pid, units="per_radian",
+                                                             feedforward_gain=0.0))), arm)
     u = pid.update(np.full(7, 0.01), np.zeros(7), np.zeros(7), np.zeros(7), DT)
     p = np.array([g.p for g in config.pid.gains])
     i = np.array([g.i for g in config.pid.gains])
