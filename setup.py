@@ -23,6 +23,7 @@ EXECUTABLES = {
     "hydroarm-circle": "hydroarm_control.kinematic_loop:main",
     "hydroarm-urdf": "hydroarm_control.model.urdf:main",
     "hydroarm-optimum": "hydroarm_control.optimum.cli:main",
+    "hydroarm-stability": "hydroarm_control.experiments.stability:main",
 }
 
 # Runtime Python dependencies by pip distribution name (test/test_package_metadata.py checks
