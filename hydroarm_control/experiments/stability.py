@@ -1,26 +1,29 @@
 """Hold stability sweep: reach many poses, command zero, measure the residual endpoint motion.
 
-    hydroarm-stability                      # the full sweep (~60 cases), table on stdout
+    hydroarm-stability                      # the full sweep (58 cases), table on stdout
     hydroarm-stability --quick              # the CI subset (test/experiments/test_stability.py)
     hydroarm-stability --no-schedule        # the same with the PID gain schedule off (ablation)
     hydroarm-stability --markdown out.md    # also write the table as Markdown
 
-Every case runs in one process, in lock step (no DDS): the simulated plant
-(`hydroarm_sim.plant`), the flow optimizer core and the valve controller core
-(`hydroarm_control.chain`) with the shipped config, 10 ms per step. Two ways to reach a pose:
+Every case is one lock-step run of `hydroarm_control.experiments.inprocess` (the simulated
+plant and the composed chain: planner, flow optimizer and valve controller cores, the shipped
+config, 10 ms steps, no DDS), driven by teleop twists only (no target generator):
 
-- `teleop`: from the start pose, a constant endpoint velocity (0.5 m/s, as a teleop user would
-  command) for a few seconds through the flow optimizer with the given resolution method, into
-  joint limits and the edge of the reach; then a zero command (the optimizer holds its setpoint);
-- `joint`: the joint setpoint moves straight to the pose at a constant joint speed (30 deg/s,
-  stopping abruptly, as a released teleop stick does) and is then held.
+- `teleop` cases start at the start pose and command a constant endpoint velocity (0.5 m/s, as
+  the issue's teleop user did) for a few seconds with the given resolution method, into joint
+  limits and the edge of the reach;
+- `joint` cases start at rest at a pose in joint space (each joint at each limit, stretched, top
+  of the reach, random) and get a teleop nudge (0.2 m/s up for 0.15 s), so the hold starts from
+  the stop of a moving arm as it does after teleop.
 
-After settling (`settle_s`), the residual endpoint motion is measured over `hold_s`: the
-peak-to-peak of each coordinate, reported as the norm of the three (>= the largest distance
-between any two endpoint positions of the window) and the dominant frequency of the coordinate
-that moves most. Then a tracking check: the held setpoint of joints 2, 4 and 5 steps by 1 deg
-towards mid-range; after `settle_s` the remaining joint error and the endpoint peak-to-peak over
-1 s must be small too (the loop tracks at that pose, not only holds).
+Then the command is zero (the planner idles, the optimizer holds its setpoint). After settling
+(`settle_s`) the residual endpoint motion is measured over `hold_s`: the peak-to-peak of each
+coordinate, reported as the norm of the three (>= the largest distance between any two endpoint
+positions of the window), and the dominant frequency of the coordinate that moves most
+("drift" below 1 Hz: the window resolves 0.33 Hz). Then a tracking check at that pose: a slow
+move (5 cm/s for 1 s) back the way the arm came; its speed along the command over the second
+half of the move (a ringing loop shows up as a speed ripple), and the peak-to-peak over 1 s after
+it stopped and settled.
 
 docs/stability.md has the cause of the hold oscillation this sweep was built for, the fix
 (`hydroarm_control.valve_control.schedule`) and the sweep's results.
@@ -29,7 +32,6 @@ docs/stability.md has the cause of the hold oscillation this sweep was built for
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -40,26 +42,22 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from hydroarm_control.chain.controller_core import ControllerCore, ControllerSettings
-from hydroarm_control.chain.optimizer_core import OptimizerCore, OptimizerSettings
-from hydroarm_control.chain.stamps import StampPolicy
+from hydroarm_control.experiments.inprocess import InProcessResult, InProcessRun, run_inprocess
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import HydroarmConfig, load_config
-from hydroarm_control.resolution import ResolutionParams
-from hydroarm_control.valve_control import JointPid, PidParams
-from hydroarm_msgs_py.convert import EndpointVelocity, JointSample, JointSetpoint
-from hydroarm_sim.config import load_sim_config
-from hydroarm_sim.plant import HydraulicArmPlant, PlantState
+from hydroarm_control.valve_control import JointPid
 
 FloatArray = NDArray[np.float64]
 Kind = Literal["teleop", "joint"]
 
 TELEOP_SPEED = 0.5  # [m/s] the issue's teleop command
-JOINT_SPEED_DEG_S = 30.0  # joint-space approach speed
-LIMIT_MARGIN_DEG = 0.5  # the flow optimizer's default limit_margin_deg (config/nodes.yaml)
+NUDGE = (0.0, 0.0, 0.2)  # [m/s] joint cases: the teleop nudge before the hold
+NUDGE_S = 0.15  # [s]
+REST_S = 0.3  # [s] joint cases: at rest before the nudge
+TRACK_SPEED = 0.05  # [m/s] tracking check: slow move back the way the arm came
+TRACK_S = 1.0  # [s]
+LIMIT_MARGIN_DEG = 0.5  # the flow optimizer's default limit_margin_deg
 NEAR_LIMIT_DEG = 1.0  # a held joint this close to a limit is reported "at limit"
-STEP_DEG = 1.0  # tracking check: setpoint step of joints 2, 4, 5 towards mid-range
-STEP_JOINTS = (1, 3, 4)
 STILL_MM = 0.05  # below this peak-to-peak no frequency is reported
 DRIFT_HZ = 1.0  # a dominant frequency below this (a 3 s window resolves 0.33 Hz) is a drift
 
@@ -70,10 +68,17 @@ class HoldCase:
 
     name: str
     kind: Kind
-    target_deg: tuple[float, ...] | None = None  # joint: the pose [deg]
+    target_deg: tuple[float, ...] | None = None  # joint: the start pose [deg]
     velocity: tuple[float, float, float] | None = None  # teleop: endpoint velocity [m/s]
     seconds: float = 0.0  # teleop: how long the velocity is commanded [s]
-    method: str = "flow_optimization"  # teleop: resolution method
+    method: str = "flow_optimization"
+
+    def approach(self) -> tuple[FloatArray, float, float]:
+        """(velocity [m/s], start [s], duration [s]) of the motion before the hold."""
+        if self.kind == "teleop":
+            assert self.velocity is not None
+            return np.array(self.velocity, dtype=float), 0.0, self.seconds
+        return np.array(NUDGE, dtype=float), REST_S, NUDGE_S
 
 
 @dataclass(frozen=True)
@@ -87,84 +92,58 @@ class HoldResult:
     freq_hz: float  # dominant frequency of the endpoint motion, 0 when still
     joint_ptp_deg: tuple[float, ...]
     gain_factor: tuple[float, ...]  # the PID gain schedule at the held pose
-    step_error_deg: float  # largest |q_set - q| of the stepped joints after settling
-    step_ptp_mm: float  # endpoint peak-to-peak after the step has settled
+    track_speed_error_mm_s: float  # largest |speed along the command - 50 mm/s|, 2nd half
+    track_ptp_mm: float  # endpoint peak-to-peak after the slow move has stopped and settled
 
     def worst_ptp_mm(self) -> float:
-        return max(self.ee_ptp_mm, self.step_ptp_mm)
+        return max(self.ee_ptp_mm, self.track_ptp_mm)
 
 
 @dataclass(frozen=True)
 class SweepSettings:
     settle_s: float = 1.5
     hold_s: float = 3.0
-    step_window_s: float = 1.0
+    track_window_s: float = 1.0
     schedule: bool = True  # the PID gain schedule (valve_control.schedule) on
 
 
-class ChainLoop:
-    """Plant + flow optimizer core + valve controller core in lock step, one case at a time."""
+def unscheduled(config: HydroarmConfig) -> HydroarmConfig:
+    """The config with the PID gain schedule off (every `schedule_floor` 0)."""
+    return replace(config, pid=replace(config.pid, gains=tuple(
+        replace(g, schedule_floor=0.0) for g in config.pid.gains)))
 
-    def __init__(self, config: HydroarmConfig, method: str, schedule: bool = True) -> None:
-        self.config = config
-        self.model = ArmModel(config)
-        self.plant = HydraulicArmPlant(self.model, load_sim_config(None, self.model.joint_names))
-        self.period = config.planner.control_period
-        params = ResolutionParams.from_config(config)
-        # no CPU time budget: the optimal method must not fall back on a loaded machine
-        params = replace(params, optimal=replace(params.optimal, time_budget=0.0))
-        stamps = StampPolicy(max_future_ns=0, max_age_ns=0)
-        self.optimizer = OptimizerCore(self.model, method, params, OptimizerSettings(
-            period=self.period, resync_threshold=math.radians(10.0),
-            limit_margin=math.radians(LIMIT_MARGIN_DEG), halt_manipulability=1e-4,
-            joint_state_timeout_ns=0, command_timeout_ns=0, stamps=stamps))
-        pid_cfg = config.pid if schedule else replace(config.pid, gains=tuple(
-            replace(g, schedule_floor=0.0) for g in config.pid.gains))
-        self.pid = JointPid(PidParams.from_config(pid_cfg), self.model)
-        self.controller = ControllerCore(self.model.joint_names, self.pid, ControllerSettings(
-            period=self.period, max_gap=5.0 * self.period, stale_timeout_ns=0,
-            setpoint_timeout_ns=0, stamps=stamps))
-        self.state: PlantState = self.plant.reset(np.array(config.planner.start_joints))
-        self.step_index = 0
-        self.setpoint: JointSetpoint | None = None
+
+@dataclass(frozen=True)
+class _Timeline:
+    """The teleop command of a case over sim time: approach, hold, slow move back, hold."""
+
+    v: FloatArray
+    t0: float
+    t1: float  # end of the approach
+    hold: tuple[float, float]  # measured hold window
+    track: tuple[float, float]  # slow move back
+    after: tuple[float, float]  # measured window after the slow move
+    end: float
+
+    @classmethod
+    def of(cls, case: HoldCase, s: SweepSettings) -> _Timeline:
+        v, t0, dur = case.approach()
+        t1 = t0 + dur
+        hold = (t1 + s.settle_s, t1 + s.settle_s + s.hold_s)
+        track = (hold[1], hold[1] + TRACK_S)
+        after = (track[1] + s.settle_s, track[1] + s.settle_s + s.track_window_s)
+        return cls(v, t0, t1, hold, track, after, after[1])
 
     @property
-    def stamp_ns(self) -> int:
-        return self.step_index * round(self.period * 1e9)
+    def back(self) -> FloatArray:
+        return -TRACK_SPEED * self.v / float(np.linalg.norm(self.v))
 
-    def _sample(self) -> JointSample:
-        m = self.state.measured
-        return JointSample(self.stamp_ns, self.model.joint_names, np.array(m.q),
-                           np.array(m.qdot))
-
-    def _apply(self, setpoint: JointSetpoint, sample: JointSample) -> None:
-        self.controller.on_joint_state(sample, None)
-        out = self.controller.on_setpoint(setpoint, None)
-        if out is None:
-            raise RuntimeError(f"the valve controller did not answer step {self.step_index}")
-        self.setpoint = setpoint
-        self.state = self.plant.step(out.command.opening, self.period)
-        self.step_index += 1
-        if not np.all(np.isfinite(self.state.q)):
-            raise RuntimeError(f"the simulation diverged at step {self.step_index}")
-
-    def command(self, velocity: FloatArray) -> None:
-        """One step of an endpoint velocity command [m/s] through the flow optimizer."""
-        sample = self._sample()
-        self.optimizer.on_joint_state(sample, None)
-        out = self.optimizer.on_command(EndpointVelocity(sample.stamp_ns, velocity), None)
-        if out is None:
-            raise RuntimeError(f"the flow optimizer did not answer step {self.step_index}")
-        self._apply(out.setpoint, sample)
-
-    def joint_setpoint(self, q_set: FloatArray, qdot_set: FloatArray) -> None:
-        """One step with a joint setpoint straight to the valve controller."""
-        sample = self._sample()
-        self._apply(JointSetpoint(sample.stamp_ns, self.model.joint_names, q_set, qdot_set),
-                    sample)
-
-    def endpoint(self) -> FloatArray:
-        return self.model.tool_position(self.state.q)
+    def command(self, t: float) -> FloatArray:
+        if self.t0 <= t < self.t1:
+            return self.v
+        if self.track[0] <= t < self.track[1]:
+            return self.back
+        return np.zeros(3)
 
 
 def _ptp_and_frequency(x: FloatArray, period: float) -> tuple[float, float]:
@@ -180,71 +159,35 @@ def _ptp_and_frequency(x: FloatArray, period: float) -> tuple[float, float]:
     return norm, float(freqs[1 + int(np.argmax(spectrum[1:]))])
 
 
-def reach(loop: ChainLoop, case: HoldCase) -> None:
-    """Drive the loop from the start pose to the case's pose (module docstring)."""
-    model = loop.model
-    if case.kind == "teleop":
-        assert case.velocity is not None
-        v = np.array(case.velocity, dtype=float)
-        for _ in range(round(case.seconds / loop.period)):
-            loop.command(v)
-        return
-    assert case.target_deg is not None
-    target = np.clip(np.radians(case.target_deg), model.lower, model.upper)
-    start = np.array(loop.state.q)
-    travel = target - start
-    speed = math.radians(JOINT_SPEED_DEG_S)
-    steps = max(1, math.ceil(float(np.max(np.abs(travel))) / speed / loop.period))
-    qdot = travel / (steps * loop.period)
-    for k in range(1, steps + 1):
-        loop.joint_setpoint(start + travel * k / steps, qdot)
-
-
-def hold(loop: ChainLoop, case: HoldCase, seconds: float) -> tuple[FloatArray, FloatArray]:
-    """Zero command for `seconds`: endpoint positions [m] and joint positions [rad] per step."""
-    xs, qs = [], []
-    held = loop.setpoint
-    for _ in range(round(seconds / loop.period)):
-        if case.kind == "teleop":
-            loop.command(np.zeros(3))
-        else:
-            assert held is not None and held.position is not None
-            loop.joint_setpoint(np.array(held.position), np.zeros(loop.model.n))
-        xs.append(loop.endpoint())
-        qs.append(np.array(loop.state.q))
-    return np.array(xs), np.array(qs)
-
-
-def step_target(model: ArmModel, q_set: FloatArray) -> FloatArray:
-    """The held setpoint with joints 2, 4, 5 moved STEP_DEG towards the middle of their range."""
-    out = np.array(q_set, dtype=float)
-    mid = 0.5 * (model.lower + model.upper)
-    for j in STEP_JOINTS:
-        out[j] += math.copysign(math.radians(STEP_DEG), mid[j] - out[j])
-    return out
+def simulate(config: HydroarmConfig, case: HoldCase, settings: SweepSettings
+             ) -> tuple[InProcessResult, _Timeline]:
+    """The case's lock-step run (module docstring) and its timeline."""
+    line = _Timeline.of(case, settings)
+    start = None if case.target_deg is None else tuple(np.radians(case.target_deg))
+    run = InProcessRun(
+        duration_s=line.end, method=case.method, start_joints=start, no_target=True,
+        teleop=line.command, chain_config=config if settings.schedule else unscheduled(config),
+        plant_config=config)
+    return run_inprocess(run), line
 
 
 def run_case(config: HydroarmConfig, case: HoldCase, settings: SweepSettings) -> HoldResult:
-    loop = ChainLoop(config, case.method, schedule=settings.schedule)
-    model = loop.model
-    reach(loop, case)
-    hold(loop, case, settings.settle_s)
-    x, q = hold(loop, case, settings.hold_s)
-    ptp, freq = _ptp_and_frequency(x, loop.period)
-    assert loop.setpoint is not None and loop.setpoint.position is not None
-    q_hold = q.mean(axis=0)
-    # tracking check: a small step of the held setpoint, straight to the valve controller
-    stepped = step_target(model, np.array(loop.setpoint.position))
-    zero = np.zeros(model.n)
-    for _ in range(round(settings.settle_s / loop.period)):
-        loop.joint_setpoint(stepped, zero)
-    xs, errs = [], []
-    for _ in range(round(settings.step_window_s / loop.period)):
-        loop.joint_setpoint(stepped, zero)
-        xs.append(loop.endpoint())
-        errs.append(np.abs(stepped - loop.state.q)[list(STEP_JOINTS)])
-    step_ptp, _ = _ptp_and_frequency(np.array(xs), loop.period)
+    res, line = simulate(config, case, settings)
+    model = ArmModel(config)
+    period = float(res.t[1] - res.t[0])
+
+    def window(span: tuple[float, float]) -> NDArray[np.bool_]:
+        return (res.t >= span[0] - 1e-9) & (res.t < span[1] - 1e-9)
+
+    hold = window(line.hold)
+    ptp, freq = _ptp_and_frequency(res.endpoint[hold], period)
+    q_hold = res.q[hold].mean(axis=0)
+    track = window((0.5 * (line.track[0] + line.track[1]), line.track[1]))
+    u = line.back / TRACK_SPEED
+    speed = np.diff(res.endpoint[track] @ u) / period
+    track_ptp, _ = _ptp_and_frequency(res.endpoint[window(line.after)], period)
     margin = np.degrees(np.minimum(q_hold - model.lower, model.upper - q_hold))
+    pid = JointPid.from_config(config if settings.schedule else unscheduled(config), model)
     return HoldResult(
         case=case,
         q_deg=tuple(float(v) for v in np.degrees(q_hold)),
@@ -252,10 +195,10 @@ def run_case(config: HydroarmConfig, case: HoldCase, settings: SweepSettings) ->
                        if m < NEAR_LIMIT_DEG),
         ee_ptp_mm=ptp * 1e3,
         freq_hz=freq,
-        joint_ptp_deg=tuple(float(v) for v in np.degrees(np.ptp(q, axis=0))),
-        gain_factor=tuple(float(v) for v in loop.pid.schedule.factor(q_hold)),
-        step_error_deg=float(np.degrees(np.max(errs))),
-        step_ptp_mm=step_ptp * 1e3,
+        joint_ptp_deg=tuple(float(v) for v in np.degrees(np.ptp(res.q[hold], axis=0))),
+        gain_factor=tuple(float(v) for v in pid.schedule.factor(q_hold)),
+        track_speed_error_mm_s=float(np.max(np.abs(speed - TRACK_SPEED))) * 1e3,
+        track_ptp_mm=track_ptp * 1e3,
     )
 
 
@@ -357,16 +300,17 @@ def sweep(config: HydroarmConfig, cases: Sequence[HoldCase], settings: SweepSett
 def table(results: Sequence[HoldResult]) -> str:
     """Markdown table of the sweep, one row per case."""
     head = ("| case | reached by | held pose q1..q7 [deg] | at limit | endpoint p-p [mm] | "
-            "freq [Hz] | joint 2 p-p [deg] | gain s2 | step: error [deg] / p-p [mm] |")
+            "freq [Hz] | joint 2 p-p [deg] | gain s2 | slow move: speed error [mm/s] / "
+            "p-p after [mm] |")
     rows = [head, "|" + "---|" * 9]
     for r in results:
-        how = "joint move" if r.case.kind == "joint" else f"teleop, {r.case.method}"
+        how = "start here, nudge" if r.case.kind == "joint" else f"teleop, {r.case.method}"
         pose = ", ".join(f"{v:.0f}" for v in r.q_deg)
         lim = " ".join(n.replace("joint", "j") for n in r.at_limit) or "-"
         freq = "-" if r.freq_hz == 0 else "drift" if r.freq_hz < DRIFT_HZ else f"{r.freq_hz:.1f}"
         rows.append(f"| {r.case.name} | {how} | {pose} | {lim} | {r.ee_ptp_mm:.3f} | {freq} | "
                     f"{r.joint_ptp_deg[1]:.4f} | {r.gain_factor[1]:.2f} | "
-                    f"{r.step_error_deg:.3f} / {r.step_ptp_mm:.3f} |")
+                    f"{r.track_speed_error_mm_s:.1f} / {r.track_ptp_mm:.3f} |")
     return "\n".join(rows)
 
 
@@ -413,8 +357,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if all(r.worst_ptp_mm() <= args.limit_mm for r in results) else 1
 
 
-__all__ = ["ChainLoop", "HoldCase", "HoldResult", "SweepSettings", "all_cases", "joint_cases",
-           "main", "quick_cases", "run_case", "sweep", "table", "teleop_cases"]
+__all__ = ["HoldCase", "HoldResult", "SweepSettings", "all_cases", "joint_cases",
+           "main", "quick_cases", "run_case", "simulate", "sweep", "table", "teleop_cases",
+           "unscheduled"]
 
 
 if __name__ == "__main__":

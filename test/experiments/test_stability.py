@@ -16,7 +16,7 @@ from hydroarm_control.experiments import stability as st
 from hydroarm_control.model import load_config
 
 HOLD_LIMIT_MM = 2.0  # issue 11: <= 2 mm peak-to-peak at every pose of the sweep
-STEP_ERROR_DEG = 0.3  # a 1 deg setpoint step has converged to within this after 1.5 s
+TRACK_SPEED_ERROR_MM_S = 20.0  # the slow move's speed along its command: 50 +- 20 mm/s
 
 
 @pytest.fixture(scope="module")
@@ -39,10 +39,13 @@ def test_hold_is_still_at_limit_and_stretched_poses(quick_results, name) -> None
 
 
 @pytest.mark.parametrize("name", st.QUICK)
-def test_a_small_step_at_that_pose_converges_and_stays_still(quick_results, name) -> None:
+def test_a_slow_move_at_that_pose_tracks_and_stops_still(quick_results, name) -> None:
     r = quick_results[name]
-    assert r.step_error_deg <= STEP_ERROR_DEG
-    assert r.step_ptp_mm <= HOLD_LIMIT_MM
+    # 5 cm/s back the way the arm came: the speed along the command stays within 2 cm/s of it
+    # over the second half of the move (a ringing joint 2 makes it swing by ~1 m/s), and the
+    # hold after it is still
+    assert r.track_speed_error_mm_s <= TRACK_SPEED_ERROR_MM_S
+    assert r.track_ptp_mm <= HOLD_LIMIT_MM
 
 
 def test_the_subset_reaches_limits_and_the_stretched_arm(quick_results, config) -> None:
@@ -50,7 +53,7 @@ def test_the_subset_reaches_limits_and_the_stretched_arm(quick_results, config) 
     at_limit = [r for r in quick_results.values() if "joint2" in r.at_limit]
     assert len(at_limit) >= 5
     stretched = [r for r in quick_results.values() if r.q_deg[3] < 10.0]
-    assert len(stretched) >= 4
+    assert len(stretched) >= 5
     assert min(r.gain_factor[1] for r in quick_results.values()) < 0.25
 
 
@@ -62,33 +65,15 @@ def test_ablation_without_the_schedule_the_top_of_the_reach_oscillates(config) -
     assert 6.0 < r.freq_hz < 13.0
 
 
-def test_slow_move_from_the_top_of_the_reach_tracks_and_stops_still(config) -> None:
-    """Tracking at a stretched pose: after teleop into joint 2's limit, a slow endpoint move
-    (0.05 m/s down for 2 s) follows its line and the hold after it is still."""
-    loop = st.ChainLoop(config, "flow_optimization")
-    st.reach(loop, st._teleop("+z", 3.0))
-    for _ in range(150):
-        loop.command(np.zeros(3))
-    x0 = loop.endpoint()
-    v = np.array([0.0, 0.0, -0.05])
-    xs = []
-    for _ in range(200):
-        loop.command(v)
-        xs.append(loop.endpoint())
-    xs = np.array(xs)
-    # distance from the commanded line through x0 along v: bounded, and shrinking at the end
-    d = xs - x0
-    u = v / np.linalg.norm(v)
+def test_slow_move_from_the_top_of_the_reach_follows_its_line(config) -> None:
+    """Tracking at a stretched pose: after teleop into joint 2's limit, the slow move down stays
+    on its line (the endpoint path of the run, measured against the commanded direction)."""
+    case = next(c for c in st.quick_cases(config) if c.name == "teleop +z 3s")
+    res, line = st.simulate(config, case, st.SweepSettings())
+    during = (res.t >= line.track[0]) & (res.t < line.track[1])
+    x = res.endpoint[during]
+    u = line.back / np.linalg.norm(line.back)
+    d = x - x[0]
     off_line = np.linalg.norm(d - np.outer(d @ u, u), axis=1)
     assert off_line.max() < 0.02
-    assert off_line[-1] < 0.006
-    assert -d[-1, 2] == pytest.approx(0.1, abs=0.02)  # 2 s at 5 cm/s
-    # no ring on the move: the speed along the line over the last second stays near 5 cm/s
-    speed = np.diff(xs[100:] @ u) / loop.period
-    assert np.all(np.abs(speed - 0.05) < 0.02)
-    hold_x = []
-    for _ in range(300):
-        loop.command(np.zeros(3))
-        hold_x.append(loop.endpoint())
-    ptp = np.linalg.norm(np.ptp(np.array(hold_x)[150:], axis=0)) * 1e3
-    assert ptp <= HOLD_LIMIT_MM
+    assert d[-1] @ u == pytest.approx(st.TRACK_SPEED * st.TRACK_S, abs=0.02)
