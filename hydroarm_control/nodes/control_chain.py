@@ -49,7 +49,6 @@ from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import (
     ConversionError,
     EndpointVelocity,
-    JointSample,
     ValveCommand,
     seconds_to_ns,
 )
@@ -82,6 +81,17 @@ class ChainOptimizerNode(_Composed, FlowOptimizerNode):
 
 class ChainControllerNode(_Composed, ValveControllerNode):
     _handoff_name = "valve_controller"
+
+
+class _Rejections:
+    """Counts a rejected input on every core (what `reject` the receipt helpers call)."""
+
+    def __init__(self, *cores: Any) -> None:
+        self.cores = cores
+
+    def reject(self, topic: str, err: ConversionError) -> None:
+        for core in self.cores:
+            core.reject(topic, err)
 
 
 class DeadlineMonitor:
@@ -183,6 +193,8 @@ class ControlChainNode(PlannerNode):
         self.controller_node = ChainControllerNode(**node_kwargs)
         self.companions = (self.optimizer_node, self.controller_node)
         self.chain = ComposedChain(self.core, self.optimizer_node.core, self.controller_node.core)
+        self._all_cores = _Rejections(self.core, self.optimizer_node.core,
+                                      self.controller_node.core)
         period = float(self.get_parameter("control_period_s").value)
         counters = self.controller_node.core.counters
         self.deadline = DeadlineMonitor(counters, seconds_to_ns(period))
@@ -199,15 +211,13 @@ class ControlChainNode(PlannerNode):
         arrived = time.perf_counter_ns()
         self.gc.in_step = True
         now = self._now = ros_now_ns(self)
-        try:
-            sample = JointSample.from_msg(msg, self.names)
-        except ConversionError as err:  # each node counts it, as three subscribers would
-            for core in (self.core, self.optimizer_node.core, self.controller_node.core):
-                core.reject("joint_states", err)
+        # The nodes' own joint-state receipt (conversion, checks, clock warning); a rejection
+        # is counted by each node, as three subscribers would count it.
+        sample = self.mismatch.joint_sample(msg, self.names, self._all_cores, now)
+        if sample is None:
             self.log_core()  # the planner's first rejection of each reason, said once
             self.gc.after_step()
             return
-        self.mismatch.check("joint_states", sample.stamp_ns, now)
         if len(self._arrived_ns) > 16:
             self._arrived_ns.clear()
         self._arrived_ns[sample.stamp_ns] = arrived

@@ -97,21 +97,34 @@ def test_one_process_keeps_names_parameters_services_and_publishes_valve_first(
             probe.wait_until(lambda: len(probe.get(st)) >= 5 and len(probe.get(fe)) >= 5, 5.0,
                              "the observers' topics")
 
-            def valve_health() -> dict[str, str] | None:
+            # a bad joint state: no valve command, counted by each of the three nodes
+            bad_stamp = node.get_clock().now().nanoseconds
+            bad = JointSample(bad_stamp, names, q, np.zeros(arm.n)).to_msg()
+            bad.position[2] = float("nan")
+            js.publish(bad)
+
+            def health(name: str) -> dict[str, str] | None:
                 for m in reversed(probe.get(diag)):
-                    values = health_values(m, "valve_controller")
+                    values = health_values(m, name)
                     if values is not None:
                         return values
                 return None
 
+            def valve_health() -> dict[str, str] | None:
+                return health("valve_controller")
+
             probe.wait_until(lambda: (valve_health() or {}).get("steps_timed") == "5", 5.0,
                              "valve_controller health with the deadline counters")
+            for name in ("planner", "flow_optimizer", "valve_controller"):
+                probe.wait_until(lambda name=name: int((health(name) or {}).get(
+                    "rejected/joint_states/non_finite", 0)) == 1, 5.0, f"{name}'s rejection")
         except AssertionError as err:
             raise AssertionError(f"{err}\n{procs.logs()}") from None
         health = valve_health()
         assert health is not None and int(health["deadline_misses"]) <= 5
         assert int(health["latency_max_us"]) > 0
         valves = [ValveCommand.from_msg(m, names) for m in probe.get(valve)]
+        assert bad_stamp not in {v.stamp_ns for v in valves}
         answers = [v for v in valves if v.stamp_ns in stamps]
         assert [v.stamp_ns for v in answers] == stamps
         assert all(np.all(np.isfinite(v.opening)) for v in answers)
