@@ -32,8 +32,9 @@ import array
 import gc
 import os
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from geometry_msgs.msg import TwistStamped
@@ -49,30 +50,60 @@ from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import (
     ConversionError,
     EndpointVelocity,
+    JointSample,
     ValveCommand,
     seconds_to_ns,
 )
 
 # Topics a node of the composed chain does not subscribe to (the hand-off is a direct call).
 _HANDOFF = {
+    "planner": (),
     "flow_optimizer": (topics.JOINT_STATES.name, topics.EE_VELOCITY_CMD.name),
     "valve_controller": (topics.JOINT_STATES.name, topics.JOINT_SETPOINT.name),
 }
 
 
-def _skips(node_name: str, topic: str) -> bool:
-    return topic.rsplit("/", 1)[-1] in _HANDOFF.get(node_name, ())
-
-
 class _Composed:
-    """Mixin: the node does not subscribe to the topics the composed chain hands off."""
+    """Mixin of the composed chain's nodes: no subscription to the topics the chain hands off
+    (plus `skip`), and, given a `lock`, every callback of the node (subscriptions, timers,
+    services, parameter changes) runs holding it, so a step driven from another thread (the
+    composed hardware bridge's UDP thread) never interleaves with them."""
+
+    def __init__(self, *, lock: threading.RLock | None = None, skip: Sequence[str] = (),
+                 **node_kwargs: Any) -> None:
+        self._chain_lock = lock
+        self._skip = tuple(_HANDOFF.get(self._handoff_name, ())) + tuple(skip)
+        super().__init__(**node_kwargs)  # type: ignore[call-arg]
+
+    def _locked(self, callback: Any) -> Any:
+        lock = self._chain_lock
+        if lock is None:
+            return callback
+
+        def run(*args: Any, **kwargs: Any) -> Any:
+            with lock:
+                return callback(*args, **kwargs)
+        return run
 
     def create_subscription(self, msg_type: Any, topic: str, callback: Any, *args: Any,
                             **kwargs: Any) -> Any:
-        if _skips(self._handoff_name, topic):  # type: ignore[attr-defined]
+        if topic.rsplit("/", 1)[-1] in self._skip:
             return None
         return super().create_subscription(  # type: ignore[misc]
-            msg_type, topic, callback, *args, **kwargs)
+            msg_type, topic, self._locked(callback), *args, **kwargs)
+
+    def create_timer(self, period: float, callback: Any, *args: Any, **kwargs: Any) -> Any:
+        return super().create_timer(period, self._locked(callback),  # type: ignore[misc]
+                                    *args, **kwargs)
+
+    def create_service(self, srv_type: Any, name: str, callback: Any, *args: Any,
+                       **kwargs: Any) -> Any:
+        return super().create_service(srv_type, name, self._locked(callback),  # type: ignore[misc]
+                                      *args, **kwargs)
+
+    def add_on_set_parameters_callback(self, callback: Any) -> Any:
+        return super().add_on_set_parameters_callback(  # type: ignore[misc]
+            self._locked(callback))
 
 
 class ChainOptimizerNode(_Composed, FlowOptimizerNode):
@@ -184,13 +215,25 @@ class _Messages:
         return m
 
 
-class ControlChainNode(PlannerNode):
-    """The planner node, owning the optimizer and controller nodes of the same process."""
+class ControlChainNode(_Composed, PlannerNode):
+    """The planner node, owning the optimizer and controller nodes of the same process.
 
-    def __init__(self, *, gc_outside_step: bool = True, **node_kwargs: Any) -> None:
-        super().__init__(**node_kwargs)
-        self.optimizer_node = ChainOptimizerNode(**node_kwargs)
-        self.controller_node = ChainControllerNode(**node_kwargs)
+    `external_states`: joint states come from a node of this process by `on_sample_in`, not
+    from the joint_states topic (the composed hardware bridge); then every callback of the
+    three nodes holds one lock, and `valve_sink` gets each valve command before it is
+    published.
+    """
+
+    _handoff_name = "planner"
+
+    def __init__(self, *, gc_outside_step: bool = True, external_states: bool = False,
+                 **node_kwargs: Any) -> None:
+        lock = threading.RLock() if external_states else None
+        skip = (topics.JOINT_STATES.name,) if external_states else ()
+        super().__init__(lock=lock, skip=skip, **node_kwargs)
+        self.valve_sink: Callable[[ValveCommand], None] | None = None
+        self.optimizer_node = ChainOptimizerNode(lock=lock, **node_kwargs)
+        self.controller_node = ChainControllerNode(lock=lock, **node_kwargs)
         self.companions = (self.optimizer_node, self.controller_node)
         self.chain = ComposedChain(self.core, self.optimizer_node.core, self.controller_node.core)
         self._all_cores = _Rejections(self.core, self.optimizer_node.core,
@@ -218,6 +261,22 @@ class ControlChainNode(PlannerNode):
             self.log_core()  # the planner's first rejection of each reason, said once
             self.gc.after_step()
             return
+        self._step(sample, now, arrived)
+
+    def on_sample_in(self, sample: JointSample, arrived_ns: int | None = None) -> None:
+        """A joint state handed in by a node of this process (the composed bridge), from any
+        thread: the same step as a joint_states message, holding the chain's lock."""
+        arrived = time.perf_counter_ns() if arrived_ns is None else arrived_ns
+        lock = self._chain_lock
+        if lock is None:
+            raise RuntimeError("on_sample_in needs ControlChainNode(external_states=True)")
+        with lock:
+            self.gc.in_step = True
+            now = self._now = ros_now_ns(self)
+            self.mismatch.check("joint_states", sample.stamp_ns, now)
+            self._step(sample, now, arrived)
+
+    def _step(self, sample: JointSample, now: int | None, arrived: int) -> None:
         if len(self._arrived_ns) > 16:
             self._arrived_ns.clear()
         self._arrived_ns[sample.stamp_ns] = arrived
@@ -231,6 +290,8 @@ class ControlChainNode(PlannerNode):
         now = self._now if self._now is not None else ros_now_ns(self)
         opt, ctl = self.chain.hand_off(out, now)
         if ctl is not None:
+            if self.valve_sink is not None:  # the composed bridge: UDP out before anything
+                self.valve_sink(ctl.command)
             self.controller_node.pub.publish(self.messages.valve_command(ctl.command))
             self._time(out.command.stamp_ns)
             if self.controller_node.core.events:

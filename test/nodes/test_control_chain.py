@@ -140,3 +140,55 @@ def test_one_process_keeps_names_parameters_services_and_publishes_valve_first(
         first_valve = probe.timed(valve)[0][0]
         first_setpoint = probe.timed(sp)[0][0]
         assert first_valve <= first_setpoint + 0.05
+
+
+def test_joint_states_handed_in_from_another_thread_give_the_valve_command_first(
+        arm: ArmModel) -> None:
+    """external_states (the composed bridge): no joint_states subscription; a sample handed in
+    from another thread runs the step under the chain's lock, the valve sink gets the command
+    before the valve_command topic does, and the executor's callbacks keep running."""
+    import threading
+    import time
+
+    from hydroarm_control.nodes.control_chain import ControlChainNode
+
+    with ros_session() as ros:
+        probe = ros.probe()
+        valve = probe.subscribe(topics.VALVE_COMMAND, JointState)
+        node = ControlChainNode(external_states=True, **ros.kwargs())
+        ros.add(node)
+        for other in node.companions:
+            ros.add(other)
+        sunk: list[tuple[int, float]] = []
+        node.valve_sink = lambda cmd: sunk.append((cmd.stamp_ns, time.monotonic()))
+        probe.wait_until(lambda: probe.node.count_publishers(
+            topics.VALVE_COMMAND.resolve("/hydroarm")) >= 1, 10.0, "the chain")
+        assert probe.node.count_subscribers(topics.JOINT_STATES.resolve("/hydroarm")) == 0
+        q = np.array(arm.config.planner.start_joints)
+        stamps: list[int] = []
+
+        def feed() -> None:
+            for _ in range(20):
+                t = node.get_clock().now().nanoseconds
+                stamps.append(t)
+                node.on_sample_in(JointSample(t, arm.joint_names, q, np.zeros(arm.n)))
+                time.sleep(0.01)
+
+        worker = threading.Thread(target=feed)
+        worker.start()
+        worker.join(10.0)
+        probe.wait_until(lambda: len([m for m in probe.get(valve)
+                                      if ValveCommand.from_msg(m, arm.joint_names).stamp_ns
+                                      in stamps]) == 20, 10.0, "20 valve commands")
+        assert [s for s, _ in sunk] == stamps
+        received = {ValveCommand.from_msg(m, arm.joint_names).stamp_ns: t
+                    for t, m in probe.timed(valve)}
+        assert all(t_sink <= received[s] for s, t_sink in sunk)
+        assert node.controller_node.core.counters["steps_timed"] == 20
+        plain = ControlChainNode(**ros.kwargs())  # joint states from the topic
+        try:
+            with pytest.raises(RuntimeError):
+                plain.on_sample_in(JointSample(stamps[-1], arm.joint_names, q, np.zeros(arm.n)))
+        finally:
+            for n in (*plain.companions, plain):
+                n.destroy_node()
