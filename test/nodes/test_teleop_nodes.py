@@ -18,6 +18,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from hydroarm_control.model import ArmModel
+from hydroarm_control.nodes.common import ParameterError
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
 from hydroarm_control.nodes.planner import PlannerNode
 from hydroarm_control.nodes.valve_controller import ValveControllerNode
@@ -151,3 +152,51 @@ def test_zero_stamp_twists_on_cmd_twist_and_cmd_vel_move_the_arm_and_stop_ramped
     # Nowhere did the command step: every change within a_max dt (ramps up and down).
     dv = np.linalg.norm(np.diff(v_cmd, axis=0), axis=1)
     assert dv.max() <= a_max * T / S + 1e-9
+
+
+class _Log:
+    """Stands in for a node's logger: keeps the lines by severity."""
+
+    def __init__(self) -> None:
+        self.lines: dict[str, list[str]] = {"info": [], "warning": []}
+
+    def info(self, line: str) -> None:
+        self.lines["info"].append(line)
+
+    def warning(self, line: str) -> None:
+        self.lines["warning"].append(line)
+
+
+def test_a_fixed_cmd_vel_type_or_publishers_of_both_types_are_warned_about_once() -> None:
+    with ros_session() as ros:
+        fixed = PlannerNode(**ros.kwargs(cmd_vel_type="twist"))
+        mixed = PlannerNode(**ros.kwargs(cmd_vel_type="auto"))
+        # Another participant publishes TwistStamped, a third Twist, on cmd_vel.
+        with ros_session(ros.domain_id) as a, ros_session(ros.domain_id) as b:
+            a.probe("stamped").publisher(topics.CMD_VEL, TwistStamped)
+            b.probe("plain").publisher(topics.CMD_VEL, Twist)
+            name = topics.CMD_VEL.resolve()
+            probe = ros.probe()
+            probe.wait_until(lambda: probe.node.count_publishers(name) >= 2, 10.0,
+                             "both cmd_vel publishers")
+            logs = {}
+            for key, node in (("fixed", fixed), ("mixed", mixed)):
+                logs[key] = _Log()
+                node.get_logger = lambda log=logs[key]: log  # type: ignore[method-assign]
+                for _ in range(10):
+                    node.check_cmd_vel_type()
+        # Fixed to Twist: the TwistStamped publisher is named once, the type stays.
+        assert fixed.cmd_vel_type == "twist" and len(logs["fixed"].lines["warning"]) == 1
+        assert "twist_stamped" in logs["fixed"].lines["warning"][0]
+        # Auto with both types at once: keeps its type, warns once, does not flip-flop.
+        assert mixed.cmd_vel_type == "twist" and len(logs["mixed"].lines["warning"]) == 1
+        assert logs["mixed"].lines["info"] == []
+        fixed.destroy_node()
+        mixed.destroy_node()
+
+
+def test_a_stream_hold_longer_than_the_hold_is_refused_at_start_up() -> None:
+    with ros_session() as ros:
+        with pytest.raises(ParameterError) as err:
+            PlannerNode(**ros.kwargs(teleop_timeout_s=0.3, teleop_stream_timeout_s=0.5))
+        assert "teleop_stream_timeout_s" in str(err.value) and "0.5" in str(err.value)
