@@ -220,3 +220,19 @@ def test_ending_teleop_blends_back_to_the_eq37_target_stream_continuously_and_ca
     np.testing.assert_allclose(v[caught:], ref[caught:], atol=1e-12)
     assert not any(o.ramped for o in outs[caught:]) and not core.ramping
     assert sum("ramp finished" in e for e in core.events) == 1
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, "fast", 1000.0])
+def test_the_acceleration_limit_is_read_and_validated_once_from_the_config(
+        tmp_path, value: object) -> None:
+    import yaml
+
+    from hydroarm_control.model import ConfigError, default_config_path, load_config
+
+    data = yaml.safe_load(default_config_path().read_text(encoding="utf-8"))
+    assert load_config().planner.max_acceleration == data["planner"]["max_acceleration_m_s2"]
+    data["planner"]["max_acceleration_m_s2"] = value
+    path = tmp_path / "hydroarm.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    with pytest.raises(ConfigError, match="planner.max_acceleration_m_s2"):
+        load_config(path)
