@@ -23,6 +23,9 @@ arm:
     - {name: joint7, label: wrist roll,   theta_offset_deg: 0,   d_mm: 277,  a_mm: 0,   alpha_deg: 0,   limits_deg: [-135, 135]}
   # Not in the paper (assumed): joint speed limits used by the optimal method and the simulator.
   velocity_limits_deg_s: [60, 60, 60, 60, 90, 90, 120]
+  # Not in the paper (assumed): joint acceleration limits (ArmModel.acceleration_limits); the
+  # ramp every restart / resume starts with (docs/nodes.md, "Safety envelope").
+  acceleration_limits_deg_s2: [300, 300, 300, 300, 450, 450, 600]
 
 # Table 2: driving mechanism of each joint. Linear cylinders sit on the rotating guide-bar
 # mechanism of Figure 3 (eqs 4-7): b = |C_iB_i|, c = |C_iD_i|, beta_i = q_i + phi_i.
@@ -144,3 +147,20 @@ optimal:
   time_budget_ms: 5.0              # solves using more CPU fall back to anti_saturation_flow_optimization (0: off)
   solver: daqp                     # QP backend, chosen by benchmark (docs/optimal.md)
   max_iterations: 200              # solver iteration cap; hitting it also falls back
+
+# Safety envelope (issue 12; docs/nodes.md, "Safety envelope"): the last check before the valves,
+# applied by valve_controller, by hardware_bridge and by sim_plant's command input. What fails is
+# rejected, counted, logged once and never used (the step then gets null valves, never motion).
+# Assumed values, checked against the five reference runs (bags/reference, measured with
+# scripts/envelope_margins.py): there |q_dot| <= 0.67 x limit, a state moved <= 0.67 x limit x dt,
+# setpoints moved <= 0.78 x limit x dt and reached 4.3 deg past a limit (pseudo_inverse, which has
+# no joint-limit handling), valve commands changed <= 59 /s. Nothing below is hit by them.
+safety:
+  state_position_margin_deg: 2.0     # a joint state beyond the limits +- this is implausible
+  state_velocity_scale: 2.0          # |q_dot| beyond this x velocity limit is implausible
+  state_jump_margin_deg: 1.0         # |dq| between two states beyond scale x limit x dt + this
+  setpoint_position_margin_deg: 10.0 # a setpoint beyond the limits +- this is rejected
+  setpoint_velocity_scale: 1.5       # |q_dot_set| beyond this x velocity limit is rejected
+  setpoint_rate_scale: 1.5           # |dq_set| / dt beyond this x velocity limit (+ margin)
+  setpoint_rate_margin_deg: 0.5      # slack of the setpoint rate check per step
+  valve_rate_per_s: 80.0             # |du| / dt of a valve command: 0 -> 1 takes >= 12.5 ms

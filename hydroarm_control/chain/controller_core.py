@@ -10,6 +10,14 @@ gap). The valve command is stamped t. Valves go to null (0, closed centre: the c
   node's timer (`check_stale`) when joint states stop arriving or setpoints stop arriving for
   `setpoint_timeout` after they had started; the reason is given once in `events` and counted;
 - if the PID ever returned a non-finite value (counted; nothing non-finite leaves this core).
+
+The safety envelope (`hydroarm_control.safety`, config/hydroarm.yaml `safety:`) is checked
+before any stamp is accepted: an implausible joint state or a setpoint outside the limits or the
+setpoint rate is rejected (counted as rejected/<topic>/<reason>, logged once per reason) and never
+paired, so it can neither move the valves nor make the real message of its stamp look like a
+repeat. A step without a valid pair gets no command: the plant's step timeout, this core's stale
+timer and the bridge's watchdog null the valves. Every command leaves rate-limited
+(`valve_rate_per_s`); null always passes at once.
 """
 
 from __future__ import annotations
@@ -22,6 +30,13 @@ import numpy as np
 
 from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
+from hydroarm_control.safety import (
+    EnvelopeLimits,
+    EnvelopeViolation,
+    SetpointCheck,
+    StateCheck,
+    ValveRateLimiter,
+)
 from hydroarm_msgs_py.convert import (
     ConversionError,
     JointSample,
@@ -47,6 +62,7 @@ class ControllerSettings:
     stale_timeout_ns: int  # joint state older than this (node clock): null valves
     setpoint_timeout_ns: int  # no setpoint for this long after the first one: null valves
     stamps: StampPolicy
+    envelope: EnvelopeLimits | None = None  # None: the shipped config's `safety:` envelope
 
 
 @dataclass(frozen=True)
@@ -75,20 +91,37 @@ class ControllerCore:
         self._last_js_ns: int | None = None  # node clock at the newest joint state
         self._last_sp_ns: int | None = None  # node clock at the newest setpoint
         self._stale: str | None = None  # why the valves are nulled by the timer, if they are
+        envelope = settings.envelope
+        if envelope is None:
+            from hydroarm_control.model.config import load_config
+
+            envelope = EnvelopeLimits.from_config(load_config())
+        self.envelope = envelope
+        horizon = int(settings.max_gap * 1e9)
+        self._state_check = StateCheck(envelope, horizon)
+        self._setpoint_check = SetpointCheck(envelope, horizon)
+        self._valves = ValveRateLimiter(len(self.names), envelope.valve_rate)
+        self._logged: set[str] = set()
 
     def reject(self, topic: str, err: ConversionError) -> None:
         self.counters.reject(topic, err.reason)
+        if isinstance(err, EnvelopeViolation) and err.reason not in self._logged:
+            self._logged.add(err.reason)
+            self.events.append(f"{topic} rejected by the safety envelope ({err.reason}): "
+                               f"{err.detail}; not used (logged once per reason, counted)")
 
     # ---- inputs ---------------------------------------------------------------------------
 
     def on_joint_state(self, sample: JointSample, now_ns: int | None
                        ) -> ControllerOutput | None:
         try:
+            self._state_check.check(sample.stamp_ns, sample.position, sample.velocity)
             if self._js_guard.check(sample.stamp_ns, now_ns):
                 return None
         except ConversionError as err:
             self.reject("joint_states", err)
             return None
+        self._state_check.commit(sample.stamp_ns, sample.position)
         self._states.put(sample.stamp_ns, sample)
         self._last_js_ns = now_ns
         if not len(self._pending):
@@ -100,10 +133,22 @@ class ControllerCore:
     def on_setpoint(self, setpoint: JointSetpoint, now_ns: int | None
                     ) -> ControllerOutput | None:
         try:
+            if not setpoint.hold:
+                assert setpoint.position is not None
+                measured = self._states.latest_at_or_before(setpoint.stamp_ns)
+                self._setpoint_check.check(
+                    setpoint.stamp_ns, setpoint.position, setpoint.velocity,
+                    None if measured is None else (measured[0], measured[1].position),
+                    self.settings.period)
             repeat = self._sp_guard.check(setpoint.stamp_ns, now_ns)
         except ConversionError as err:
             self.reject("joint_setpoint", err)
             return None
+        if setpoint.hold:
+            self._setpoint_check.reset()  # after a hold the next setpoint may start anywhere
+        elif not repeat:
+            assert setpoint.position is not None
+            self._setpoint_check.commit(setpoint.stamp_ns, setpoint.position)
         self._last_sp_ns = now_ns
         if repeat:
             last = self._last
@@ -187,10 +232,17 @@ class ControllerCore:
             return self._remember(self._null(t, "non_finite"))
         self._last_step_ns = t
         self.counters.inc("steps")
-        return self._remember(ControllerOutput(
-            ValveCommand(t, self.names, np.clip(u, -1.0, 1.0)), "pid"))
+        limited_before = self._valves.limited
+        u = self._valves.limit(np.clip(u, -1.0, 1.0), dt)
+        if self._valves.limited > limited_before:
+            if self.counters.inc("valve_rate_limited") == 1:
+                self.events.append(
+                    f"valve command rate-limited to {self.envelope.valve_rate:g} /s "
+                    "(safety.valve_rate_per_s; counted as valve_rate_limited, logged once)")
+        return self._remember(ControllerOutput(ValveCommand(t, self.names, u), "pid"))
 
     def _null(self, stamp_ns: int, reason: str) -> ControllerOutput:
+        self._valves.reset()
         self.counters.inc("null_commands")
         return ControllerOutput(ValveCommand.null(stamp_ns, self.names), reason)
 

@@ -58,6 +58,7 @@ class ArmModel:
         self.lower = np.array(config.lower_limits)
         self.upper = np.array(config.upper_limits)
         self.velocity_limits = np.array([j.velocity_limit for j in config.joints])
+        self.acceleration_limits = np.array([j.acceleration_limit for j in config.joints])
         for a in (self.lower, self.upper, self.velocity_limits):
             a.setflags(write=False)
         self.joint_names = config.joint_names

@@ -201,6 +201,7 @@ class JointConfig:
     lower: float  # [rad]
     upper: float  # [rad]
     velocity_limit: float  # [rad/s] (assumed, not in the paper)
+    acceleration_limit: float = math.inf  # [rad/s^2] (assumed, not in the paper)
 
 
 CylinderKind = Literal["swing", "linear"]
@@ -292,6 +293,20 @@ class DynamicsConfig:
     payload: float  # [kg]
 
 
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The safety envelope before the valves (`safety:`, issue 12, docs/nodes.md), SI."""
+
+    state_position_margin: float  # [rad] joint states beyond the limits +- this: implausible
+    state_velocity_scale: float  # [-] |q_dot| beyond this x velocity limit: implausible
+    state_jump_margin: float  # [rad] slack of the step-to-step position jump check
+    setpoint_position_margin: float  # [rad] setpoints beyond the limits +- this: rejected
+    setpoint_velocity_scale: float  # [-] |q_dot_set| beyond this x velocity limit: rejected
+    setpoint_rate_scale: float  # [-] |dq_set|/dt beyond this x velocity limit: rejected
+    setpoint_rate_margin: float  # [rad] slack of the setpoint rate check per step
+    valve_rate: float  # [1/s] largest |du|/dt of a valve command
+
+
 OPTIMAL_SOLVERS = ("daqp",)  # QP backends of hydroarm_control.resolution.optimal.SOLVERS
 
 
@@ -323,6 +338,7 @@ class HydroarmConfig:
     planner: PlannerConfig
     dynamics: DynamicsConfig
     optimal: OptimalConfig
+    safety: SafetyConfig
     source: str = field(default="", compare=False)
 
     @property
@@ -374,6 +390,7 @@ def parse_config(root: Section) -> HydroarmConfig:
         planner=_parse_planner(root.section("planner")),
         dynamics=_parse_dynamics(root.section("dynamics_assumed")),
         optimal=_parse_optimal(root.section("optimal")),
+        safety=_parse_safety(root.section("safety")),
         source=root.source,
     )
 
@@ -381,8 +398,9 @@ def parse_config(root: Section) -> HydroarmConfig:
 def _parse_joints(arm: Section) -> tuple[JointConfig, ...]:
     rows = arm.sections("joints", N_JOINTS)
     vlims = arm.numbers("velocity_limits_deg_s", N_JOINTS, lo=0.0, lo_open=True)
+    alims = arm.numbers("acceleration_limits_deg_s2", N_JOINTS, lo=0.0, lo_open=True)
     joints = []
-    for row, vlim in zip(rows, vlims):
+    for row, vlim, alim in zip(rows, vlims, alims):
         lo, hi = row.numbers("limits_deg", 2, lo=-360.0, hi=360.0)
         if not lo < hi:
             raise row.error("limits_deg", [lo, hi], "[lower, upper] with lower < upper")
@@ -397,6 +415,7 @@ def _parse_joints(arm: Section) -> tuple[JointConfig, ...]:
                 lower=math.radians(lo),
                 upper=math.radians(hi),
                 velocity_limit=math.radians(vlim),
+                acceleration_limit=math.radians(alim),
             )
         )
     names = [j.name for j in joints]
@@ -517,4 +536,20 @@ def _parse_dynamics(sec: Section) -> DynamicsConfig:
         link_masses=sec.numbers("link_masses_kg", N_JOINTS, lo=0.0, lo_open=True),
         link_radius=sec.number("link_radius_m", lo=0.0, lo_open=True),
         payload=sec.number("payload_kg", lo=0.0),
+    )
+
+
+def _parse_safety(sec: Section) -> SafetyConfig:
+    def deg(name: str, hi: float) -> float:
+        return math.radians(sec.number(name, lo=0.0, hi=hi))
+
+    return SafetyConfig(
+        state_position_margin=deg("state_position_margin_deg", 30.0),
+        state_velocity_scale=sec.number("state_velocity_scale", lo=1.0, hi=100.0),
+        state_jump_margin=deg("state_jump_margin_deg", 30.0),
+        setpoint_position_margin=deg("setpoint_position_margin_deg", 30.0),
+        setpoint_velocity_scale=sec.number("setpoint_velocity_scale", lo=1.0, hi=100.0),
+        setpoint_rate_scale=sec.number("setpoint_rate_scale", lo=1.0, hi=100.0),
+        setpoint_rate_margin=deg("setpoint_rate_margin_deg", 30.0),
+        valve_rate=sec.number("valve_rate_per_s", lo=0.0, lo_open=True, hi=1.0e6),
     )

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from hydroarm_control.chain.controller_core import ControllerCore, ControllerSettings
 from hydroarm_control.chain.stamps import StampPolicy
-from hydroarm_control.model import ArmModel
+from hydroarm_control.model import ArmModel, load_config
+from hydroarm_control.safety import EnvelopeLimits
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py.convert import JointSample, JointSetpoint
 
@@ -73,7 +76,9 @@ def test_the_pid_dt_is_the_stamp_difference_and_a_gap_resets_it() -> None:
 
 
 def test_commands_are_clipped_to_the_valve_range_and_non_finite_pid_output_nulls() -> None:
-    core = _core(RecordingPid(output=np.array([3.0, -2.0, 0.5, 0, 0, 0, 0])))
+    # (the valve rate limit of the safety envelope is test/safety's subject: off here)
+    fast = replace(EnvelopeLimits.from_config(load_config()), valve_rate=1e9)
+    core = _core(RecordingPid(output=np.array([3.0, -2.0, 0.5, 0, 0, 0, 0])), envelope=fast)
     core.on_joint_state(_js(T), T)
     out = core.on_setpoint(_sp(T), T)
     np.testing.assert_array_equal(out.command.opening, [1.0, -1.0, 0.5, 0, 0, 0, 0])
@@ -135,6 +140,9 @@ def test_the_real_pid_through_the_core_stays_in_range_over_random_inputs(arm: Ar
         core.on_joint_state(JointSample(t, arm.joint_names, q, rng.normal(0, 1, 7)), t)
         out = core.on_setpoint(JointSetpoint(t, arm.joint_names, q + rng.normal(0, 0.3, 7),
                                              rng.normal(0, 1, 7)), t)
+        if out is None:  # a random jump the safety envelope refused: counted, never used
+            assert core.counters["rejected"] > 0
+            continue
         u = out.command.opening
         assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0)
 
