@@ -105,10 +105,13 @@ class ControllerCore:
 
     def reject(self, topic: str, err: ConversionError) -> None:
         self.counters.reject(topic, err.reason)
-        if isinstance(err, EnvelopeViolation) and err.reason not in self._logged:
-            self._logged.add(err.reason)
-            self.events.append(f"{topic} rejected by the safety envelope ({err.reason}): "
-                               f"{err.detail}; not used (logged once per reason, counted)")
+        key = f"{topic}/{err.reason}"
+        if key in self._logged:
+            return
+        self._logged.add(key)
+        by = "the safety envelope" if isinstance(err, EnvelopeViolation) else "the input checks"
+        self.events.append(f"{topic} rejected by {by} ({err.reason}): {err.detail}; not used "
+                           "(logged once per reason, counted)")
 
     # ---- inputs ---------------------------------------------------------------------------
 

@@ -35,6 +35,7 @@ from rclpy.timer import Timer
 
 from hydroarm_control.chain.stamps import StampPolicy
 from hydroarm_control.model.errors import ConfigError, HydroarmError
+from hydroarm_control.safety import EnvelopeLimits, EnvelopeViolation, StateCheck
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import ConversionError, JointSample, health_msg, seconds_to_ns
 
@@ -227,16 +228,27 @@ STAMP_SPECS = (
     ParamSpec("stamp_max_age_s", 1.0,
               "Inputs stamped older than this [s] by the node clock are rejected (0: off).",
               lo=0.0, hi=3600.0),
+    ParamSpec("stamp_max_lead_s", 0.05,
+              "Under use_sim_time inputs stamped further than this [s] ahead of the node clock "
+              "are rejected (docs/lockstep.md, recovery rule).",
+              lo=0.0, hi=3600.0),
 )
 
 
-def stamp_policy(p: Mapping[str, Any]) -> StampPolicy:
-    """The StampPolicy of a node's declared STAMP_SPECS parameters."""
-    return StampPolicy(seconds_to_ns(p["stamp_max_future_s"]), seconds_to_ns(p["stamp_max_age_s"]))
+def stamp_policy(p: Mapping[str, Any], sim_time: bool = False) -> StampPolicy:
+    """The StampPolicy of a node's declared STAMP_SPECS parameters (`sim_time`: the node runs
+    on the plant's step clock, so inputs beyond the lead are rejected)."""
+    return StampPolicy(seconds_to_ns(p["stamp_max_future_s"]), seconds_to_ns(p["stamp_max_age_s"]),
+                       max_lead_ns=seconds_to_ns(p["stamp_max_lead_s"]), reject_ahead=sim_time)
 
 
 # ------------------------------------------------------------------------------------------
 # Time
+
+
+def sim_time_of(node: Node) -> bool:
+    """The node's use_sim_time (it runs on the plant's /clock)."""
+    return bool(node.get_parameter("use_sim_time").value)
 
 
 def ros_now_ns(node: Node) -> int | None:
@@ -296,11 +308,24 @@ def log_events(node: Node, events: list[str], *, warn: bool = False) -> None:
 
 
 class ClockMismatchWarner:
-    """Warns once when input stamps are wildly off the node clock (use_sim_time mismatch)."""
+    """Warns once when input stamps are wildly off the node clock (use_sim_time mismatch).
 
-    def __init__(self, node: Node) -> None:
+    With `plausible` (planner, flow_optimizer) every joint state also passes the safety
+    envelope's plausibility check (hydroarm_control.safety.StateCheck) before the core sees it:
+    an implausible one is counted on the core as rejected/joint_states/<reason>, logged once per
+    reason and never reaches the core, so it cannot take the stamp of the real one."""
+
+    def __init__(self, node: Node, plausible: bool = False) -> None:
         self._node = node
         self._warned = False
+        self._state_check: StateCheck | None = None
+        self._logged: set[str] = set()
+        if plausible:
+            from hydroarm_control.model.config import load_config
+
+            cfg = load_config()
+            self._state_check = StateCheck(EnvelopeLimits.from_config(cfg),
+                                           seconds_to_ns(5.0 * cfg.planner.control_period))
 
     def check(self, topic: str, stamp_ns: int, now_ns: int | None) -> None:
         if self._warned or now_ns is None:
@@ -319,9 +344,18 @@ class ClockMismatchWarner:
         (None), a good one is checked against the node clock."""
         try:
             sample = JointSample.from_msg(msg, names)
+            if self._state_check is not None:
+                self._state_check.check(sample.stamp_ns, sample.position, sample.velocity)
         except ConversionError as err:
             core.reject("joint_states", err)
+            if isinstance(err, EnvelopeViolation) and err.reason not in self._logged:
+                self._logged.add(err.reason)
+                self._node.get_logger().warning(
+                    f"joint_states rejected by the safety envelope ({err.reason}): {err.detail}; "
+                    "not used (logged once per reason, counted)")
             return None
+        if self._state_check is not None:
+            self._state_check.commit(sample.stamp_ns, sample.position)
         self.check("joint_states", sample.stamp_ns, now_ns)
         return sample
 

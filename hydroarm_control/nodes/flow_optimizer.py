@@ -42,6 +42,7 @@ from hydroarm_control.nodes.common import (
     log_events,
     ros_now_ns,
     run_node,
+    sim_time_of,
     stamp_policy,
     steady_timer,
 )
@@ -122,7 +123,7 @@ class FlowOptimizerNode(Node):
             halt_manipulability=p["halt_manipulability"],
             joint_state_timeout_ns=seconds_to_ns(p["joint_state_timeout_s"]),
             command_timeout_ns=seconds_to_ns(p["command_timeout_s"]),
-            stamps=stamp_policy(p)))
+            stamps=stamp_policy(p, sim_time_of(self))))
         prefix = p["prefix"]
         self.setpoint_pub = self.create_publisher(
             JointState, topics.JOINT_SETPOINT.resolve(prefix), qos.profile(topics.JOINT_SETPOINT))
@@ -145,7 +146,7 @@ class FlowOptimizerNode(Node):
                             self.on_pause)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.status_timer = steady_timer(self, 0.1, self.on_status_timer)
-        self.mismatch = ClockMismatchWarner(self)
+        self.mismatch = ClockMismatchWarner(self, plausible=True)
         self.health = Health(self, self.health_values, self.health_level)
         self.get_logger().info(
             f"flow_optimizer up: method {p['method']}, Q_f {p['q_f_lpm']} L/min, Q_max "

@@ -37,6 +37,7 @@ from hydroarm_control.nodes.common import (
     log_events,
     ros_now_ns,
     run_node,
+    sim_time_of,
     stamp_policy,
     steady_timer,
 )
@@ -113,7 +114,7 @@ class PlannerNode(Node):
             k_v=p["k_v"], max_speed=p["max_speed_m_s"],
             teleop_timeout_ns=seconds_to_ns(p["teleop_timeout_s"]),
             target_timeout_ns=seconds_to_ns(target_timeout),
-            stamps=stamp_policy(p),
+            stamps=stamp_policy(p, sim_time_of(self)),
             frame_id=self.frame_id,
             teleop_stream_timeout_ns=seconds_to_ns(p["teleop_stream_timeout_s"]),
             teleop_window=TeleopWindow(seconds_to_ns(p["teleop_stamp_max_age_s"]),
@@ -142,7 +143,7 @@ class PlannerNode(Node):
         self.cmd_vel_timer = steady_timer(self, CMD_VEL_CHECK_S, self.check_cmd_vel_type)
         self.wait_timer = steady_timer(self, p["target_wait_s"], self.on_wait_timeout)
         self.wait_timer.cancel()
-        self.mismatch = ClockMismatchWarner(self)
+        self.mismatch = ClockMismatchWarner(self, plausible=True)
         self.health = Health(self, self.core.counters.snapshot, self.health_level)
         self.get_logger().info(
             f"planner up: eq 37 k_v={p['k_v']} 1/s, max {p['max_speed_m_s']} m/s, "

@@ -33,6 +33,7 @@ from hydroarm_control.nodes.common import (
     log_events,
     ros_now_ns,
     run_node,
+    sim_time_of,
     stamp_policy,
 )
 from hydroarm_control.valve_control import JointPid
@@ -75,7 +76,7 @@ class ValveControllerNode(Node):
             period=period, max_gap=p["max_gap_s"] or 5.0 * period,
             stale_timeout_ns=seconds_to_ns(p["stale_timeout_s"]),
             setpoint_timeout_ns=seconds_to_ns(p["setpoint_timeout_s"]),
-            stamps=stamp_policy(p)))
+            stamps=stamp_policy(p, sim_time_of(self))))
         prefix = p["prefix"]
         self.pub = self.create_publisher(JointState, topics.VALVE_COMMAND.resolve(prefix),
                                          qos.profile(topics.VALVE_COMMAND))
