@@ -16,11 +16,15 @@ hardware_bridge:
     peer_address: 127.0.0.1      # the target's address; datagrams from anywhere else are dropped
     peer_port: 25000             # the target's UDP port; datagrams from any other port are dropped
     state_timeout_s: 0.05        # no valid state for this long: stale status (diagnostics ERROR)
-    command_timeout_s: 0.1       # no valid ROS command for this long: null valves to the target
+    command_timeout_s: 0.1       # no valid ROS command for this long: WARN, logged; and the
+                                 # oldest command stamp accepted
+    command_deadline_s: 0.015    # no valid ROS command this long after the previous one (1.5
+                                 # control periods: one missed): null valves to the target at once
     max_state_age_s: 0.05        # a state older than this (sender timestamp) is dropped as stale
     clock: relative              # relative: learn the target's clock offset; synchronized: PTP/NTP
     clock_window_s: 2.0          # window of the minimum-delay clock-offset estimate (relative)
-    resync_after_s: 1.0          # silent this long: accept a new sequence baseline (target restart)
+    resync_after_s: 1.0          # silent this long: a new session needs a fresh handshake (the
+                                 # state acks a command sent since); old datagrams stay dropped
     null_period_s: 0.01          # while commands are stale or rejected, nulls are sent this often
     setpoint_position_margin_deg: 1.0  # setpoint mode: positions beyond limits +- margin rejected
     setpoint_velocity_scale: 1.5 # setpoint mode: |velocity| beyond scale * velocity limit rejected

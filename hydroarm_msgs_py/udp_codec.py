@@ -37,8 +37,10 @@ decoder drops datagrams of a version it does not speak (`BadVersion`).
 
 Decoding checks, in order: size (`ShortDatagram` / `LongDatagram`), magic (`BadMagic`), CRC
 (`BadChecksum`), version (`BadVersion`), type (`UnknownMessageType`), payload length
-(`BadPayloadLength`), values (`NonFiniteValue`, `OutOfRangeValue`). Encoding refuses non-finite
-and out-of-range values (`EncodeError`), so nothing non-finite can be put on the wire.
+(`BadPayloadLength`: the length field or the datagram's size disagrees with the type, e.g. a
+truncated STATE of 200 bytes; `short`/`long` are only the absolute bounds), values
+(`NonFiniteValue`, `OutOfRangeValue`). Encoding refuses non-finite and out-of-range values
+(`EncodeError`), so nothing non-finite can be put on the wire.
 """
 
 from __future__ import annotations
@@ -346,10 +348,8 @@ def decode(data: bytes) -> Message:
         raise BadPayloadLength(f"{msg_type.name} payload length field {length}: "
                                f"expected {expected}")
     total = HEADER_SIZE + expected + CRC_SIZE
-    if n < total:
-        raise ShortDatagram(f"{msg_type.name} datagram of {n} bytes: expected {total}")
-    if n > total:
-        raise LongDatagram(f"{msg_type.name} datagram of {n} bytes: expected {total}")
+    if n != total:  # docs/hardware_bridge.md: `short`/`long` are the absolute bounds only
+        raise BadPayloadLength(f"{msg_type.name} datagram of {n} bytes: expected {total}")
     try:
         if msg_type is MessageType.VALVE_COMMAND:
             return ValveCommand(sequence, stamp_ns, _VALVES.unpack_from(data, HEADER_SIZE))

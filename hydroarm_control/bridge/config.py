@@ -96,6 +96,7 @@ class BridgeConfig:
     watchdog_period: float  # [s]
     diagnostics_period: float  # [s]
     prefix: str = "/hydroarm"
+    command_deadline: float = 0.015  # [s] no command this long after the last: null at once
     source: str = field(default="", compare=False)
 
 
@@ -113,8 +114,11 @@ def parse_bridge_config(sec: Section) -> BridgeConfig:
         watchdog_period=sec.number("watchdog_period_s", 0.005, lo=1e-4, hi=0.1),
         diagnostics_period=sec.number("diagnostics_period_s", 1.0, lo=0.01, hi=60.0),
         prefix=sec.string("prefix", "/hydroarm"),
+        command_deadline=sec.number("command_deadline_s", 0.015, lo=1e-3, hi=10.0),
         source=sec.source,
     )
+    if cfg.command_deadline > cfg.command_timeout:
+        raise sec.error("command_deadline_s", cfg.command_deadline, "at most command_timeout_s")
     if cfg.watchdog_period > min(cfg.state_timeout, cfg.command_timeout):
         raise sec.error("watchdog_period_s", cfg.watchdog_period,
                         "at most state_timeout_s and command_timeout_s")

@@ -6,11 +6,18 @@ the target each; target states -> `poll` -> accepted `TargetState`s for publicat
 Safety behaviour (docs/hardware_bridge.md, "Safety"):
 
 - Datagrams are filtered by `InboundFilter` (peer address and port, codec checks, sequence,
-  timestamp age); every drop is counted by reason.
+  timestamp age, the replay rule after a silence: a new session must acknowledge a command this
+  core sent since the silence began); every drop is counted by reason. An accepted state must
+  also be plausible (the safety envelope, `hydroarm_control.safety.StateCheck`): else it is
+  dropped as ``implausible`` and never published.
 - No accepted state for `state_timeout`: the state is *stale*. The node then stops publishing
   joint states (it only ever publishes states it accepted) and reports ERROR on /diagnostics; the
   core forwards no command while the state is stale and sends null valves instead.
-- No valid ROS command for `command_timeout`: null valve commands are sent every `null_period`.
+- A missed command (none for `command_deadline`, 1.5 control periods, after the previous one):
+  null valves at once, then every `null_period` on a fixed grid, until a valid command comes.
+  No valid ROS command for `command_timeout`: the commands are reported stale (WARN).
+- Valve commands are rate-limited (`safety.valve_rate_per_s`); setpoints must pass the
+  envelope's rate check (reachable from the previous setpoint or from the measured state).
 - A command that is non-finite, out of range, of the wrong length or for the other mode is never
   sent: it is rejected and counted, and null valves are sent in its place.
 
@@ -32,6 +39,13 @@ from hydroarm_control.bridge.config import BridgeConfig
 from hydroarm_control.bridge.errors import COMMAND_REJECT_REASONS, CommandRejected
 from hydroarm_control.bridge.link import NS, Accepted, InboundFilter
 from hydroarm_control.bridge.transport import UdpEndpoint
+from hydroarm_control.safety import (
+    EnvelopeLimits,
+    EnvelopeViolation,
+    SetpointCheck,
+    StateCheck,
+    ValveRateLimiter,
+)
 from hydroarm_msgs_py.udp_codec import (
     SEQUENCE_MODULO,
     Message,
@@ -63,6 +77,7 @@ class TimeoutEvents:
     state_went_stale: bool = False
     commands_went_stale: bool = False
     null_sent: bool = False
+    command_missed: bool = False  # no command within command_deadline: nulls started
 
 
 @dataclass(frozen=True)
@@ -83,6 +98,8 @@ class BridgeStatus:
     commands_forwarded: int = 0
     nulls_sent: int = 0
     held_for_stale_state: int = 0
+    missed_commands: int = 0
+    valve_rate_limited: int = 0
     state_timeouts: int = 0
     command_timeouts: int = 0
     send_errors: int = 0
@@ -123,7 +140,9 @@ class BridgeCore:
 
     def __init__(self, config: BridgeConfig, limits: CommandLimits, *,
                  clock_ns: Callable[[], int] | None = None,
-                 endpoint: UdpEndpoint | None = None) -> None:
+                 endpoint: UdpEndpoint | None = None,
+                 envelope: EnvelopeLimits | None = None) -> None:
+        """`envelope` None: the shipped config/hydroarm.yaml's `safety:` envelope."""
         self.config = config
         self.limits = limits
         if clock_ns is None:
@@ -131,12 +150,29 @@ class BridgeCore:
         self._now = clock_ns
         self._endpoint = endpoint if endpoint is not None else UdpEndpoint(config.link.local,
                                                                            config.link.peer)
-        self._filter = InboundFilter(config.link, frozenset({MessageType.STATE}))
+        self._filter = InboundFilter(config.link, frozenset({MessageType.STATE}),
+                                     handshake=self._acks_a_fresh_command)
+        if envelope is None:
+            from hydroarm_control.model.config import load_config
+
+            envelope = EnvelopeLimits.from_config(load_config())
+        horizon = int(5 * config.command_deadline * NS)
+        self._state_check = StateCheck(envelope, horizon, config.null_period)
+        self._setpoint_check = SetpointCheck(envelope, horizon)
+        self._valves = ValveRateLimiter(len(limits.lower), envelope.valve_rate)
+        self._implausible: EnvelopeViolation | None = None  # the first, for the log
+        self._implausible_logged = False
         self._lock = threading.Lock()
         self._sequence = initial_sequence(time.time_ns())
         self._state_timeout = int(config.state_timeout * NS)
         self._command_timeout = int(config.command_timeout * NS)
+        self._command_deadline = int(config.command_deadline * NS)
         self._null_period = int(config.null_period * NS)
+        self._next_null_ns: int | None = None  # the grid of periodic nulls
+        self._commands_live = False  # a valid command within command_deadline
+        self._last_forward_ns: int | None = None
+        self._last_sent_ns: int | None = None
+        self._missed = 0
         self._last_state_ns: int | None = None
         self._last_state: TargetState | None = None
         self._last_command_ns: int | None = None
@@ -183,16 +219,32 @@ class BridgeCore:
         if not self._endpoint.send(encode(msg)):
             return None
         self._sent_at[msg.sequence] = now
+        self._last_sent_ns = now
         if len(self._sent_at) > _RTT_MEMORY:
             self._sent_at.popitem(last=False)
         return msg
 
     def _send_null(self, now: int) -> Message | None:
         msg = self._send(ValveCommand.null, now)
+        due = self._next_null_ns
+        # Periodic nulls keep a fixed grid (due + period), not "period after a late one".
+        self._next_null_ns = due + self._null_period if due is not None and \
+            0 <= now - due < self._null_period else now + self._null_period
         self._last_null_ns = now
+        self._valves.reset()
         if msg is not None:
             self._nulls += 1
         return msg
+
+    def _acks_a_fresh_command(self, msg: Message, now_ns: int) -> bool:
+        """The replay rule's handshake: after a silence a new session must acknowledge a
+        command this core sent after the last accepted state (a captured old state acks an
+        old command). Runs under the lock, from the filter."""
+        if not isinstance(msg, TargetState):
+            return False
+        sent = self._sent_at.get(msg.ack_sequence)
+        since = self._filter.last_accepted_ns
+        return sent is not None and (since is None or sent > since) and sent <= now_ns
 
     def _state_is_fresh(self, now: int) -> bool:
         return self._last_state_ns is not None and now - self._last_state_ns <= self._state_timeout
@@ -207,12 +259,15 @@ class BridgeCore:
                 return SendResult(self._send_null(now), False, reason)
             self._last_command_ns = now
             self._commands_fresh = True
+            self._commands_live = True
             if not self._state_is_fresh(now):
                 self._held += 1
                 return SendResult(self._send_null(now), False, "state_stale")
             msg = self._send(build, now)
             if msg is None:
                 return SendResult(None, False, "send_error")
+            self._last_forward_ns = now
+            self._next_null_ns = None
             self._forwarded += 1
             return SendResult(msg, True, "")
 
@@ -224,7 +279,16 @@ class BridgeCore:
             u = check_valves(valves)
         except CommandRejected as err:
             return self._submit(None, err.reason)
-        return self._submit(lambda seq, now: ValveCommand(seq, now, u), "")
+
+        def build(seq: int, now: int) -> Message:
+            # dt since the last command sent (a null included), at least one control period:
+            # each command moves a valve by at most valve_rate x max(dt, period).
+            last = self._last_sent_ns
+            dt = 0.0 if last is None else (now - last) / NS
+            limited = self._valves.limit(u, max(dt, self.config.null_period))
+            return ValveCommand(seq, now, tuple(float(x) for x in limited))
+
+        return self._submit(build, "")
 
     def submit_setpoint(self, positions: Sequence[float],
                         velocities: Sequence[float]) -> SendResult:
@@ -233,13 +297,25 @@ class BridgeCore:
             if self.config.mode != "setpoint":
                 raise CommandRejected("mode", "setpoint received in valve mode")
             q, qd = check_setpoint(positions, velocities, self.limits)
+            with self._lock:
+                now = self._now()
+                state = self._last_state
+                measured = None if state is None or self._last_state_ns is None else \
+                    (now, state.positions)
+                self._setpoint_check.check(now, q, qd, measured, self.config.null_period)
+                self._setpoint_check.commit(now, q)
         except CommandRejected as err:
             return self._submit(None, err.reason)
+        except EnvelopeViolation:
+            return self._submit(None, "out_of_range")
         return self._submit(lambda seq, now: Setpoint(seq, now, q, qd), "")
 
     def submit_hold(self) -> SendResult:
         """A valid "hold still" from ROS (a paused optimizer's hold setpoint): null valves are
         sent and the command counts as fresh."""
+        with self._lock:
+            self._setpoint_check.reset()
+            self._valves.reset()
         return self._submit(ValveCommand.null, "")
 
     def reject(self, reason: str) -> SendResult:
@@ -260,6 +336,14 @@ class BridgeCore:
                 return None
             state = result.message
             assert isinstance(state, TargetState)
+            try:
+                self._state_check.check(state.stamp_ns, state.positions, state.velocities)
+            except EnvelopeViolation as err:
+                self._filter.counters.add("implausible")
+                if self._implausible is None and not self._implausible_logged:
+                    self._implausible = err
+                return None
+            self._state_check.commit(state.stamp_ns, state.positions)
             self._last_state_ns = now
             self._last_state = state
             self._state_fresh = True
@@ -296,12 +380,18 @@ class BridgeCore:
                 self._commands_fresh = False
                 self._command_timeouts += 1
                 cmd_stale = True
+            missed = False
+            if self._commands_live and (self._last_command_ns is None
+                                        or now - self._last_command_ns > self._command_deadline):
+                self._commands_live = False
+                self._missed += 1
+                missed = True
             null = False
-            if (not self._commands_fresh or not self._state_fresh) and (
-                    self._last_null_ns is None or now - self._last_null_ns >= self._null_period
-                    or cmd_stale or went_stale):
+            if (not self._commands_live or not self._state_fresh) and (
+                    self._next_null_ns is None or now >= self._next_null_ns
+                    or missed or went_stale):
                 null = self._send_null(now) is not None
-            return TimeoutEvents(went_stale, cmd_stale, null)
+            return TimeoutEvents(went_stale, cmd_stale, null, missed)
 
     def run(self, stop: threading.Event, on_state: Callable[[Accepted], object],
             on_events: Callable[[TimeoutEvents], object] | None = None) -> None:
@@ -333,13 +423,26 @@ class BridgeCore:
                 wait = min(wait, (self._last_state_ns + self._state_timeout - now) / NS)
             if self._commands_fresh and self._last_command_ns is not None:
                 wait = min(wait, (self._last_command_ns + self._command_timeout - now) / NS)
-            return max(0.0, wait) + 1e-4
+            if self._commands_live and self._last_command_ns is not None:
+                wait = min(wait, (self._last_command_ns + self._command_deadline - now) / NS)
+            if (not self._commands_live or not self._state_fresh) and \
+                    self._next_null_ns is not None:
+                wait = min(wait, (self._next_null_ns - now) / NS)
+            return max(0.0, wait) + 2e-5
 
     # ---------------------------------------------------------------- status
 
     @property
     def state_fresh(self) -> bool:
         return self._state_fresh
+
+    def take_implausible(self) -> EnvelopeViolation | None:
+        """The first state the envelope refused, once (for the node's one log line)."""
+        with self._lock:
+            err, self._implausible = self._implausible, None
+            if err is not None:
+                self._implausible_logged = True
+            return err
 
     @property
     def last_command_ns(self) -> int | None:
@@ -371,6 +474,8 @@ class BridgeCore:
                 commands_forwarded=self._forwarded,
                 nulls_sent=self._nulls,
                 held_for_stale_state=self._held,
+                missed_commands=self._missed,
+                valve_rate_limited=self._valves.limited,
                 state_timeouts=self._state_timeouts,
                 command_timeouts=self._command_timeouts,
                 send_errors=self._endpoint.send_errors,

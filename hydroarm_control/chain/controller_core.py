@@ -98,7 +98,7 @@ class ControllerCore:
             envelope = EnvelopeLimits.from_config(load_config())
         self.envelope = envelope
         horizon = int(settings.max_gap * 1e9)
-        self._state_check = StateCheck(envelope, horizon)
+        self._state_check = StateCheck(envelope, horizon, settings.period)
         self._setpoint_check = SetpointCheck(envelope, horizon)
         self._valves = ValveRateLimiter(len(self.names), envelope.valve_rate)
         self._logged: set[str] = set()

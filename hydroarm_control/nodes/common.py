@@ -324,8 +324,9 @@ class ClockMismatchWarner:
             from hydroarm_control.model.config import load_config
 
             cfg = load_config()
+            period = cfg.planner.control_period
             self._state_check = StateCheck(EnvelopeLimits.from_config(cfg),
-                                           seconds_to_ns(5.0 * cfg.planner.control_period))
+                                           seconds_to_ns(5.0 * period), period)
 
     def check(self, topic: str, stamp_ns: int, now_ns: int | None) -> None:
         if self._warned or now_ns is None:

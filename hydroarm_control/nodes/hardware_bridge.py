@@ -84,11 +84,14 @@ _PARAMETERS: dict[str, tuple[str, tuple[float, float] | None]] = {
     "peer_address": ("the target's IPv4 address; datagrams from elsewhere are dropped", None),
     "peer_port": ("the target's UDP port; datagrams from other ports are dropped", (1, 65535)),
     "state_timeout_s": ("no valid state for this long: stale status [s]", (1e-3, 10.0)),
-    "command_timeout_s": ("no valid ROS command for this long: null valves [s]", (1e-3, 10.0)),
+    "command_timeout_s": ("no valid ROS command for this long: WARN; oldest command stamp "
+                          "accepted [s]", (1e-3, 10.0)),
+    "command_deadline_s": ("no valid ROS command this long after the previous one (a missed "
+                           "command): null valves at once [s]", (1e-3, 10.0)),
     "max_state_age_s": ("states older than this (sender stamp) are stale [s]", (1e-3, 10.0)),
     "clock": ("relative: learn the target clock offset; synchronized: PTP/NTP clocks", None),
     "clock_window_s": ("window of the clock-offset estimate [s]", (1e-3, 3600.0)),
-    "resync_after_s": ("silence after which a new sequence baseline is accepted [s]",
+    "resync_after_s": ("silence after which a new session needs a fresh handshake [s]",
                        (1e-3, 3600.0)),
     "null_period_s": ("period of null valve commands while holding [s]", (1e-4, 1.0)),
     "setpoint_position_margin_deg": ("setpoints beyond the joint limits +- this are rejected "
@@ -246,6 +249,11 @@ class HardwareBridgeNode(Node):
     # ------------------------------------------------------------ health
 
     def _health_level(self) -> tuple[str, str]:
+        err = self.core.take_implausible()
+        if err is not None:
+            self.get_logger().error(
+                f"target state refused by the safety envelope ({err.reason}): {err.detail}; "
+                "dropped as implausible, never published (logged once, counted)")
         s = self.core.status()
         return s.level.lower(), s.message
 
@@ -279,6 +287,7 @@ def diagnostic_values(s: BridgeStatus, energy_gaps: int = 0) -> Mapping[str, obj
         "nulls_sent": s.nulls_sent, "held_for_stale_state": s.held_for_stale_state,
         "state_timeouts": s.state_timeouts, "command_timeouts": s.command_timeouts,
         "send_errors": s.send_errors, "resyncs": s.resyncs,
+        "missed_commands": s.missed_commands, "valve_rate_limited": s.valve_rate_limited,
         "callback_errors": s.callback_errors,
         "round_trip": opt(s.last_round_trip), "energy_gaps": energy_gaps,
         "dropped": sum(s.drops.values()), "rejected": sum(s.rejected.values()),

@@ -6,7 +6,9 @@ config/hydroarm.yaml (`SafetyConfig`) and the arm's joint limits (Table 1) and v
 - `StateCheck`: a joint state is plausible when every position is within the joint limits plus
   `state_position_margin`, every |velocity| within `state_velocity_scale` x the velocity limit,
   and the position moved since the previous accepted state no more than physics allows:
-  |q - q_prev| <= state_velocity_scale x v_lim x dt + state_jump_margin (dt the stamp difference).
+  |q - q_prev| <= state_velocity_scale x v_lim x dt + state_jump_margin, dt the stamp
+  difference but at least `min_dt` (the sampling period: on wall time stamps are reception
+  times, and two samples bunched by the network are still a period apart physically).
 - `SetpointCheck`: a joint setpoint is accepted when every position is within the joint limits
   plus `setpoint_position_margin`, every |velocity| within `setpoint_velocity_scale` x v_lim, and
   each joint's setpoint is reachable: within setpoint_rate_scale x v_lim x dt +
@@ -113,8 +115,10 @@ class _Baseline:
 class StateCheck:
     """Plausibility of one joint-state stream (module docstring)."""
 
-    def __init__(self, limits: EnvelopeLimits, baseline_timeout_ns: int) -> None:
+    def __init__(self, limits: EnvelopeLimits, baseline_timeout_ns: int,
+                 min_dt: float = 0.0) -> None:
         self.limits = limits
+        self.min_dt = min_dt
         m = limits.state_position_margin
         self._lo = np.asarray(limits.lower) - m
         self._hi = np.asarray(limits.upper) + m
@@ -147,6 +151,7 @@ class StateCheck:
         dt = self._base.dt(stamp_ns)
         if dt is not None:
             assert self._base.q is not None
+            dt = max(dt, self.min_dt)
             allowed = self._vmax * dt + self.limits.state_jump_margin
             jump = np.abs(q - self._base.q) - allowed
             if not np.all(jump <= 0.0):

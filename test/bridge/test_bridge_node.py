@@ -360,9 +360,10 @@ def test_ros_commands_stopping_yields_null_valves_at_the_target_within_the_timeo
         assert first_null is not None
         last_valid = rig.bridge.core.last_command_ns  # when the last command reached the bridge
         assert last_valid is not None
-        # bound: command timeout + watchdog period + scheduling slack (a loaded 2-core box;
-        # typically a few ms, see docs/hardware_bridge.md)
-        assert 0.1 <= (first_null - last_valid) * 1e-9 <= 0.1 + 0.005 + SLACK
+        # bound: the command deadline (one missed command, issue 12) + scheduling slack (a
+        # loaded 2-core box; typically well under a ms, see docs/hardware_bridge.md)
+        deadline = rig.bridge.config.command_deadline
+        assert deadline <= (first_null - last_valid) * 1e-9 <= deadline + SLACK
         time.sleep(0.1)
         assert all(v == NULL for v in _valves([c.decode(d) for d in rig.peer.drain()]))
     assert rig.bridge.core.status().command_timeouts >= 1

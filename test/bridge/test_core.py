@@ -124,7 +124,7 @@ def test_hostile_datagrams_are_dropped_and_counted_and_never_become_states(setup
 
 def test_valve_commands_are_forwarded_only_once_a_state_is_fresh(setup) -> None:
     core, target = setup()
-    u = (0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 1.0)
+    u = (0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.8)  # (0.8: the valve rate limit's first step)
     r = core.submit_valves(u)  # no state yet: held at null
     assert not r.forwarded and r.reason == "state_stale"
     assert target.command().valves == NULL  # type: ignore[union-attr]
@@ -195,7 +195,7 @@ class Loop:
         self.thread.join(2.0)
 
 
-def test_commands_stopping_yields_null_valves_within_the_timeout(setup) -> None:
+def test_commands_stopping_yields_null_valves_within_the_deadline(setup) -> None:
     core, target = setup(command_timeout=0.1, state_timeout=5.0)
     _accept_one(core, target)
     with Loop(core):
@@ -211,14 +211,16 @@ def test_commands_stopping_yields_null_valves_within_the_timeout(setup) -> None:
                 first_null = time.monotonic()
                 break
         assert first_null is not None
-        # within command timeout + watchdog period (+ scheduling slack of a loaded 2-core box)
-        assert first_null - last_cmd <= 0.1 + core.config.watchdog_period + SLACK
-        assert first_null - last_cmd >= 0.1 - 0.005
+        # within the command deadline (one missed command, issue 12) + scheduling slack of a
+        # loaded 2-core box; test/bridge/test_nulls_on_time.py measures it at the target
+        deadline = core.config.command_deadline
+        assert first_null - last_cmd <= deadline + SLACK
+        assert first_null - last_cmd >= deadline - 0.005
         # and it keeps sending nulls, about every null_period
         time.sleep(0.1)
         nulls = [c.decode(d) for d in target.peer.drain()]
         assert len(nulls) >= 5 and all(m.valves == NULL for m in nulls)  # type: ignore[union-attr]
-    assert core.status().command_timeouts == 1
+    assert core.status().command_timeouts == 1 and core.status().missed_commands == 1
 
 
 def test_a_silent_target_yields_the_stale_status_within_the_timeout(setup) -> None:

@@ -98,14 +98,62 @@ def test_synchronized_clocks_drop_old_and_future_stamps() -> None:
     assert f.filter(_state(3, now + 60 * MS), PEER, now).reason == "stale"  # type: ignore[union-attr]
 
 
-def test_a_restarted_peer_is_accepted_again_after_the_resync_silence() -> None:
-    f = _filter(resync_after=1.0)
+def test_a_restarted_peer_needs_a_fresh_handshake_after_the_resync_silence() -> None:
+    # Restarted: sequence back at 0 and a new clock. Inside the resync time it is a replay;
+    # after it, a new session needs the handshake (the bridge's: it acks a fresh command).
+    acks: set[int] = set()
+    f = InboundFilter(link(PEER[1], resync_after=1.0), frozenset({c.MessageType.STATE}),
+                      handshake=lambda msg, now: msg.sequence in acks)
     assert isinstance(f.filter(_state(5000, 0), PEER, 0), Accepted)
-    # restarted: sequence back at 0, a new clock; inside the resync time it is a replay
     assert f.filter(_state(0, 0), PEER, 500 * MS).reason == "sequence"  # type: ignore[union-attr]
-    r = f.filter(_state(1, 7 * MS), PEER, 1_100 * MS)
+    assert f.filter(_state(1, 7 * MS), PEER, 1_100 * MS).reason == "sequence"  # type: ignore[union-attr]
+    acks.add(2)
+    r = f.filter(_state(2, 17 * MS), PEER, 1_110 * MS)
     assert isinstance(r, Accepted) and f.resyncs == 1
-    assert isinstance(f.filter(_state(2, 17 * MS), PEER, 1_110 * MS), Accepted)
+    assert isinstance(f.filter(_state(3, 27 * MS), PEER, 1_120 * MS), Accepted)
+
+
+def test_without_a_handshake_a_restart_on_the_same_clock_is_accepted_a_new_clock_is_not() -> None:
+    f = _filter(resync_after=1.0, max_age=0.05)
+    offset = 3_000 * MS  # the sender's clock is 3 s behind ours
+    for k in range(10):
+        assert isinstance(f.filter(_state(9000 + k, k * 10 * MS), PEER, offset + k * 10 * MS),
+                          Accepted)
+    # 5 s later the sender restarted at sequence 0 on a new clock (stamps near 0): stale
+    now = offset + 5_000 * MS
+    assert isinstance(f.filter(_state(0, 7 * MS), PEER, now), Dropped)
+    # ... on the same clock (a host process restarted): fresh by the remembered offset
+    r = f.filter(_state(1, now - offset), PEER, now)
+    assert isinstance(r, Accepted) and f.resyncs == 1
+
+
+def test_captured_datagrams_are_dropped_after_any_length_of_silence() -> None:
+    for silence_s in (0.5, 1.5, 30.0, 3600.0 * 24):
+        f = _filter(resync_after=1.0, max_age=0.05)
+        captured = [_state(100 + k, k * 10 * MS) for k in range(50)]
+        for k, data in enumerate(captured):
+            assert isinstance(f.filter(data, PEER, k * 10 * MS + MS), Accepted)
+        for k in range(50, 60):  # the live stream goes on
+            assert isinstance(f.filter(_state(100 + k, k * 10 * MS), PEER, k * 10 * MS + MS),
+                              Accepted)
+        now = 600 * MS + int(silence_s * 1e9)
+        for k, data in enumerate(captured):
+            r = f.filter(data, PEER, now + k * 10 * MS)
+            assert isinstance(r, Dropped), (silence_s, k)
+        assert f.accepted == 60 and f.resyncs == 0
+
+
+def test_an_absurd_sequence_jump_is_dropped_and_the_stream_goes_on() -> None:
+    f = _filter()
+    for k in range(10):
+        assert isinstance(f.filter(_state(1000 + k, k * 10 * MS), PEER, k * 10 * MS), Accepted)
+    r = f.filter(_state((1009 + 2**31 - 1) % 2**32, 95 * MS), PEER, 95 * MS)
+    assert isinstance(r, Dropped) and r.reason == "sequence"
+    for k in range(10, 20):  # not a single real datagram lost
+        assert isinstance(f.filter(_state(1000 + k, k * 10 * MS), PEER, k * 10 * MS), Accepted)
+    # a gap the sender could have sent (losses) is fine: 10 s of silence, 1000 datagrams on
+    now = 19 * 10 * MS + 10_000 * MS
+    assert isinstance(f.filter(_state(2019, now), PEER, now), Accepted)
 
 
 def test_clock_offset_is_the_windowed_minimum_delay() -> None:

@@ -115,6 +115,22 @@ def test_truncated_and_extended_datagrams_are_short_or_long() -> None:
             c.decode(data + b"\0")
 
 
+def test_a_truncated_or_padded_state_within_the_size_bounds_is_a_length_drop() -> None:
+    # docs/hardware_bridge.md: `short` < 80 bytes, `long` > 296, `length` when the datagram's
+    # size disagrees with its type (issue 12: a truncated state was counted as `short`).
+    state = next(m for m in _messages() if isinstance(m, c.TargetState))
+    data = c.encode(state)
+    for n in range(c.MIN_DATAGRAM_SIZE, len(data)):
+        body = data[:n - 4]
+        sealed = body + struct.pack("<I", zlib.crc32(body))
+        with pytest.raises(c.BadPayloadLength):
+            c.decode(sealed)
+    valve = c.encode(c.ValveCommand.null(1, 2))
+    body = valve[:-4] + b"\0" * 8
+    with pytest.raises(c.BadPayloadLength):
+        c.decode(body + struct.pack("<I", zlib.crc32(body)))
+
+
 def _resealed(data: bytes, **patch: int) -> bytes:
     """Patch header fields and recompute the CRC (a well-formed datagram of another kind)."""
     magic, ver, typ, length, seq, stamp = struct.unpack_from(HEADER, data)
