@@ -21,12 +21,14 @@ from hydroarm_control.bags.encode import clock as clock_cdr
 from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.replay import ReplayTopic, check_rate, open_for_replay, schedule
 from hydroarm_control.nodes.bag_recorder import message_class, rclpy_qos
+from hydroarm_control.nodes.common import lock_parameters
 from hydroarm_msgs_py import topics as contract
 
 
 class BagPlayer(Node):
     def __init__(self, topics: Sequence[ReplayTopic], clock: bool) -> None:
         super().__init__("bag_player", enable_rosout=False)
+        lock_parameters(self)  # use_sim_time included: refused at run time with the reason
         self.pubs = {t.name: self.create_publisher(message_class(t.msgtype), t.name,
                                                    rclpy_qos(t.qos)) for t in topics}
         self.clock_pub = None

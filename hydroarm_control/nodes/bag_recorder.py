@@ -43,7 +43,7 @@ from hydroarm_control.bags.recording import (
     subscription_qos,
 )
 from hydroarm_control.bags.schemas import QosProfile
-from hydroarm_control.nodes.common import make_executor
+from hydroarm_control.nodes.common import lock_parameters, make_executor
 from hydroarm_msgs_py import topics as contract
 
 
@@ -97,6 +97,7 @@ class BagRecorder(Node):
         discovery = float(p("discovery_period_s", 0.5).value)
         self.depth = int(p("qos_depth", 1000).value)
         min_free_mb = float(p("min_free_mb", 50.0).value)
+        lock_parameters(self)  # all read once: refused at run time with the reason
         if compression not in ("zstd", "lz4", "none"):
             raise BagError(f"compression must be zstd, lz4 or none, got {compression!r}")
         if not 0.0 < flush_period <= 1.0:

@@ -5,6 +5,9 @@
   validated at start-up; a bad value raises `ParameterError` naming the parameter, the value and
   what was expected, and `run_node` turns it into `ERROR: ...` and exit code 1. Integers given
   for floating-point parameters (`-p start_time_s:=10`) are accepted as floats.
+- `lock_parameters(node)` (declare_parameters calls it): at run time `use_sim_time` and every
+  read-only parameter are refused with the reason; only parameters declared `read_only=False`
+  (flow_optimizer's `method`) may change.
 - `ros_now_ns(node)`: the node clock (sim time with use_sim_time) in ns, None before the first
   /clock message.
 - `steady_timer(node, period, callback)`: a wall-clock timer, whatever use_sim_time says
@@ -197,7 +200,42 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]
             values[spec.name] = spec.check(value)
         except ValueError as err:
             raise ParameterError(node.get_name(), spec.name, value, str(err)) from None
+    lock_parameters(node, [s.name for s in specs if not s.read_only])
     return values
+
+
+# Why a run-time change of these is refused (issue 12): the reason goes back to the caller.
+_UNSAFE_AT_RUN_TIME = {
+    "use_sim_time": "use_sim_time cannot change at run time: the node's clock, every stamp it "
+                    "writes and every age and timeout it checks depend on it (restart the node "
+                    "with the other value)",
+}
+
+
+def lock_parameters(node: Node, writable: Sequence[str] = ()) -> None:
+    """Refuse run-time changes of `use_sim_time` and of every parameter not in `writable`,
+    with a reason (rclpy's own read-only check gives none for use_sim_time, which it declares
+    writable). Call once the node has declared its parameters."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    allowed = frozenset(writable)
+    if getattr(node, "_hydroarm_locked", None) is not None:
+        node._hydroarm_locked |= allowed  # type: ignore[attr-defined]
+        return
+    node._hydroarm_locked = set(allowed)  # type: ignore[attr-defined]
+
+    def refuse(params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name in node._hydroarm_locked:  # type: ignore[attr-defined]
+                continue
+            why = _UNSAFE_AT_RUN_TIME.get(
+                p.name, f"{p.name} is read at start-up only: a change at run time would not "
+                        "take effect consistently (restart the node with the new value)")
+            node.get_logger().warning(f"refused a run-time change of {p.name}: {why}")
+            return SetParametersResult(successful=False, reason=why)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(refuse)
 
 
 def _override(node: Node, name: str) -> object:
