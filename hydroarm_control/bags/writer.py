@@ -32,6 +32,7 @@ import yaml
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
+from hydroarm_control.bags.chunk_index import compact_chunk_indices
 from hydroarm_control.bags.errors import BagWriteError
 from hydroarm_control.bags.metadata import (
     ROSBAG2_RECORD,
@@ -131,6 +132,8 @@ class BagWriter:
             self._stream = self._opener(self.mcap_path)
             self._mcap = McapWriter(self._stream, chunk_size=self.chunk_size,
                                     compression=_COMPRESSION[self.compression])
+            # flat memory over long runs (chunk_index.py)
+            compact_chunk_indices(self._mcap, self.mcap_path, self._stream)
             self._mcap.start(profile="ros2", library=LIBRARY)
             if RUN_INFO_KEY in self.custom_data:
                 self._mcap.add_metadata(RUN_INFO_RECORD, {"json": self.custom_data[RUN_INFO_KEY]})

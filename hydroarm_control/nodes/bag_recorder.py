@@ -9,7 +9,9 @@ Subscribes at start to every contract topic (`hydroarm_msgs_py.topics.ALL_TOPICS
 `prefix`, then every `discovery_period_s` looks for more topics under the prefix (plus
 `extra_topics`, default /clock and /diagnostics). Subscriptions are raw: the CDR bytes go straight
 to the file. QoS: reliable (depth `qos_depth`) unless a publisher offers only best effort.
-Messages are stamped with the node clock (sim time with use_sim_time).
+Messages are stamped with the node clock (sim time with use_sim_time). Under use_sim_time the
+messages that arrive before the first /clock are held (up to `early_limit`, counted) and written
+at the first clock time, not at time 0 (which made a 10.5 s bag claim 48.4 s).
 
 Parameters: output, prefix, topics (explicit list; empty = discover), extra_topics,
 exclude_topics, run_info (JSON object), method, protocol, run (merged into run_info),
@@ -78,6 +80,7 @@ def _offered(info: Any) -> QosProfile:
 
 
 _STRINGS = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
+EARLY_LIMIT = 10_000  # messages held while waiting for the first /clock (use_sim_time)
 
 
 class BagRecorder(Node):
@@ -98,6 +101,9 @@ class BagRecorder(Node):
         self.depth = int(p("qos_depth", 1000).value)
         min_free_mb = float(p("min_free_mb", 50.0).value)
         lock_parameters(self)  # all read once: refused at run time with the reason
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._early: list[tuple[str, bytes]] = []
+        self._early_dropped = 0
         if compression not in ("zstd", "lz4", "none"):
             raise BagError(f"compression must be zstd, lz4 or none, got {compression!r}")
         if not 0.0 < flush_period <= 1.0:
@@ -162,10 +168,30 @@ class BagRecorder(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         if self.failure is not None:
             return
+        now = self.get_clock().now().nanoseconds
+        if now <= 0 and self._sim_time:
+            if len(self._early) < EARLY_LIMIT:  # no /clock yet: hold, write at the first one
+                self._early.append((topic, data))
+            else:
+                self._early_dropped += 1
+                if self._early_dropped == 1:
+                    self.get_logger().warning(
+                        f"no /clock after {EARLY_LIMIT} messages: later ones are dropped until "
+                        "it comes (is the simulator running?)")
+            return
         try:
-            self.recording.record(topic, data, self.get_clock().now().nanoseconds)
+            if self._early:
+                self._flush_early(now)
+            self.recording.record(topic, data, now)
         except BagWriteError as err:
             self._fail(err)
+
+    def _flush_early(self, stamp_ns: int) -> None:
+        early, self._early = self._early, []
+        for topic, data in early:
+            self.recording.record(topic, data, stamp_ns)
+        self.get_logger().info(f"{len(early)} messages received before the first /clock "
+                               f"written at its time {stamp_ns * 1e-9:.3f} s")
 
     def _tick(self) -> None:
         if self.failure is not None:
@@ -187,6 +213,8 @@ class BagRecorder(Node):
     def close(self) -> int:
         """Close the bag; 0 on success, 1 if writing failed at any point."""
         try:
+            if self._early and self.failure is None:  # the clock never came: keep them at 0
+                self._flush_early(0)
             self.recording.close()
         except BagWriteError as err:
             self.get_logger().fatal(f"bag not closed cleanly: {err}")
