@@ -146,6 +146,18 @@ def _check_stamp(ns: object) -> int:
 # Array helpers
 
 
+# Magnitudes no target point [m] or endpoint twist [m/s, rad/s] of a ~2 m arm can mean: beyond,
+# "out_of_range" (a 1e300 target used to become a silent zero velocity once normalised).
+MAX_POINT_M = 1.0e3
+MAX_TWIST = 1.0e3
+
+
+def _bounded(arr: FloatArray, bound: float, what: str) -> FloatArray:
+    if np.max(np.abs(arr)) > bound:
+        raise ConversionError("out_of_range", f"{what} {arr.tolist()} beyond +-{bound:g}")
+    return arr
+
+
 def _frozen(values: object, n: int, what: str) -> FloatArray:
     """`values` as a read-only float64 vector of length n, finite; ConversionError otherwise."""
     if isinstance(values, array.array):
@@ -443,8 +455,9 @@ class TargetPoint(_Record):
     def from_msg(cls, msg: PointStamped, frame_id: str = BASE_FRAME) -> TargetPoint:
         _header_frame(msg.header.frame_id, frame_id, "target point")
         p = msg.point
-        return cls(stamp_to_ns(msg.header.stamp), _frozen((p.x, p.y, p.z), 3, "target point"),
-                   frame_id)
+        return cls(stamp_to_ns(msg.header.stamp),
+                   _bounded(_frozen((p.x, p.y, p.z), 3, "target point"), MAX_POINT_M,
+                            "target point [m]"), frame_id)
 
     def to_msg(self) -> PointStamped:
         msg = PointStamped()
@@ -469,8 +482,11 @@ class EndpointVelocity(_Record):
     @staticmethod
     def _linear(twist: Twist) -> FloatArray:
         lin, ang = twist.linear, twist.angular
-        _frozen((ang.x, ang.y, ang.z), 3, "angular velocity")  # NaN anywhere is rejected
-        return _frozen((lin.x, lin.y, lin.z), 3, "linear velocity")
+        # NaN or an absurd magnitude anywhere is rejected
+        _bounded(_frozen((ang.x, ang.y, ang.z), 3, "angular velocity"), MAX_TWIST,
+                 "angular velocity [rad/s]")
+        return _bounded(_frozen((lin.x, lin.y, lin.z), 3, "linear velocity"), MAX_TWIST,
+                        "linear velocity [m/s]")
 
     @classmethod
     def from_msg(cls, msg: TwistStamped, frame_id: str = BASE_FRAME) -> EndpointVelocity:

@@ -197,3 +197,33 @@ def test_an_early_stamp_cannot_make_the_real_stream_look_old() -> None:
     old.check(T + 400 * MS, T)
     with pytest.raises(ConversionError, match="stamp_past"):
         old.check(2 * T, 2 * T)
+
+
+@pytest.mark.parametrize("value", [1e300, -1e300, 1e4])
+def test_absurd_targets_and_twists_are_counted_rejections_not_a_silent_zero(
+        arm: ArmModel, value: float) -> None:
+    from geometry_msgs.msg import PointStamped, TwistStamped
+
+    from hydroarm_control.chain.planner_core import PlannerCore, PlannerSettings
+    from hydroarm_msgs_py.convert import EndpointVelocity, TargetPoint
+
+    point = PointStamped()
+    point.header.frame_id = "base_link"
+    point.point.x = value
+    twist = TwistStamped()
+    twist.header.frame_id = "base_link"
+    twist.twist.linear.y = value
+    for make, msg in ((TargetPoint.from_msg, point), (EndpointVelocity.from_msg, twist)):
+        with pytest.raises(ConversionError) as err:
+            make(msg)
+        assert err.value.reason == "out_of_range"
+    # and the planner counts it and says so once (the node routes every ConversionError here)
+    core = PlannerCore(arm, PlannerSettings(
+        k_v=1.0, max_speed=1.0, teleop_timeout_ns=200 * MS, target_timeout_ns=30 * MS,
+        stamps=StampPolicy(500 * MS, 1000 * MS)))
+    for _ in range(3):
+        with pytest.raises(ConversionError) as err:
+            TargetPoint.from_msg(point)
+        core.reject("target_point", err.value)
+    assert core.counters["rejected/target_point/out_of_range"] == 3
+    assert len([e for e in core.warnings if "out_of_range" in e]) == 1
