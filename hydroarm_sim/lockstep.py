@@ -14,6 +14,12 @@ chamber_pressures stamped t_k, then waits for the valve command stamped t_k:
   closed-centre valve holds its cylinder), counted as "timeouts". Before the first command ever
   the plant does not advance (it is waiting for the chain) and keeps re-sending step 0.
 
+The plant's command input has its own check (issue 12, the safety envelope's last stage, fed
+from config/hydroarm.yaml `safety.valve_rate_per_s`): each step moves a valve opening by at most
+valve_rate x T from the opening it applied last (null always at once), counted as
+"valve_rate_limited" and said once. The chain's valve controller limits its commands to the
+same rate, so only a command from elsewhere is ever changed here.
+
 So the trajectory depends only on the commands, never on how long a node took: results are the
 same on a loaded machine, and the loop runs as fast as the chain answers. In free-run mode
 (`lockstep` false) `tick()` steps on a wall timer with the newest valid command instead, nulled
@@ -63,6 +69,7 @@ class LockstepSettings:
     duration_ns: int | None  # finish after the step at this sim time (None: run forever)
     max_resends: int = 2  # re-sends of a step before the timeout rule applies
     command_timeout_ns: int = 50_000_000  # free-run: older commands are nulled
+    valve_rate: float | None = None  # [1/s] largest |du|/dt applied (None: no input limit)
 
 
 @dataclass(frozen=True)
@@ -119,6 +126,7 @@ class PlantStepper:
         self._chain_seen = False
         self._finished = False
         self._latest: ValveCommand | None = None  # free-run: newest valid command
+        self._applied = np.zeros(len(self.names))  # the opening applied in the last step
         self.current = self._outputs(plant.reset(q0))
 
     # ---- time -----------------------------------------------------------------------------
@@ -212,8 +220,24 @@ class PlantStepper:
 
     # ---- internals ------------------------------------------------------------------------
 
+    def _limited(self, u: np.ndarray) -> np.ndarray:
+        rate = self.settings.valve_rate
+        u = np.array(u, dtype=float)
+        if rate is None or not np.any(u):
+            return u
+        step = rate * ns_to_seconds(self.settings.period_ns)
+        out = np.clip(u, self._applied - step, self._applied + step)
+        if not np.array_equal(out, u) and self.counters.inc("valve_rate_limited") == 1:
+            self.events.append(
+                f"valve command {u.tolist()} at t = {ns_to_seconds(self.stamp_ns):.3f} s moves "
+                f"faster than {rate:g} /s (safety.valve_rate_per_s): applied rate-limited "
+                "(counted as valve_rate_limited on /diagnostics)")
+        return out
+
     def _advance(self, u: np.ndarray) -> None:
-        state = self.plant.step(np.array(u, dtype=float), ns_to_seconds(self.settings.period_ns))
+        u = self._limited(u)
+        self._applied = u
+        state = self.plant.step(u, ns_to_seconds(self.settings.period_ns))
         self.k += 1
         self._resends = 0
         self.counters.inc("steps")

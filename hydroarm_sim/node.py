@@ -132,7 +132,8 @@ class SimPlantNode(Node):
             LockstepSettings(seconds_to_ns(self.period),
                              seconds_to_ns(duration) if duration > 0.0 else None,
                              max_resends=p["max_resends"],
-                             command_timeout_ns=seconds_to_ns(p["command_timeout_s"])),
+                             command_timeout_ns=seconds_to_ns(p["command_timeout_s"]),
+                             valve_rate=load_config().safety.valve_rate),
             q0, pressure_setpoint=self.plant.pressure_setpoint, q_max=self.plant.q_max)
         self.lockstep: bool = p["lockstep"]
         self.rtf: float = p["real_time_factor"]
@@ -199,6 +200,8 @@ class SimPlantNode(Node):
             self.stepper.offer(command)
             return
         outcome = self.stepper.on_command(command)
+        if self.stepper.events:  # the input check's one line (valve_rate_limited)
+            log_events(self, self.stepper.events, warn=True)
         if outcome == "stepped":
             self.pace()
             self.publish_step(self.stepper.current)

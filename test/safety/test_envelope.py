@@ -227,3 +227,37 @@ def test_absurd_targets_and_twists_are_counted_rejections_not_a_silent_zero(
         core.reject("target_point", err.value)
     assert core.counters["rejected/target_point/out_of_range"] == 3
     assert len([e for e in core.warnings if "out_of_range" in e]) == 1
+
+
+def test_the_plant_input_applies_a_valve_step_no_faster_than_the_configured_rate() -> None:
+    from hydroarm_msgs_py.convert import ValveCommand
+    from hydroarm_sim.lockstep import LockstepSettings, PlantStepper
+    from hydroarm_sim.plant import HydraulicArmPlant
+
+    names = CFG.joint_names
+    applied: list[np.ndarray] = []
+
+    class Recording:  # the real plant, recording what it is given
+        def __init__(self) -> None:
+            self.plant = HydraulicArmPlant.from_config()
+
+        def reset(self, q0=None):
+            return self.plant.reset(q0)
+
+        def step(self, u, dt):
+            applied.append(np.array(u))
+            return self.plant.step(u, dt)
+
+    rate = CFG.safety.valve_rate
+    stepper = PlantStepper(Recording(), names, LockstepSettings(T, None, valve_rate=rate),
+                           CFG.planner.start_joints)
+    wanted = [np.full(7, 1.0)] * 3 + [np.zeros(7)] + [np.full(7, -0.3)] * 2
+    for k, u in enumerate(wanted):
+        assert stepper.on_command(ValveCommand(k * T, names, u)) == "stepped"
+    step = rate * 0.01
+    expected, prev = [], np.zeros(7)
+    for u in wanted:  # written out: the clip of the step, null at once
+        prev = u.copy() if not np.any(u) else np.clip(u, prev - step, prev + step)
+        expected.append(prev)
+    np.testing.assert_allclose(np.array(applied), np.array(expected))
+    assert stepper.counters["valve_rate_limited"] == 1 and len(stepper.events) == 1
