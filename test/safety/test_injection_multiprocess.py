@@ -136,6 +136,9 @@ def test_injected_setpoints_states_and_an_early_stamp_neither_move_the_arm_nor_s
         return float(max(np.max(np.abs(commands[t])) for t in window(span) if t in commands))
 
     drift, quiet_u = motion(QUIET), opening(QUIET)
+    print(f"quiet window: motion {drift:.4f} deg, max |u| {quiet_u:.4f}; " + "; ".join(
+        f"{name}: motion {motion(span):.4f} deg, max |u| {opening(span):.4f}"
+        for name, span in (("setpoints", SETPOINTS), ("states", STATES), ("early", EARLY))))
     for span in (SETPOINTS, STATES, EARLY):
         assert motion(span) <= drift + 0.1, (span, motion(span), drift)
         assert opening(span) <= quiet_u + 0.01, (span, opening(span), quiet_u)
