@@ -244,7 +244,9 @@ def test_a_silent_target_yields_the_stale_status_within_the_timeout(setup) -> No
         assert all(c.decode(d).valves == NULL for d in target.peer.drain())  # type: ignore[union-attr]
         # the target comes back: fresh again, commands flow
         target.send_state()
-        time.sleep(0.05)
+        end = time.monotonic() + 1.0  # (the receive thread's turn on a loaded 2-core box)
+        while not core.state_fresh and time.monotonic() < end:
+            time.sleep(0.005)
         assert core.state_fresh
 
 
