@@ -225,9 +225,10 @@ def lock_parameters(node: Node, writable: Sequence[str] = ()) -> None:
     node._hydroarm_locked = set(allowed)  # type: ignore[attr-defined]
 
     def refuse(params: list[Parameter]) -> SetParametersResult:
+        locked = node._hydroarm_locked  # type: ignore[attr-defined]
         for p in params:
-            if p.name in node._hydroarm_locked:  # type: ignore[attr-defined]
-                continue
+            if p.name in locked or not node.has_parameter(p.name):
+                continue  # writable, or being declared (rclpy runs this callback then too)
             why = _UNSAFE_AT_RUN_TIME.get(
                 p.name, f"{p.name} is read at start-up only: a change at run time would not "
                         "take effect consistently (restart the node with the new value)")
