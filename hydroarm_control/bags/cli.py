@@ -89,7 +89,9 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     bar = _progress(args, "exporting")
     try:
-        files = export_csv(args.bag, args.csv, topics=args.topics, progress=bar)
+        files = export_csv(args.bag, args.csv, topics=args.topics, progress=bar,
+                           on_skip=lambda topic, why: print(f"WARNING: skipped {topic}: {why}",
+                                                            file=sys.stderr))
     finally:
         bar.close()
     for f in files:

@@ -58,8 +58,12 @@ def _write(path: Path, header: list[str], rows: Iterable[list[Any]]) -> int:
 
 def export_csv(bag_path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
                topics: Iterable[str] | None = None,
-               progress: ProgressFn | None = None) -> list[ExportedFile]:
-    """Write one CSV per topic of the bag (or of `topics`) into `out_dir` (created)."""
+               progress: ProgressFn | None = None,
+               on_skip: Callable[[str, str], None] | None = None) -> list[ExportedFile]:
+    """Write one CSV per topic of the bag (or of `topics`) into `out_dir` (created).
+
+    Without `topics`, a topic whose type the bag's schemas cannot define is skipped and
+    reported through `on_skip(topic, reason)`; a topic asked for by name is a BagError."""
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -70,6 +74,19 @@ def export_csv(bag_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]
         wanted = list(topics) if topics else [t for t in bag.topics if bag.has(t)]
         for t in wanted:
             bag.require(t)
+        fast = ("sensor_msgs/msg/JointState", "diagnostic_msgs/msg/DiagnosticArray")
+        for t in list(wanted):
+            msgtype = bag.topics[t].msgtype
+            if msgtype in fast:
+                continue
+            try:
+                bag.types.store(msgtype)
+            except BagError as err:
+                if topics:
+                    raise
+                wanted.remove(t)
+                if on_skip is not None:
+                    on_skip(t, str(err))
         raw = bag.collect(wanted, progress)
         for topic in wanted:
             msgtype = bag.topics[topic].msgtype

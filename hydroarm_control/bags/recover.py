@@ -66,10 +66,17 @@ class RecoverReport:
     dropped_bytes: int = 0  # bytes after the last complete record (lost)
     backups: tuple[str, ...] = ()
     metadata_changed: bool = True
+    changed_fields: tuple[str, ...] = ()  # metadata.yaml fields updated (when it was readable)
 
     def summary(self) -> str:
         if self.was_complete:
-            what = "metadata.yaml updated" if self.metadata_changed else "nothing changed"
+            what = "nothing changed"
+            if self.metadata_changed:
+                fields = ", ".join(self.changed_fields[:6])
+                more = f" and {len(self.changed_fields) - 6} more" \
+                    if len(self.changed_fields) > 6 else ""
+                what = f"metadata.yaml updated ({fields}{more})" if fields else \
+                    "metadata.yaml rebuilt"
             return f"{self.bag}: already complete ({self.message_count} messages); {what}"
         span = (self.end_ns - self.start_ns) / 1e9 if self.message_count else 0.0
         return (f"{self.bag}: recovered {self.message_count} messages over {span:.3f} s "
@@ -319,8 +326,11 @@ def recover(path: str | os.PathLike[str], *, keep_backup: bool = True,
     complete = all(s.complete for s in stats)
     lone_file = Path(path).is_file() and not has_metadata
     changed = False
+    changed_fields: tuple[str, ...] = ()
     if not lone_file:
         new = _metadata(raw if has_metadata else None, stats)
+        if has_metadata and raw is not None:
+            changed_fields = _differences(raw[INFO_KEY], new[INFO_KEY])
         if not has_metadata or new != raw:
             target = bag_dir / METADATA_FILE
             if raw is None and target.is_file() and keep_backup:  # unreadable: keep it
@@ -340,7 +350,23 @@ def recover(path: str | os.PathLike[str], *, keep_backup: bool = True,
         bag=str(bag_dir if not lone_file else Path(path)), files=tuple(str(f) for f in files),
         was_complete=complete, message_count=total, topic_counts=dict(topics),
         start_ns=start, end_ns=end, dropped_bytes=sum(s.dropped for s in stats),
-        backups=tuple(backups), metadata_changed=changed)
+        backups=tuple(backups), metadata_changed=changed, changed_fields=changed_fields)
+
+
+def _differences(old: Any, new: Any, where: str = "") -> tuple[str, ...]:
+    """Paths of the metadata fields that differ (topics by name), for the report."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for k in dict.fromkeys([*old, *new]):
+            out += _differences(old.get(k), new.get(k), f"{where}.{k}" if where else str(k))
+        return tuple(out)
+    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
+        out = []
+        for i, (a, b) in enumerate(zip(old, new, strict=True)):
+            name = (a.get("topic_metadata") or {}).get("name") if isinstance(a, dict) else None
+            out += _differences(a, b, f"{where}[{name or i}]")
+        return tuple(out)
+    return () if old == new else (where,)
 
 
 def _write_yaml(target: Path, data: dict[str, Any]) -> None:
@@ -388,12 +414,16 @@ def _metadata(raw: dict[str, Any] | None, stats: list[_FileStats]) -> dict[str, 
     info["starting_time"] = {"nanoseconds_since_epoch": start}
     info["duration"] = {"nanoseconds": max(0, end - start) if total else 0}
     if version >= 5 or "files" in info:
-        info["files"] = [{
-            "path": s.path.name,
-            "starting_time": {"nanoseconds_since_epoch": s.start if s.count else 0},
-            "duration": {"nanoseconds": max(0, s.end - s.start) if s.count else 0},
-            "message_count": s.count,
-        } for s in stats]
+        old_files = {str(f.get("path")): f for f in info.get("files") or []
+                     if isinstance(f, dict)}
+        entries_out = []
+        for s in stats:
+            entry = old_files.get(s.path.name) or {"path": s.path.name}
+            entry["starting_time"] = {"nanoseconds_since_epoch": s.start if s.count else 0}
+            entry["duration"] = {"nanoseconds": max(0, s.end - s.start) if s.count else 0}
+            entry["message_count"] = s.count
+            entries_out.append(entry)  # an existing entry keeps its keys and their order
+        info["files"] = entries_out
     counts: Counter[str] = Counter()
     seen: dict[str, _Topic] = {}
     for s in stats:

@@ -2,7 +2,9 @@
 
 A rosbag2 MCAP carries the definition of every recorded type (schema records: `ros2msg` text
 with its dependencies after `===` lines, or `ros2idl`), so a bag of types hydroarm has never
-heard of (test_msgs/msg/Arrays, a vendor's messages) can still be decoded. `BagTypes` parses
+heard of (test_msgs/msg/Arrays, a vendor's messages) can still be decoded. rosbag2's service
+event topics (`pkg/srv/Name_Event`, whose schema is the .srv text) and empty definitions
+(std_msgs/Empty) are understood as rosbag2 writes them. `BagTypes` parses
 each topic's schema with rosbags' typesys into a typestore of its own (two schemas may define
 one dependency differently: bags from two distros, a changed custom message) and falls back to
 the ROS 2 Jazzy typestore only for a connection without a schema.
@@ -14,6 +16,7 @@ sequence one column holding the list, so every row of a topic has the same colum
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -33,10 +36,49 @@ class Definition:
     text: str
 
 
+_SEPARATOR = "=" * 80
+
+
+def _service_event(defn: Definition) -> dict[str, Any] | None:
+    """rosbag2 records service events (`pkg/srv/Name_Event`) with the .srv text as schema
+    (request, `---`, response, then dependencies): build the event type rosidl generates,
+    `service_msgs/ServiceEventInfo info, Name_Request[<=1] request, Name_Response[<=1]
+    response`. None when the definition is not one."""
+    from rosbags.interfaces import Nodetype
+    from rosbags.typesys import get_types_from_msg
+
+    m = re.fullmatch(r"(?P<pkg>[^/]+)/srv/(?P<name>.+)_Event", defn.msgtype)
+    main, _, deps = defn.text.partition(_SEPARATOR)
+    lines = main.splitlines()
+    if m is None or "---" not in [ln.strip() for ln in lines]:
+        return None
+    cut = [ln.strip() for ln in lines].index("---")
+    pkg, name = m.group("pkg"), m.group("name")
+    dep_text = (_SEPARATOR + deps) if deps else ""
+    types: dict[str, Any] = {}
+    for part, body in (("Request", lines[:cut]), ("Response", lines[cut + 1:])):
+        parsed = get_types_from_msg("\n".join(body) + "\n" + dep_text,
+                                    f"{pkg}/msg/{name}_{part}")
+        types.update(parsed)
+        types[f"{pkg}/srv/{name}_{part}"] = types.pop(f"{pkg}/msg/{name}_{part}")
+    jazzy = jazzy_typestore()
+    for dep in ("service_msgs/msg/ServiceEventInfo", "builtin_interfaces/msg/Time"):
+        types.setdefault(dep, jazzy.fielddefs[dep])
+    types[defn.msgtype] = ([], [
+        ("info", (Nodetype.NAME, "service_msgs/msg/ServiceEventInfo")),
+        ("request", (Nodetype.SEQUENCE, ((Nodetype.NAME, f"{pkg}/srv/{name}_Request"), 1))),
+        ("response", (Nodetype.SEQUENCE, ((Nodetype.NAME, f"{pkg}/srv/{name}_Response"), 1))),
+    ])
+    return types
+
+
 def _parse(defn: Definition) -> dict[str, Any]:
     from rosbags.typesys import get_types_from_idl, get_types_from_msg
 
     if defn.format == "MSG":
+        event = _service_event(defn)
+        if event is not None:
+            return event
         return dict(get_types_from_msg(defn.text, defn.msgtype))
     types: dict[str, Any] = {}
     sep = "=" * 80 + "\n"
@@ -61,12 +103,15 @@ class BagTypes:
         for defn in definitions:
             if defn.msgtype in self._stores or defn.msgtype in self._errors:
                 continue
-            if defn.format in ("MSG", "IDL") and defn.text.strip():
+            # An empty ros2msg text is a message without fields (std_msgs/Empty).
+            if defn.format == "MSG" or (defn.format == "IDL" and defn.text.strip()):
                 try:
                     store = get_typestore(Stores.EMPTY)
-                    store.register(_parse(defn))
-                    if defn.msgtype not in store.types:
+                    types = _parse(defn)
+                    store.register(types)
+                    if _canonical(defn.msgtype) not in store.fielddefs:
                         raise BagError(f"the schema does not define {defn.msgtype}")
+                    _check_defined(store, _canonical(defn.msgtype))
                     self._stores[defn.msgtype] = store
                     continue
                 except Exception as err:  # noqa: BLE001 (rosbags raises several kinds)
@@ -90,7 +135,7 @@ class BagTypes:
 
     def deserialize(self, raw: bytes | memoryview, msgtype: str) -> Any:
         try:
-            return self.store(msgtype).deserialize_cdr(raw, msgtype)
+            return self.store(msgtype).deserialize_cdr(raw, _canonical(msgtype))
         except BagError:
             raise
         except Exception as err:  # noqa: BLE001 (rosbags SerdeError, struct errors, ...)
@@ -100,7 +145,32 @@ class BagTypes:
     def columns(self, msgtype: str) -> list[tuple[str, Getter]]:
         """CSV columns of `msgtype`: (name, value getter), from the definition alone."""
         store = self.store(msgtype)
-        return list(_columns(store, msgtype, "", lambda m: m))
+        return list(_columns(store, _canonical(msgtype), "", lambda m: m))
+
+
+def _check_defined(store: Any, msgtype: str) -> None:
+    """BagError naming the first type `msgtype` uses that the schema does not define."""
+    from rosbags.interfaces import Nodetype
+
+    todo, seen = [msgtype], set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        if name not in store.fielddefs:
+            raise BagError(f"it uses {name}, which the schema does not define")
+        for _, (kind, spec) in store.fielddefs[name][1]:
+            if kind == Nodetype.NAME:
+                todo.append(spec)
+            elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE) and spec[0][0] == Nodetype.NAME:
+                todo.append(spec[0][1])
+
+
+def _canonical(msgtype: str) -> str:
+    """The typestore's name of a type: ROS 1 style `pkg/Name` is `pkg/msg/Name` there."""
+    parts = msgtype.split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else msgtype
 
 
 def _columns(store: Any, msgtype: str, prefix: str, get: Getter) -> Iterable[tuple[str, Getter]]:

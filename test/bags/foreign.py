@@ -127,3 +127,61 @@ def _qos():  # type: ignore[no-untyped-def]
             liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=inf,
             avoid_ros_namespace_conventions=False),
     ]
+
+
+# ---- what rosbag2 itself writes differently: service events, empty and ROS 1 style types --
+
+ECHO_SRV = "string text\nint32 times\n---\nstring[] echoes\n"  # hydroarm_test_msgs/srv/Echo
+EVENT_TYPE = "hydroarm_test_msgs/srv/Echo_Event"
+
+
+def _event_typestore():  # type: ignore[no-untyped-def]
+    """The service event as rosidl generates it, spelled as plain messages (names do not
+    reach the CDR bytes, so this serialises what rosbag2 records)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg("string text\nint32 times\n", "hydroarm_test_msgs/msg/Req"))
+    store.register(get_types_from_msg("string[] echoes\n", "hydroarm_test_msgs/msg/Resp"))
+    store.register(get_types_from_msg(
+        "service_msgs/ServiceEventInfo info\nhydroarm_test_msgs/Req[<=1] request\n"
+        "hydroarm_test_msgs/Resp[<=1] response\n", "hydroarm_test_msgs/msg/EchoEvent"))
+    store.register(get_types_from_msg("int32 a\n", "hydroarm_test_msgs/msg/Plain"))
+    return store
+
+
+def write_rosbag2_quirks_bag(path: Path) -> dict[str, list[object]]:
+    """/echo/_service_event (schema = the .srv text), /nothing (an empty definition) and
+    /plain (ROS 1 style type name `hydroarm_test_msgs/Plain`, as older bags have)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = _event_typestore()
+    T = store.types
+    sent: dict[str, list[object]] = {"/echo/_service_event": [], "/nothing": [], "/plain": []}
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c_ev = w.add_connection("/echo/_service_event", EVENT_TYPE, msgdef=ECHO_SRV,
+                                rihs01="RIHS01_" + "1" * 64)
+        c_no = w.add_connection("/nothing", "hydroarm_test_msgs/msg/Nothing", msgdef="",
+                                rihs01="RIHS01_" + "2" * 64)
+        c_pl = w.add_connection("/plain", "hydroarm_test_msgs/Plain", msgdef="int32 a\n",
+                                rihs01="RIHS01_" + "3" * 64)
+        Info = T["service_msgs/msg/ServiceEventInfo"]
+        Time = T["builtin_interfaces/msg/Time"]
+        for i in range(4):
+            t = 10**9 * (i + 1)
+            req = [T["hydroarm_test_msgs/msg/Req"](text=f"hi{i}", times=i)] if i % 2 == 0 \
+                else []
+            resp = [] if i % 2 == 0 else [T["hydroarm_test_msgs/msg/Resp"](
+                echoes=[f"hi{i}"] * i)]
+            ev = T["hydroarm_test_msgs/msg/EchoEvent"](
+                info=Info(event_type=0 if i % 2 == 0 else 3, stamp=Time(sec=i + 1, nanosec=0),
+                          client_gid=np.arange(16, dtype=np.uint8), sequence_number=i),
+                request=req, response=resp)
+            w.write(c_ev, t, store.serialize_cdr(ev, "hydroarm_test_msgs/msg/EchoEvent"))
+            w.write(c_no, t + 1, b"\x00\x01\x00\x00\x00")  # an empty struct: one padding octet
+            plain = T["hydroarm_test_msgs/msg/Plain"](a=100 + i)
+            w.write(c_pl, t + 2, store.serialize_cdr(plain, "hydroarm_test_msgs/msg/Plain"))
+            sent["/echo/_service_event"].append(ev)
+            sent["/nothing"].append(None)
+            sent["/plain"].append(plain)
+    return sent

@@ -19,6 +19,7 @@ import yaml
 
 from hydroarm_control.bags import Bag
 from hydroarm_control.bags.cli import main
+from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.export import export_csv
 from hydroarm_control.bags.schemas import is_known_type
 from test.bags import foreign
@@ -260,3 +261,47 @@ def test_replay_of_a_type_without_its_python_package_is_a_one_line_error(bag, ca
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "/arrays (hydroarm_test_msgs/msg/Arrays)" in err
     assert "/rosout" not in err  # rcl_interfaces/Log is importable: only the custom type
+
+
+def test_service_events_empty_types_and_ros1_names_decode_as_rosbag2_writes_them(
+        tmp_path: Path) -> None:
+    sent = foreign.write_rosbag2_quirks_bag(tmp_path / "q")
+    with Bag(tmp_path / "q") as b:
+        events = [m for _, m in b.messages("/echo/_service_event")]
+        assert len(list(b.messages("/nothing"))) == 4
+        assert [m.a for _, m in b.messages("/plain")] == [100, 101, 102, 103]
+    for got, ev in zip(events, sent["/echo/_service_event"], strict=True):
+        assert got.info.event_type == ev.info.event_type
+        assert got.info.sequence_number == ev.info.sequence_number
+        assert [r.text for r in got.request] == [r.text for r in ev.request]
+        assert [r.echoes for r in got.response] == [r.echoes for r in ev.response]
+    files = {f.topic: f for f in export_csv(tmp_path / "q", tmp_path / "csv")}
+    assert set(files) == {"/echo/_service_event", "/nothing", "/plain"}
+    header, rows = _read_csv(files["/echo/_service_event"].path)
+    assert header[-2:] == ["request", "response"] and "info.sequence_number" in header
+    assert json.loads(rows[0]["request"]) == [{"text": "hi0", "times": 0}]
+    assert json.loads(rows[1]["response"]) == [{"echoes": ["hi1"]}]
+
+
+def test_export_skips_a_topic_it_cannot_decode_and_says_so(tmp_path: Path, capsys) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    with Writer(tmp_path / "b", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        good = w.add_connection("/plain", "hydroarm_test_msgs/msg/Plain", msgdef="int32 a\n",
+                                rihs01="RIHS01_" + "3" * 64)
+        bad = w.add_connection("/broken", "hydroarm_test_msgs/msg/Broken",
+                               msgdef="this is ! not a message definition",
+                               rihs01="RIHS01_" + "4" * 64)
+        w.write(good, 1, b"\x00\x01\x00\x00\x07\x00\x00\x00")
+        w.write(bad, 2, b"\x00\x01\x00\x00")
+    skipped: list[str] = []
+    files = export_csv(tmp_path / "b", tmp_path / "csv", on_skip=lambda t, _: skipped.append(t))
+    assert skipped == ["/broken"] and [f.topic for f in files] == ["/plain"]
+    _, rows = _read_csv(files[0].path)
+    assert rows == [{"log_time_ns": "1", "a": "7"}]
+    with pytest.raises(BagError, match="cannot decode hydroarm_test_msgs/msg/Broken: its "
+                                       "schema does not parse"):
+        export_csv(tmp_path / "b", tmp_path / "csv2", topics=["/broken"])
+    assert main(["export", str(tmp_path / "b"), "--csv", str(tmp_path / "csv3")]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("WARNING: skipped /broken: ") and err.count("\n") == 1
