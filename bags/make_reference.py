@@ -11,8 +11,10 @@ chain: the planner, flow optimizer and valve controller cores the nodes run (eq 
 resolution method, setpoint integration inside the joint limits, the Table 3 PID). The bag has
 the node graph's topics and stamps, written with hydroarm's BagWriter (zstd MCAP chunks):
 /clock, joint_states, hps_state, chamber_pressures, target_schedule, target_point,
-ee_velocity_cmd, joint_setpoint, flow_estimate, status and valve_command
-(test/experiments/test_inprocess.py checks that such a bag equals the node graph's).
+ee_velocity_cmd, joint_setpoint, flow_estimate, status and valve_command, and the numeric twins
+hps_values, joint_flows and flow_values (test/experiments/test_inprocess.py checks that such a
+bag equals the node graph's). The bags now in bags/reference/ were made before the numeric
+twins existed: they are the test that `hydroarm-bag` still reads such bags.
 
 These are reference data for tests and README examples, not the main job: the experiments
 (`hydroarm-experiments`) run the node graph over DDS and write their own bags.
