@@ -25,7 +25,9 @@ path, disk full) is logged as FATAL and the node exits with status 1. After kill
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
+import threading
 import time
 from typing import Any
 
@@ -35,6 +37,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from hydroarm_control.bags.errors import BagError, BagWriteError
 from hydroarm_control.bags.recording import (
@@ -226,7 +229,14 @@ class BagRecorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)  # installs the SIGINT/SIGTERM handlers that end the spin
+    # SIGINT/SIGTERM only set a flag; the loop below ends within one spin. rclpy's own handler
+    # raises KeyboardInterrupt at whatever Python line runs, and inside the MCAP writer's
+    # add_message that leaves a half-written record in the open chunk, which close() then
+    # writes with a valid summary: a bag that opens but fails mid-read ("damaged data").
+    stop = threading.Event()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     node: BagRecorder | None = None
     # The C++ EventsExecutor: a fraction of the Python executor's cost per message, so the
     # recorder keeps up with a faster-than-real-time run on a loaded 2-core machine.
@@ -235,7 +245,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = BagRecorder()
         executor.add_node(node)
-        while rclpy.ok() and node.failure is None:
+        while rclpy.ok() and node.failure is None and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -167,3 +167,30 @@ def test_unwritable_output_is_a_clear_fatal_error(tmp_path):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 1
     assert "cannot create bag directory" in err and "Not a directory" in err
+
+
+def test_sigint_while_messages_stream_in_leaves_a_bag_that_reads_to_the_end(tmp_path):
+    """The experiments stop the recorder with SIGINT while messages may still arrive. A signal
+    must not interrupt the MCAP writer inside a record (a KeyboardInterrupt there left a bag
+    whose summary is fine but whose last chunk is cut: 'damaged data' on reading)."""
+    env = fresh_domain_environment()
+    out = tmp_path / "run"
+    proc = _start_recorder(out, env)
+    pubs = _Publishers(env)
+    try:
+        pubs.wait_matched()
+        for i in range(3000):  # ~1 s of a fast run, SIGINT in the middle of the stream
+            pubs.publish_step(i)
+            if i == 1500:
+                proc.send_signal(signal.SIGINT)
+            time.sleep(0.0003)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        pubs.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    with Bag(out) as bag:
+        summary = sum(t.count for t in bag.topics.values())
+        read = sum(1 for _ in bag.raw_messages())  # every chunk decodes to its end
+    assert read == summary > 0
