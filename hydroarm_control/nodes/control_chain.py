@@ -87,7 +87,7 @@ class _Composed:
 
     def create_subscription(self, msg_type: Any, topic: str, callback: Any, *args: Any,
                             **kwargs: Any) -> Any:
-        if topic.rsplit("/", 1)[-1] in self._skip:
+        if topic.rsplit("/", 1)[-1] in self._skip or topic in self._skip:
             return None
         return super().create_subscription(  # type: ignore[misc]
             msg_type, topic, self._locked(callback), *args, **kwargs)
@@ -232,8 +232,14 @@ class ControlChainNode(_Composed, PlannerNode):
         skip = (topics.JOINT_STATES.name,) if external_states else ()
         super().__init__(lock=lock, skip=skip, **node_kwargs)
         self.valve_sink: Callable[[ValveCommand], None] | None = None
-        self.optimizer_node = ChainOptimizerNode(lock=lock, **node_kwargs)
-        self.controller_node = ChainControllerNode(lock=lock, **node_kwargs)
+        # The companions follow this node's /clock subscription (one per process, not three).
+        share = (topics.CLOCK.name,) if self._time_source_of(self) is not None else ()
+        self.optimizer_node = ChainOptimizerNode(lock=lock, skip=share, **node_kwargs)
+        self.controller_node = ChainControllerNode(lock=lock, skip=share, **node_kwargs)
+        time_source = self._time_source_of(self)
+        if time_source is not None:
+            for other in (self.optimizer_node, self.controller_node):
+                time_source.attach_clock(other.get_clock())
         self.companions = (self.optimizer_node, self.controller_node)
         self.chain = ComposedChain(self.core, self.optimizer_node.core, self.controller_node.core)
         self._all_cores = _Rejections(self.core, self.optimizer_node.core,
@@ -247,6 +253,13 @@ class ControlChainNode(_Composed, PlannerNode):
         self._now: int | None = None  # the node clock read at this callback's start
         self.get_logger().info("control_chain: planner, flow_optimizer and valve_controller "
                                "in one process, handing off by direct calls")
+
+    @staticmethod
+    def _time_source_of(node: Any) -> Any:
+        """rclpy's TimeSource of a node (`Node._time_source`, not public API: without it every
+        node keeps its own /clock subscription, which is correct, only dearer)."""
+        ts = getattr(node, "_time_source", None)
+        return ts if hasattr(ts, "attach_clock") else None
 
     # ---- the hot path ---------------------------------------------------------------------
 
