@@ -37,6 +37,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
 from geometry_msgs.msg import TwistStamped
 from sensor_msgs.msg import JointState
 
@@ -58,6 +59,7 @@ from hydroarm_msgs_py.convert import (
 # Topics a node of the composed chain does not subscribe to (the hand-off is a direct call).
 _HANDOFF = {
     "planner": (),
+    "hardware_bridge": (topics.VALVE_COMMAND.name,),
     "flow_optimizer": (topics.JOINT_STATES.name, topics.EE_VELOCITY_CMD.name),
     "valve_controller": (topics.JOINT_STATES.name, topics.JOINT_SETPOINT.name),
 }
@@ -327,7 +329,81 @@ class ControlChainNode(_Composed, PlannerNode):
         self.deadline.observe(latency)
 
     def close(self) -> None:
+        bridge = getattr(self, "bridge_node", None)
+        if bridge is not None:  # stop the UDP thread before the chain goes
+            bridge.close()
         self.gc.close()
+
+
+# ---- the hardware bridge in the chain's process ---------------------------------------------
+
+
+def chain_bridge_node(chain: ControlChainNode, **node_kwargs: Any) -> Any:
+    """hardware_bridge composed with the chain (`control_chain --bridge`): a state datagram in
+    gives the valve datagram out in the bridge's UDP thread, with no DDS between.
+
+    The bridge node is `hydroarm_control.nodes.hardware_bridge`'s, unchanged but for three
+    things: it does not subscribe valve_command; each accepted state, converted as the bridge
+    converts it, goes to `chain.on_sample_in` (the chain's step under its lock), whose valve
+    command comes back through `forward_valves`, the bridge's own command path (stamp check,
+    `BridgeCore.submit_valves`: limits, encode, send); only then are joint_states, hps_state and
+    chamber_pressures published for observers. The bridge's timeouts and null-valve rules are
+    those of its core, untouched. Valve mode only (a target running its own PID takes
+    setpoints: run the separate nodes).
+    """
+    from hydroarm_control.model.errors import ConfigError
+    from hydroarm_control.nodes import hardware_bridge as hb
+
+    class ChainBridgeNode(_Composed, hb.HardwareBridgeNode):  # type: ignore[misc, name-defined]
+        _handoff_name = "hardware_bridge"
+
+        def __init__(self, **kwargs: Any) -> None:
+            self.chain = chain  # before the bridge starts its UDP thread
+            super().__init__(**kwargs)
+            if self.config.mode != "valve":
+                raise ConfigError("hardware_bridge:mode", self.config.mode,
+                                  "valve with control_chain --bridge (the chain computes valve "
+                                  "commands; for setpoint mode run the separate nodes)",
+                                  source="control_chain")
+            chain.valve_sink = self.forward_valves
+
+        def forward_valves(self, cmd: ValveCommand) -> None:
+            if not getattr(self, "_active", True):  # a managed bridge not yet active
+                return
+            try:
+                self._check_stamp(cmd.stamp_ns)
+            except ConversionError as err:
+                self._reject(err)
+                return
+            self.core.submit_valves(cmd.opening.tolist())
+
+        def _on_state(self, accepted: Any) -> None:
+            arrived = time.perf_counter_ns()
+            state = accepted.message
+            stamp = self._now_ns()
+            q = np.array(state.positions)
+            chambers = np.array(state.chamber_pressures)
+            energy = self._energy.add(state.stamp_ns, state.supply_pressure, state.pump_flow)
+            try:
+                torque = hb.hydraulic_torques(self._geometry, q, chambers)
+                js = JointSample(stamp, self.names, q, np.array(state.velocities), torque)
+                cp = hb.ChamberPressures(stamp, self.names, chambers)
+                hps = hb.HpsState(stamp, state.supply_pressure, state.pressure_setpoint,
+                                  state.pump_flow, state.relief_flow, energy, state.q_max)
+            except ConversionError as err:  # cannot happen for a decoded state
+                self.get_logger().error(f"target state not usable: {err}")
+                return
+            if not getattr(self, "_active", True) or not self.context.ok():
+                return
+            self.chain.on_sample_in(js, arrived)  # valve datagram out through forward_valves
+            self._pub_js.publish(js.to_msg())
+            self._pub_cp.publish(cp.to_msg())
+            self._pub_hps.publish(hps.to_msg())
+            pub_values = getattr(self, "_pub_hps_values", None)
+            if pub_values is not None:
+                pub_values.publish(hps.to_values_msg())
+
+    return ChainBridgeNode(**node_kwargs)
 
 
 # ---- real-time scheduling ----------------------------------------------------------------
@@ -379,13 +455,25 @@ def _realtime_options(argv: list[str]) -> tuple[dict[str, int] | None, list[str]
     return options, rest
 
 
+def with_bridge(**node_kwargs: Any) -> ControlChainNode:
+    """The chain with hardware_bridge composed in (`control_chain --bridge`)."""
+    chain = ControlChainNode(external_states=True, **node_kwargs)
+    chain.bridge_node = chain_bridge_node(chain, **node_kwargs)
+    chain.companions = (*chain.companions, chain.bridge_node)
+    return chain
+
+
 def main(args: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if args is None else args)
+    bridge = "--bridge" in argv[: argv.index("--ros-args")] if "--ros-args" in argv else \
+        "--bridge" in argv
+    if bridge:
+        argv.remove("--bridge")
     options, argv = _realtime_options(argv)
     if options is not None:
         for line in apply_realtime(**options):
             print(f"control_chain --realtime: {line}", file=sys.stderr, flush=True)
-    return run_node(ControlChainNode, argv)
+    return run_node(with_bridge if bridge else ControlChainNode, argv)
 
 
 if __name__ == "__main__":
