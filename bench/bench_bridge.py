@@ -14,6 +14,11 @@ In the same run, child processes on 127.0.0.1 answer a 100 Hz stream of datagram
 Round trip = host clock from before `submit_valves` to the accepted acking state. Medians and
 p99 of both are printed; goal: bridge p99 < 1 ms at 100 Hz.
 
+Then (issue 14) a UDP STATE in -> UDP VALVE_COMMAND out through the bridge and the control
+chain, this process playing the target: `control_chain --bridge` (bridge and chain in one
+process, no DDS in the path; goal p99 < 1 ms) against `hardware_bridge` + `control_chain` as
+two processes (joint_states and valve_command over DDS) and the raw echo, in the same run.
+
 Also timed (not a goal, the figures docs/hardware_bridge.md quotes): how late after its timeout
 the core's receive loop declares the state stale when the target goes silent, and sends null
 valves when commands stop (`TRIALS` trials each, against a raw loopback peer).
@@ -26,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
 import socket
 import sys
 import time
@@ -201,6 +207,129 @@ def measure_bridge(n: int, target: object = None) -> tuple[np.ndarray, dict[str,
     return np.array(out) * 1e-6, {"missed": missed, **drops}
 
 
+def _state_datagram(seq: int, ack: int) -> bytes:
+    from hydroarm_control.model import load_config
+    from hydroarm_msgs_py import udp_codec as c
+
+    q0 = tuple(load_config().planner.start_joints)
+    return c.encode(c.TargetState(
+        seq % c.SEQUENCE_MODULO, time.monotonic_ns(), q0, (0.0,) * 7, 1.2e7, 1e-4, 0.0, 1.2e7,
+        4.4e-4, ((6e6, 6e6),) * 7, c.TargetStatus.ENABLED, ack % c.SEQUENCE_MODULO))
+
+
+def measure_state_to_valve(n: int, composed: bool) -> tuple[np.ndarray, dict[str, int]]:
+    """UDP STATE in -> UDP VALVE_COMMAND out through the bridge and the chain, timed by this
+    process acting as the target: composed (`control_chain --bridge`, one process, no DDS) or,
+    as the baseline, `hardware_bridge` + `control_chain` as two processes (joint_states and
+    valve_command over DDS). Each state is answered by the chain's valve command; the time from
+    sending the state to receiving the next VALVE_COMMAND datagram is the sample."""
+    import subprocess
+    from pathlib import Path
+
+    from hydroarm_msgs_py import udp_codec as c
+    from test.nodes.harness import quiet_domain_environment
+
+    env = quiet_domain_environment()
+    env["PYTHONUNBUFFERED"] = "1"
+    bin_dir = Path(sys.executable).parent
+    root = Path(__file__).resolve().parents[1]
+    host_port, target_port = _free_port(), _free_port()
+    link = ["-p", f"hardware_bridge:local_port:={host_port}",
+            "-p", f"hardware_bridge:peer_port:={target_port}"]
+    params = ["--ros-args", "--params-file", str(root / "config" / "bridge.yaml"), *link]
+    if composed:
+        argvs = [[str(bin_dir / "control_chain"), "--bridge", *params]]
+    else:
+        argvs = [[str(bin_dir / "hardware_bridge"), *params],
+                 [str(bin_dir / "control_chain")]]
+    log_dir = Path(os.environ.get("BENCH_LOG_DIR", "/tmp")) / \
+        f"hydroarm_bench_bridge_{os.getpid()}"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    procs = []
+    for i, argv in enumerate(argvs):
+        log = open(log_dir / f"{'composed' if composed else 'separate'}_{i}.log", "wb")  # noqa: SIM115
+        procs.append(subprocess.Popen(argv, env=env, cwd=root, stdout=log,
+                                      stderr=subprocess.STDOUT, start_new_session=True))
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind((LOOPBACK, target_port))
+    sock.setblocking(False)
+    seq = c.initial_sequence(time.time_ns())
+    ack = 0
+    out: list[int] = []
+    missed = 0
+
+    def drain() -> int:
+        nonlocal ack
+        got = 0
+        while True:
+            try:
+                data, _ = sock.recvfrom(4096)
+            except BlockingIOError:
+                return got
+            try:
+                msg = c.decode(data)
+            except c.DecodeError:
+                continue
+            if isinstance(msg, c.ValveCommand):
+                ack = msg.sequence
+                got += 1
+
+    try:
+        # Up: keep sending states until valve commands answer them (start-up, discovery).
+        deadline = time.monotonic() + 60.0
+        answered = 0
+        while answered < 50 and time.monotonic() < deadline:
+            seq += 1
+            sock.sendto(_state_datagram(seq, ack), (LOOPBACK, host_port))
+            time.sleep(1.0 / RATE_HZ)
+            answered += 1 if drain() else 0
+        if answered < 50:
+            return np.array([]), {"not_up": 1}
+        start = time.perf_counter()
+        for k in range(n):
+            _pace(k, start)
+            drain()
+            seq += 1
+            t0 = time.perf_counter_ns()
+            sock.sendto(_state_datagram(seq, ack), (LOOPBACK, host_port))
+            # the answer must come within the period (or it is a deadline miss); waiting no
+            # longer keeps the states at 100 Hz, as a real target sends them
+            end = t0 + int(0.95e9 / RATE_HZ)
+            got = None
+            while got is None and time.perf_counter_ns() < end:
+                try:
+                    data, _ = sock.recvfrom(4096)
+                except BlockingIOError:
+                    time.sleep(0.00005)
+                    continue
+                t1 = time.perf_counter_ns()
+                try:
+                    msg = c.decode(data)
+                except c.DecodeError:
+                    continue
+                if isinstance(msg, c.ValveCommand):
+                    ack = msg.sequence
+                    got = t1
+            if got is None:
+                missed += 1
+                out.append(-1)
+            else:
+                out.append(got - t0)
+    finally:
+        sock.close()
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(2)  # SIGINT
+        for p in procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    ms = np.array(out, dtype=float) * 1e-6
+    ms[ms < 0] = np.inf  # no answer within the period: counted as later than any bound
+    return ms, ({"later than the period": missed} if missed else {})
+
+
 TRIALS = 20
 
 
@@ -288,8 +417,10 @@ def measure_timeouts(trials: int = TRIALS) -> tuple[np.ndarray, np.ndarray]:
 def _describe(ms: np.ndarray) -> str:
     if ms.size == 0:
         return "no samples"
-    return (f"median {np.median(ms):7.3f} ms  p99 {np.percentile(ms, 99):7.3f} ms  "
-            f"max {ms.max():7.3f} ms  (n={ms.size})")
+    # "higher": no interpolation, so unanswered samples (inf) count without making NaNs
+    return (f"median {np.percentile(ms, 50, method='higher'):7.3f} ms  p99 "
+            f"{np.percentile(ms, 99, method='higher'):7.3f} ms  max {ms.max():7.3f} ms  "
+            f"(n={ms.size})")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -306,9 +437,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  bridge + fake_target   : {_describe(bridge)}")
     if extra:
         print(f"  bridge misses / drops  : {extra}")
+    ok = _report_link(bridge, echo)
+    # issue 14: the chain composed with the bridge, state datagram -> valve datagram
+    echo2 = measure_echo(n)
+    composed, c_extra = measure_state_to_valve(n, composed=True)
+    separate, s_extra = measure_state_to_valve(n, composed=False)
+    print("  UDP state -> UDP valve command through the bridge and the chain (load average "
+          f"{os.getloadavg()[0]:.1f}):")
+    print(f"  baseline raw UDP echo            : {_describe(echo2)}")
+    print(f"  control_chain --bridge (1 process): {_describe(composed)} {c_extra or ''}")
+    print(f"  hardware_bridge + control_chain   : {_describe(separate)} {s_extra or ''}"
+          "  (DDS in the path)")
+    if composed.size:
+        p99c = float(np.percentile(composed, 99, method="higher"))
+        print(f"  goal p99 < {GOAL_P99_MS} ms composed: "
+              f"{'met' if p99c < GOAL_P99_MS else 'NOT met'} (p99 {p99c:.3f} ms)")
+    return 0 if ok and composed.size else 1
+
+
+def _report_link(bridge: np.ndarray, echo: np.ndarray) -> bool:
+    """The link figures of issue 8 (timeouts, overhead, its goal); False without a sample."""
     if bridge.size == 0:
         print("  ERROR: no round trip completed")
-        return 1
+        return False
     from hydroarm_control.bridge import load_bridge_config
 
     cfg = load_bridge_config()
@@ -322,7 +473,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  bridge overhead over the raw echo (medians): {over:.3f} ms")
     verdict = "met" if p99 < GOAL_P99_MS else "NOT met"
     print(f"  goal p99 < {GOAL_P99_MS} ms at {RATE_HZ} Hz: {verdict} (p99 {p99:.3f} ms)")
-    return 0
+    return True
 
 
 if __name__ == "__main__":
