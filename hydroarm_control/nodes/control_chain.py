@@ -361,6 +361,7 @@ def chain_bridge_node(chain: ControlChainNode, **node_kwargs: Any) -> Any:
             self.chain = chain  # before the bridge starts its UDP thread
             super().__init__(**kwargs)
             if self.config.mode != "valve":
+                self.close()  # the link was opened: close it before refusing
                 raise ConfigError("hardware_bridge:mode", self.config.mode,
                                   "valve with control_chain --bridge (the chain computes valve "
                                   "commands; for setpoint mode run the separate nodes)",
