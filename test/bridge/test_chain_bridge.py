@@ -80,8 +80,12 @@ def test_state_datagrams_get_the_chains_valve_datagrams_and_silence_gets_nulls(
                              "the valve_command topic")
             published = {tuple(ValveCommand.from_msg(m, arm.joint_names).opening.tolist())
                          for m in probe.get(valve_topic)}
-            # every non-null datagram carries openings the chain computed and published
-            assert set(answered) <= published | {tuple([0.0] * 7)}
+            # every non-null datagram carries the openings the chain computed and published,
+            # but for those the bridge's safety envelope rate-limited (counted by its core)
+            limited = chain.bridge_node.core.status().valve_rate_limited
+            foreign = [v for v in answered if v not in published]
+            assert len(foreign) <= limited, (len(foreign), limited)
+            assert len(answered) - len(foreign) > 0.2 * k
             assert all(np.all(np.abs(v) <= 1.0) for v in answered)
             steps = chain.controller_node.core.counters["steps_timed"]
             assert steps >= len(answered)

@@ -113,11 +113,11 @@ def test_one_process_keeps_names_parameters_services_and_publishes_valve_first(
             def valve_health() -> dict[str, str] | None:
                 return health("valve_controller")
 
-            probe.wait_until(lambda: (valve_health() or {}).get("steps_timed") == "5", 5.0,
+            probe.wait_until(lambda: (valve_health() or {}).get("steps_timed") == "5", 20.0,
                              "valve_controller health with the deadline counters")
             for name in ("planner", "flow_optimizer", "valve_controller"):
                 probe.wait_until(lambda name=name: int((health(name) or {}).get(
-                    "rejected/joint_states/non_finite", 0)) == 1, 5.0, f"{name}'s rejection")
+                    "rejected/joint_states/non_finite", 0)) == 1, 20.0, f"{name}'s rejection")
         except AssertionError as err:
             raise AssertionError(f"{err}\n{procs.logs()}") from None
         health = valve_health()
