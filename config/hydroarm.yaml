@@ -23,8 +23,10 @@ arm:
     - {name: joint7, label: wrist roll,   theta_offset_deg: 0,   d_mm: 277,  a_mm: 0,   alpha_deg: 0,   limits_deg: [-135, 135]}
   # Not in the paper (assumed): joint speed limits used by the optimal method and the simulator.
   velocity_limits_deg_s: [60, 60, 60, 60, 90, 90, 120]
-  # Not in the paper (assumed): joint acceleration limits (ArmModel.acceleration_limits); the
-  # ramp every restart / resume starts with (docs/nodes.md, "Safety envelope").
+  # Not in the paper (assumed): joint acceleration limits (ArmModel.acceleration_limits), held
+  # by every resolution method (docs/resolution.md, "Joint limits"; joints also brake within them
+  # before a position limit) and the ramp every restart / resume starts with (docs/nodes.md,
+  # "Safety envelope").
   acceleration_limits_deg_s2: [300, 300, 300, 300, 450, 450, 600]
 
 # Table 2: driving mechanism of each joint. Linear cylinders sit on the rotating guide-bar
@@ -103,6 +105,12 @@ resolution:
   # does not let the null-space joint-limit term (eq 34) drift the arm.
   idle_speed: 1.0e-6
   near_limit_fraction: 0.1       # Resolution.near_limit: a joint within 10 % of its range of a limit
+  # Joint limits (issue 11, docs/resolution.md): after every method, saturation in the null space
+  # (Flacco, De Luca, Khatib 2015) keeps J q_dot = s xdot (0 <= s <= 1, the commanded direction)
+  # while every joint stays within its speed, acceleration and braking-consistent position limits.
+  # false: the paper's equations only (a joint may then pass its limit).
+  limit_handling: true
+  limit_margin_deg: 0.5          # position limits are kept this far inside Table 1's
 
 # Planner (eqs 36-37), Section 4.2 settings.
 planner:

@@ -9,8 +9,11 @@ publishes, stamped t:
   q_set(t + T) = q_set(t) + q_dot T, from the optimizer's own previous setpoint (so the PID gets
   a smooth reference rather than the noisy measurement). The setpoint is initialised from the
   measured position and re-synchronised to it after a pause or when the two differ by more
-  than `resync_threshold` on some joint (a method change keeps integrating). q_dot is clipped
-  by `joint_velocity_bounds` so q_set never passes a joint limit (less `limit_margin`);
+  than `resync_threshold` on some joint (a method change keeps integrating). The resolution
+  holds the joint limits at q_set (less `limit_margin`) itself, task-consistently (issue 11,
+  `hydroarm_control.resolution.limit_handling`): q_dot is not clipped here, which would turn the
+  endpoint off its commanded direction. A last-resort guard replaces a non-finite q_dot or one
+  outside `joint_velocity_bounds` by zero and counts it ("limit_guard"); it never fires;
 - a flow estimate (per-joint flows, eq 19; demand before/after eqs 20-22; Q_f, Q_max, Q_l, k_n,
   saturated, method, compute time);
 - a status code (`hydroarm_msgs_py.status.Status`, the most severe that holds).
@@ -44,6 +47,9 @@ from hydroarm_msgs_py.convert import (
 from hydroarm_msgs_py.status import Status
 
 
+GUARD_TOL = 1e-9  # [rad/s] round-off the last-resort limit guard tolerates
+
+
 @dataclass(frozen=True)
 class OptimizerSettings:
     """Optimizer parameters in SI: period [s], angles [rad], manipulability [m^3], times [ns]."""
@@ -74,11 +80,13 @@ class OptimizerCore:
             raise ValueError(f"period must be > 0, got {settings.period}")
         self.model = model
         self.names = model.joint_names
+        # The setpoint's limit margin is the one the resolution holds (one value, the node's).
+        params = replace(params, limit_margin=settings.limit_margin)
         self.params = params
         self.settings = settings
         self.resolver = Resolver(model, method, params)
         self.counters = Counters("steps", "rejected", "resyncs", "unpaired_commands",
-                                 "stale_joint_states", "limit_clips")
+                                 "stale_joint_states", "limit_active", "limit_guard")
         self.events: list[str] = []
         self._states: StampBuffer[JointSample] = StampBuffer(256)
         self._js_guard = StampGuard(settings.stamps)
@@ -196,7 +204,7 @@ class OptimizerCore:
             codes.add(Status.STALE_JOINT_STATE)
             return self._remember(self._still_output(t, q, codes))
         q_set = self._reference(q)
-        result = self.resolver.step(q, command.linear)
+        result = self.resolver.step(q, command.linear, q_set)
         qdot = np.array(result.qdot, dtype=float)
         if result.saturated or result.k_n < 1.0:
             codes.add(Status.FLOW_SATURATED)
@@ -207,15 +215,20 @@ class OptimizerCore:
         if result.manipulability < self.settings.halt_manipulability:
             codes.add(Status.HALTED_AT_SINGULARITY)
             qdot[:] = 0.0
+        if result.limit_active:
+            self.counters.inc("limit_active")
+            codes.add(Status.JOINT_NEAR_LIMIT)
+        # Last resort (never expected to fire): no NaN and nothing beyond the one-step limits
+        # reaches the setpoint. Zero is always within them. Not a clip: a clip changes direction.
         bounds = joint_velocity_bounds(self.model, q_set, self.settings.period,
                                        self.settings.limit_margin)
-        clipped = bounds.clip(qdot)
-        if not np.array_equal(clipped, qdot):
-            self.counters.inc("limit_clips")
-            codes.add(Status.JOINT_NEAR_LIMIT)
-        if not np.all(np.isfinite(clipped)):  # never pass NaN on (the methods do not emit it)
-            self.counters.inc("non_finite_output")
-            clipped = np.zeros_like(clipped)
+        if not (np.all(np.isfinite(qdot)) and bounds.contains(qdot, GUARD_TOL)):
+            if self.counters.inc("limit_guard") == 1:
+                self.events.append(f"limit guard: q_dot {qdot.tolist()} outside the joint "
+                                   "limits or not finite; holding (please report)")
+            qdot = np.zeros_like(qdot)
+        self.resolver.previous = qdot.copy()  # what was commanded (acceleration limits)
+        clipped = qdot
         new_set = np.clip(q_set + clipped * self._horizon(t), self.model.lower,
                           self.model.upper)
         self._q_set = new_set

@@ -59,7 +59,7 @@ class ArmModel:
         self.upper = np.array(config.upper_limits)
         self.velocity_limits = np.array([j.velocity_limit for j in config.joints])
         self.acceleration_limits = np.array([j.acceleration_limit for j in config.joints])
-        for a in (self.lower, self.upper, self.velocity_limits):
+        for a in (self.lower, self.upper, self.velocity_limits, self.acceleration_limits):
             a.setflags(write=False)
         self.joint_names = config.joint_names
         # Pinocchio orders joints as the URDF tree; ours is a chain in config order.

@@ -265,6 +265,8 @@ class ResolutionConfig:
     max_damping: float  # [m]
     idle_speed: float  # [m/s]
     near_limit_fraction: float = 0.1  # Resolution.near_limit band, fraction of each joint's range
+    limit_handling: bool = True  # saturation in the null space after every method (issue 11)
+    limit_margin: float = 0.0  # position limits are kept this far inside Table 1's [rad]
 
 
 @dataclass(frozen=True)
@@ -398,7 +400,11 @@ def parse_config(root: Section) -> HydroarmConfig:
 def _parse_joints(arm: Section) -> tuple[JointConfig, ...]:
     rows = arm.sections("joints", N_JOINTS)
     vlims = arm.numbers("velocity_limits_deg_s", N_JOINTS, lo=0.0, lo_open=True)
+    # Joint acceleration limits (issue 11): every resolution method holds them, and position
+    # limits are approached so that each joint can brake within them.
     alims = arm.numbers("acceleration_limits_deg_s2", N_JOINTS, lo=0.0, lo_open=True)
+    if not all(math.isfinite(a) for a in alims):
+        raise arm.error("acceleration_limits_deg_s2", list(alims), "finite numbers > 0")
     joints = []
     for row, vlim, alim in zip(rows, vlims, alims):
         lo, hi = row.numbers("limits_deg", 2, lo=-360.0, hi=360.0)
@@ -496,6 +502,8 @@ def _parse_resolution(sec: Section) -> ResolutionConfig:
         max_damping=sec.number("max_damping", lo=0.0),
         idle_speed=sec.number("idle_speed", lo=0.0),
         near_limit_fraction=sec.number("near_limit_fraction", 0.1, lo=0.0, hi=0.5),
+        limit_handling=sec.boolean("limit_handling", True),
+        limit_margin=math.radians(sec.number("limit_margin_deg", 0.5, lo=0.0, hi=10.0)),
     )
 
 

@@ -34,6 +34,11 @@ class ResolutionParams:
     dt: float  # control period [s], for joint-limit bounds over one step
     optimal: OptimalConfig | None = None  # the optimal method's QP settings (None: the model's)
     near_limit_fraction: float = 0.1  # `near_limit`: a joint within this fraction of its range
+    # Issue 11: saturation in the null space after every method (`sns`, `limits`); False gives
+    # the paper's equations only ("pure eq 14"). Position limits are kept `limit_margin` [rad]
+    # inside Table 1's.
+    limit_handling: bool = True
+    limit_margin: float = 0.0
 
     @classmethod
     def from_config(cls, config: HydroarmConfig) -> ResolutionParams:
@@ -42,7 +47,8 @@ class ResolutionParams:
             k=r.k, k_m=r.k_m, q_f=h.q_f, q_max=h.q_max, q_leak=h.q_leak,
             manipulability_threshold=r.manipulability_threshold, max_damping=r.max_damping,
             idle_speed=r.idle_speed, dt=config.planner.control_period, optimal=config.optimal,
-            near_limit_fraction=r.near_limit_fraction,
+            near_limit_fraction=r.near_limit_fraction, limit_handling=r.limit_handling,
+            limit_margin=r.limit_margin,
         )
 
 
@@ -63,3 +69,11 @@ class Resolution:
     near_limit: bool  # some joint is within the joint-limit term's active zone
     compute_time: float  # wall time of the step [s]
     fallback: bool = False  # the method fell back to another for this step (optimal method)
+    # Issue 11, joint limits: `limit_active` says the limits changed this step's q_dot (the
+    # method's own q_dot would have broken one); `task_scale` is the share of the (flow-corrected)
+    # task kept by saturation in the null space, J q_dot = task_scale k_n xdot; `saturated_joints`
+    # how many joints were held at a bound; `limit_handling` whether limits were handled at all.
+    limit_active: bool = False
+    task_scale: float = 1.0
+    saturated_joints: int = 0
+    limit_handling: bool = False

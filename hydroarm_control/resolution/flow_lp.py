@@ -6,6 +6,8 @@ Variables x = [u+ (n), u- (n), s] with q_dot = u+ - u-, u+ >= 0, u- >= 0, 0 <= s
     subject to J (u+ - u-) = s xdot                                  (eq 13, scaled task)
                sum_i (G+_i u+_i + G-_i u-_i) <= Q_f - Q_l            (eqs 17-19 and 20's Q_f)
                lo_i <= q_dot_i <= hi_i, i.e. 0 <= u+_i <= hi_i, 0 <= u-_i <= -lo_i
+               (max(lo_i, 0) <= u+_i <= max(hi_i, 0), max(-hi_i, 0) <= u-_i <= max(-lo_i, 0)
+               in general: an acceleration limit can exclude q_dot_i = 0)
 
 with G+_i = f_i(q_i) A_i1 and G-_i = f_i(q_i) A_i2 the flow consumption rates of eq 16 in each
 direction (eq 19), lo/hi the joint speed limits intersected with the joint position limits
@@ -30,30 +32,13 @@ from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.resolution.base import FloatArray
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds, joint_velocity_bounds
+from hydroarm_control.resolution.limits import braking_speed  # noqa: F401  (re-exported)
 
 
 def directional_rates(rates: FlowRates) -> tuple[FloatArray, FloatArray]:
     """(G+, G-) of eqs 16 and 19 [m^3/rad]: flow per unit positive / negative joint speed."""
     ones = np.ones(rates.ratio.shape[0])
     return rates.gradient(ones), rates.gradient(-ones)
-
-
-def braking_speed(distance: FloatArray, deceleration: float, dt: float) -> FloatArray:
-    """Largest speed [rad/s] from which a joint stops within `distance` [rad] at `deceleration`.
-
-    Braking by a dt per step from v = (m + theta) a dt (m whole, 0 <= theta < 1) covers
-    dt (v + (v - a dt) + ... + (v - m a dt))
-        = v^2 / (2 a) + v dt / 2 + a dt^2 theta (1 - theta) / 2,
-    at most v^2 / (2 a) + v dt / 2 + a dt^2 / 8. So with d' = d - a dt^2 / 8,
-
-        v_b = -a dt / 2 + sqrt((a dt / 2)^2 + 2 a d')
-
-    stops within d exactly. A joint that rides this bound slows by a dt per step instead of
-    stopping dead at the limit.
-    """
-    h = 0.5 * deceleration * dt
-    d = np.maximum(distance - 0.125 * deceleration * dt * dt, 0.0)
-    return -h + np.sqrt(h * h + 2.0 * deceleration * d)
 
 
 def limit_velocity_bounds(model: ArmModel, q: FloatArray, dt: float, margin: float,
@@ -127,8 +112,11 @@ class FlowProblem:
         a_eq = np.hstack([self.jacobian, -self.jacobian, -self.xdot.reshape(3, 1)])
         c_row = np.concatenate([gp, gm, [0.0]]).reshape(1, -1)
         c_max = np.array([self.flow_budget / self.flow_reference])
-        lb = np.zeros(2 * n + 1)
-        ub = np.concatenate([self.upper, -self.lower, [1.0]])
+        # lower <= u+ - u- <= upper with u+, u- >= 0; a box that excludes 0 (an acceleration
+        # limit: the joint must keep moving) forces the other part to 0.
+        lo, hi = self.lower, self.upper
+        lb = np.concatenate([np.maximum(lo, 0.0), np.maximum(-hi, 0.0), [0.0]])
+        ub = np.concatenate([np.maximum(hi, 0.0), np.maximum(-lo, 0.0), [1.0]])
         return QPMatrices(hessian, gradient, a_eq, np.zeros(3), c_row, c_max, lb, ub)
 
     def violation(self, qdot: FloatArray, scale: float) -> float:
@@ -157,17 +145,28 @@ class QPMatrices:
 def build_flow_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, *, jacobian: FloatArray,
                        rates: FlowRates, dt: float, margin: float, deceleration: float,
                        flow_budget: float, flow_reference: float, scale_weight: float,
-                       smoothness_weight: float, previous: FloatArray | None) -> FlowProblem:
+                       smoothness_weight: float, previous: FloatArray | None,
+                       acceleration: FloatArray | None = None,
+                       limit_q: FloatArray | None = None) -> FlowProblem:
     """Gather one step's data (eqs 13, 16, 19 and the limit boxes) into a `FlowProblem`.
 
-    Boxes: `limit_velocity_bounds(model, q, dt, margin, deceleration)`; with deceleration = inf
-    they are exactly `joint_velocity_bounds` (the lower-bound problem uses that, margin 0).
+    Boxes: `limit_velocity_bounds(model, limit_q, dt, margin, deceleration)` (limit_q default q);
+    with deceleration = inf they are exactly `joint_velocity_bounds` (the lower-bound problem
+    uses that, margin 0). With `acceleration` [rad/s^2] and a `previous` velocity the boxes are
+    also |q_dot - previous| <= acceleration dt, clamped into the boxes above (issue 11: the same
+    acceleration limits as every other method, `limits.AccelerationLimit`).
     """
     if not flow_reference > 0.0 or not math.isfinite(flow_reference):
         raise ValueError(f"flow_reference must be finite and > 0, got {flow_reference}")
     g_plus, g_minus = directional_rates(rates)
-    box = (joint_velocity_bounds(model, q, dt, margin) if math.isinf(deceleration)
-           else limit_velocity_bounds(model, q, dt, margin, deceleration))
+    ql = q if limit_q is None else limit_q
+    box = (joint_velocity_bounds(model, ql, dt, margin) if math.isinf(deceleration)
+           else limit_velocity_bounds(model, ql, dt, margin, deceleration))
+    if acceleration is not None and previous is not None:
+        step = np.asarray(acceleration, dtype=np.float64) * dt
+        p = np.asarray(previous, dtype=np.float64)
+        box = VelocityBounds(lower=np.clip(p - step, box.lower, box.upper),
+                             upper=np.clip(p + step, box.lower, box.upper))
     prev = np.zeros(model.n) if previous is None else np.asarray(previous, dtype=np.float64)
     return FlowProblem(jacobian=jacobian, xdot=xdot, g_plus=g_plus, g_minus=g_minus,
                        lower=box.lower, upper=box.upper, flow_budget=flow_budget,

@@ -120,17 +120,27 @@ def _settings(model: ArmModel, params: ResolutionParams) -> OptimalConfig:
 
 def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
                  previous: FloatArray | None = None, *, jacobian: FloatArray | None = None,
-                 rates: FlowRates | None = None) -> FlowProblem:
-    """The QP the `optimal` method solves at (q, xdot, previous), for inspection and tests."""
+                 rates: FlowRates | None = None, limit_q: FloatArray | None = None
+                 ) -> FlowProblem:
+    """The QP the `optimal` method solves at (q, xdot, previous), for inspection and tests.
+
+    With `params.limit_handling` (issue 11) the boxes also hold the arm's joint acceleration
+    limits against `previous`, and the position limits are kept at least `params.limit_margin`
+    inside, at `limit_q` (default q), braking no harder than the acceleration limits."""
     cfg = _settings(model, params)
+    margin, decel, accel = cfg.joint_limit_margin, cfg.limit_deceleration, None
+    if params.limit_handling:
+        margin = max(margin, params.limit_margin)
+        decel = min(decel, float(np.min(model.acceleration_limits)))
+        accel = model.acceleration_limits
     return build_flow_problem(
         model, q, xdot,
         jacobian=task_jacobian(model, q) if jacobian is None else jacobian,
         rates=FlowRates.at(model.cylinders, q) if rates is None else rates,
-        dt=params.dt, margin=cfg.joint_limit_margin, deceleration=cfg.limit_deceleration,
+        dt=params.dt, margin=margin, deceleration=decel,
         flow_budget=params.q_f - params.q_leak, flow_reference=cfg.flow_reference,
         scale_weight=cfg.scale_weight, smoothness_weight=cfg.smoothness_weight,
-        previous=previous)
+        previous=previous, acceleration=accel, limit_q=limit_q)
 
 
 @dataclass(frozen=True)
@@ -149,7 +159,8 @@ class OptimalMethod:
                               f"{', '.join(sorted(self.backends))}") from None
 
     def solve(self, model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
-              previous: FloatArray | None = None) -> Resolution:
+              previous: FloatArray | None = None, limit_q: FloatArray | None = None
+              ) -> Resolution:
         start = time.perf_counter()
         cfg = _settings(model, params)
         jac = task_jacobian(model, q)
@@ -160,13 +171,27 @@ class OptimalMethod:
         x0, x1, x2 = xdot.tolist()
         if math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) < params.idle_speed:
             qdot, scale = np.zeros(model.n), 1.0  # hold, as every method does
+            at_bound = False
         else:
             try:
                 problem = step_problem(model, q, xdot, params, previous, jacobian=jac,
-                                       rates=rates)
-                qdot, scale = self._optimum(problem, cfg)
+                                       rates=rates, limit_q=limit_q)
+                try:
+                    qdot, scale = self._optimum(problem, cfg)
+                except SolverError:
+                    if not (params.limit_handling and previous is not None):
+                        raise
+                    # The acceleration box can make the task infeasible (a joint that cannot
+                    # slow down in time at the end of the reach): it yields, as in `sns`.
+                    problem = step_problem(model, q, xdot, params, None, jacobian=jac,
+                                           rates=rates, limit_q=limit_q)
+                    problem = replace(problem, previous=previous)
+                    qdot, scale = self._optimum(problem, cfg)
+                # a joint on its box: the limits shape this step (the task may still be whole)
+                at_bound = bool(np.any(qdot >= problem.upper - 1e-9)
+                                or np.any(qdot <= problem.lower + 1e-9))
             except SolverError:
-                return self._fallback(model, q, xdot, params, previous, start)
+                return self._fallback(model, q, xdot, params, previous, start, limit_q)
         flows = rates.joint_flows(qdot)
         return Resolution(
             method=self.name,
@@ -181,6 +206,9 @@ class OptimalMethod:
             damped=False,
             near_limit=near_limit(q, model.lower, model.upper, params.near_limit_fraction),
             compute_time=time.perf_counter() - start,
+            limit_active=at_bound,
+            task_scale=scale,
+            limit_handling=params.limit_handling,
         )
 
     def _optimum(self, problem: FlowProblem, cfg: OptimalConfig) -> tuple[FloatArray, float]:
@@ -221,8 +249,9 @@ class OptimalMethod:
 
     def _fallback(self, model: ArmModel, q: FloatArray, xdot: FloatArray,
                   params: ResolutionParams, previous: FloatArray | None,
-                  start: float) -> Resolution:
-        result = get_method(self.fallback_method).solve(model, q, xdot, params, previous)
+                  start: float, limit_q: FloatArray | None = None) -> Resolution:
+        result = get_method(self.fallback_method).solve(model, q, xdot, params, previous,
+                                                        limit_q)
         return replace(result, method=self.name, fallback=True,
                        compute_time=time.perf_counter() - start)
 

@@ -38,6 +38,8 @@ from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionP
 from hydroarm_control.resolution.flow_cap import cap_flow
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import limit_gradient, near_limit
+from hydroarm_control.resolution.limit_handling import enforce_limits, hard_bounds, limit_bounds
+from hydroarm_control.resolution.sns import within
 from hydroarm_control.resolution.pinv import damped_pseudo_inverse, project_null
 from hydroarm_control.resolution.registry import register
 
@@ -62,8 +64,15 @@ def flow_optimized_velocity(jacobian: FloatArray, inverse: FloatArray, qs: Float
     cannot follow a faster null-space push anyway. Whenever |k_m dM/dq_i| <= v_max,i (for
     joint 5 with k_m = 0.01: more than 2.5 deg from a limit) this is eq 34 exactly.
     """
+    return qs + project_null(jacobian, inverse,
+                             null_velocity(qs, grad_h, grad_m, k, k_m, velocity_limits))
+
+
+def null_velocity(qs: FloatArray, grad_h: FloatArray, grad_m: FloatArray, k: float, k_m: float,
+                  velocity_limits: FloatArray) -> FloatArray:
+    """Eq 34's secondary velocity before projection: K grad H - k_m grad M (clipped as above)."""
     limit_term = np.clip(k_m * grad_m, -velocity_limits, velocity_limits)
-    return qs + project_null(jacobian, inverse, k * qs * grad_h - limit_term)
+    return k * qs * grad_h - limit_term
 
 
 @dataclass(frozen=True)
@@ -75,7 +84,10 @@ class PaperMethod:
     anti_saturation: bool  # eqs 20-21 after it
 
     def solve(self, model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
-              previous: FloatArray | None = None) -> Resolution:
+              previous: FloatArray | None = None, limit_q: FloatArray | None = None
+              ) -> Resolution:
+        """One step; `limit_q` is the position the joint limits refer to (default q: the
+        optimizer node passes its setpoint, which the limits must keep inside)."""
         start = time.perf_counter()
         jac = task_jacobian(model, q)
         inv = damped_pseudo_inverse(jac, params.manipulability_threshold, params.max_damping)
@@ -101,6 +113,25 @@ class PaperMethod:
         else:
             k_n = 1.0
             before = after = float(flows.sum()) + params.q_leak
+        active, task_scale, saturated_joints = False, 1.0, 0
+        if params.limit_handling and speed >= params.idle_speed:
+            q_ref = q if limit_q is None else limit_q
+            bounds = limit_bounds(model, q_ref, previous, params)
+            if not within(qdot, bounds.lower, bounds.upper):
+                qn = np.zeros(model.n)
+                if self.flow_optimization:
+                    qs = inv.matrix @ xdot
+                    qn = k_n * null_velocity(qs, rates.gradient(qs),
+                                             limit_gradient(q, model.lower, model.upper),
+                                             params.k, params.k_m, model.velocity_limits)
+                lim = enforce_limits(model, jac, k_n * xdot, qn, bounds,
+                                     hard_bounds(model, q_ref, params), params,
+                                     rates if self.anti_saturation else None)
+                qdot, active = lim.qdot, True
+                task_scale, saturated_joints = lim.task_scale, lim.saturated_joints
+                k_n *= lim.k_n
+                flows = rates.joint_flows(qdot)
+                after = float(flows.sum()) + params.q_leak
         if not (math.isfinite(before) and np.isfinite(qdot).all()):
             raise InputError(f"{self.name}: non-finite joint velocity for q={q.tolist()}, "
                              f"xdot={xdot.tolist()} (is xdot absurdly large?)")
@@ -111,12 +142,16 @@ class PaperMethod:
             demand_flow_before=before,
             demand_flow_after=after,
             k_n=k_n,
-            scale=k_n,
+            scale=k_n * task_scale,
             saturated=before > params.q_max,
             manipulability=inv.manipulability,
             damped=inv.damped,
             near_limit=near_limit(q, model.lower, model.upper, params.near_limit_fraction),
             compute_time=time.perf_counter() - start,
+            limit_active=active,
+            task_scale=task_scale,
+            saturated_joints=saturated_joints,
+            limit_handling=params.limit_handling,
         )
 
 

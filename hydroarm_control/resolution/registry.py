@@ -31,14 +31,17 @@ class UnknownMethodError(HydroarmError, KeyError):
 class Method(Protocol):
     """One redundancy-resolution method: q, xdot -> joint velocities for one control step.
 
-    `previous` is the joint velocity commanded at the previous step (None for a single step);
-    methods that do not smooth ignore it. Inputs are already validated when `solve` is called.
+    `previous` is the joint velocity commanded at the previous step (None for a single step): the
+    joint acceleration limits refer to it, and the optimal method smooths towards it. `limit_q`
+    is the position the joint position limits refer to (None: q; the optimizer node passes its
+    setpoint). Inputs are already validated when `solve` is called.
     """
 
     name: str
 
     def solve(self, model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
-              previous: FloatArray | None = None) -> Resolution: ...
+              previous: FloatArray | None = None, limit_q: FloatArray | None = None
+              ) -> Resolution: ...
 
 
 _METHODS: dict[str, Method] = {}
@@ -102,9 +105,11 @@ class Resolver:
     def reset(self) -> None:
         self.previous = None
 
-    def step(self, q: object, xdot: object) -> Resolution:
+    def step(self, q: object, xdot: object, limit_q: object | None = None) -> Resolution:
+        """One step at measured `q`; `limit_q` (default q) is where the joint limits are held."""
         qv, xv = _validated(self.model, q, xdot)
-        result = self._method.solve(self.model, qv, xv, self.params, self.previous)
+        lq = None if limit_q is None else as_vector(limit_q, self.model.n, "limit_q")
+        result = self._method.solve(self.model, qv, xv, self.params, self.previous, lq)
         self.previous = np.array(result.qdot, copy=True)
         if result.fallback:
             self.fallback_count += 1

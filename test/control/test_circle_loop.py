@@ -68,10 +68,15 @@ def test_with_the_joint_limit_term_no_joint_ever_leaves_its_limits(arm, runs) ->
 
 
 def test_the_limit_term_is_what_keeps_the_joints_inside(arm) -> None:
-    """Without k_m the flow term drives a joint past its limit: the term above is not idle."""
-    p = dataclasses.replace(ResolutionParams.from_config(arm.config), k_m=0.0)
-    run = run_circle(arm, "flow_optimization", params=p, duration=10.0)
+    """Without k_m the paper's eq 34 (no limit handling) drives a joint past its limit: the term
+    above is not idle. With the limit handling of issue 11 the joints stay inside even so."""
+    pure = dataclasses.replace(ResolutionParams.from_config(arm.config), k_m=0.0,
+                               limit_handling=False)
+    run = run_circle(arm, "flow_optimization", params=pure, duration=10.0)
     assert run.worst_limit_margin < 0.0
+    held = run_circle(arm, "flow_optimization",
+                      params=dataclasses.replace(pure, limit_handling=True), duration=10.0)
+    assert held.worst_limit_margin >= 0.0
 
 
 def test_with_flow_saturation_the_flow_optimization_keeps_more_endpoint_speed(saturated_runs

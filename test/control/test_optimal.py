@@ -36,10 +36,13 @@ N_STATES = 1000
 def params(arm) -> ResolutionParams:
     """The shipped settings with a time budget no CPU hiccup of a loaded CI machine reaches
     (a fallback would be correct behaviour, but not the behaviour these tests look at); the
-    budget itself is tested in test_iteration_cap_and_time_budget_fall_back_and_are_counted."""
+    budget itself is tested in test_iteration_cap_and_time_budget_fall_back_and_are_counted.
+    Without the issue 11 acceleration box (limit_handling False): these tests look at the QP of
+    issue 7 against random previous velocities; test_joint_limits_sns.py tests it with the box."""
     shipped = ResolutionParams.from_config(arm.config)
     return dataclasses.replace(
-        shipped, optimal=dataclasses.replace(shipped.optimal, time_budget=1.0))
+        shipped, optimal=dataclasses.replace(shipped.optimal, time_budget=1.0),
+        limit_handling=False)
 
 
 def with_optimal(params: ResolutionParams, **changes) -> ResolutionParams:

@@ -27,7 +27,9 @@ SCALING = ("anti_saturation", "anti_saturation_flow_optimization")
 
 @pytest.fixture(scope="module")
 def params(arm) -> ResolutionParams:
-    return ResolutionParams.from_config(arm.config)
+    """The shipped gains without limit handling: these tests check the paper's equations as
+    written ("pure eq 14"); the limit-handled methods are tested in test_joint_limits_sns.py."""
+    return dataclasses.replace(ResolutionParams.from_config(arm.config), limit_handling=False)
 
 
 def random_states(arm, count: int, seed: int, speed: tuple[float, float] = (0.01, 1.0),
