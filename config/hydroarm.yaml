@@ -26,7 +26,9 @@ arm:
   # Not in the paper (assumed): joint acceleration limits (ArmModel.acceleration_limits), held
   # by every resolution method (docs/resolution.md, "Joint limits"; joints also brake within them
   # before a position limit) and the ramp every restart / resume starts with (docs/nodes.md,
-  # "Safety envelope").
+  # "Safety envelope"). Joints 1-4 reach their speed limit in 0.2 s, 5-7 in 0.2 s. None binds on
+  # the circle task: the paper's methods use at most 83, 215 and 244 deg/s^2 on joints 2, 4, 5
+  # there (flow_optimization, 30 s, both supplies; docs/resolution.md "Joint limits").
   acceleration_limits_deg_s2: [300, 300, 300, 300, 450, 450, 600]
 
 # Table 2: driving mechanism of each joint. Linear cylinders sit on the rotating guide-bar
@@ -111,6 +113,12 @@ resolution:
   # false: the paper's equations only (a joint may then pass its limit).
   limit_handling: true
   limit_margin_deg: 0.5          # position limits are kept this far inside Table 1's
+  # A joint's flow (eq 19) is kept <= this x its valve's flow at full command (pid.gains[].
+  # ff_flow_lpm): faster, the valve saturates, the joint lags and the endpoint leaves its line.
+  # 0 turns the valve limit off. Tuned on the -z teleop segment from the start pose (simulated
+  # arm, anti_saturation_flow_optimization: off-line deviation 38.0 mm at 1.0, 32.1 at 0.7, 15.6
+  # at 0.5); 0.7 because the circle task uses at most 0.62 (optimal, joint 5) and must not bind.
+  valve_flow_fraction: 0.7
 
 # Planner (eqs 36-37), Section 4.2 settings.
 planner:

@@ -267,6 +267,7 @@ class ResolutionConfig:
     near_limit_fraction: float = 0.1  # Resolution.near_limit band, fraction of each joint's range
     limit_handling: bool = True  # saturation in the null space after every method (issue 11)
     limit_margin: float = 0.0  # position limits are kept this far inside Table 1's [rad]
+    valve_flow_fraction: float = 0.0  # joint flow <= this x its valve's full-command flow
 
 
 @dataclass(frozen=True)
@@ -504,6 +505,7 @@ def _parse_resolution(sec: Section) -> ResolutionConfig:
         near_limit_fraction=sec.number("near_limit_fraction", 0.1, lo=0.0, hi=0.5),
         limit_handling=sec.boolean("limit_handling", True),
         limit_margin=math.radians(sec.number("limit_margin_deg", 0.5, lo=0.0, hi=10.0)),
+        valve_flow_fraction=sec.number("valve_flow_fraction", 0.0, lo=0.0, hi=2.0),
     )
 
 

@@ -39,6 +39,7 @@ class ResolutionParams:
     # inside Table 1's.
     limit_handling: bool = True
     limit_margin: float = 0.0
+    valve_flow_fraction: float = 0.0  # a joint's flow <= this x its valve's (0: no valve limit)
 
     @classmethod
     def from_config(cls, config: HydroarmConfig) -> ResolutionParams:
@@ -48,7 +49,7 @@ class ResolutionParams:
             manipulability_threshold=r.manipulability_threshold, max_damping=r.max_damping,
             idle_speed=r.idle_speed, dt=config.planner.control_period, optimal=config.optimal,
             near_limit_fraction=r.near_limit_fraction, limit_handling=r.limit_handling,
-            limit_margin=r.limit_margin,
+            limit_margin=r.limit_margin, valve_flow_fraction=r.valve_flow_fraction,
         )
 
 

@@ -32,6 +32,7 @@ from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.resolution.base import FloatArray
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds, joint_velocity_bounds
+from hydroarm_control.resolution.limits import JointLimits
 from hydroarm_control.resolution.limits import braking_speed  # noqa: F401  (re-exported)
 
 
@@ -147,14 +148,17 @@ def build_flow_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, *, jaco
                        flow_budget: float, flow_reference: float, scale_weight: float,
                        smoothness_weight: float, previous: FloatArray | None,
                        acceleration: FloatArray | None = None,
-                       limit_q: FloatArray | None = None) -> FlowProblem:
+                       limit_q: FloatArray | None = None,
+                       limits: JointLimits | None = None) -> FlowProblem:
     """Gather one step's data (eqs 13, 16, 19 and the limit boxes) into a `FlowProblem`.
 
     Boxes: `limit_velocity_bounds(model, limit_q, dt, margin, deceleration)` (limit_q default q);
     with deceleration = inf they are exactly `joint_velocity_bounds` (the lower-bound problem
     uses that, margin 0). With `acceleration` [rad/s^2] and a `previous` velocity the boxes are
     also |q_dot - previous| <= acceleration dt, clamped into the boxes above (issue 11: the same
-    acceleration limits as every other method, `limits.AccelerationLimit`).
+    acceleration limits as every other method, `limits.AccelerationLimit`). `limits` (issue 11:
+    the limits every method holds, `limit_handling.joint_limits`) replace that: their hard
+    limits intersected with the boxes above, their acceleration limit clamped into them.
     """
     if not flow_reference > 0.0 or not math.isfinite(flow_reference):
         raise ValueError(f"flow_reference must be finite and > 0, got {flow_reference}")
@@ -162,7 +166,10 @@ def build_flow_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, *, jaco
     ql = q if limit_q is None else limit_q
     box = (joint_velocity_bounds(model, ql, dt, margin) if math.isinf(deceleration)
            else limit_velocity_bounds(model, ql, dt, margin, deceleration))
-    if acceleration is not None and previous is not None:
+    if limits is not None:
+        box = limits.bounds(ql, None if previous is None else np.asarray(previous, dtype=float),
+                            within=box)
+    elif acceleration is not None and previous is not None:
         step = np.asarray(acceleration, dtype=np.float64) * dt
         p = np.asarray(previous, dtype=np.float64)
         box = VelocityBounds(lower=np.clip(p - step, box.lower, box.upper),

@@ -14,12 +14,16 @@ keeps every joint within its acceleration limit (a drop in speed faster than the
 decelerate would break that limit; the flow stays below Q_f + Q_l in every other case).
 
 If no s >= 0 meets the bounds (a joint's acceleration limit cannot be met together with the
-task), the acceleration limit is dropped for that step, then the null-space velocity; the hard
-speed and position limits always admit q_dot = 0, so the last attempt always succeeds.
+task: joints that must brake at the end of the reach, or a ramp from rest that the method's
+null-space velocity does not follow), the previous velocity takes the place of the null-space
+velocity (the task met with the least change of velocity), then the acceleration limits are
+widened 2, 4 and 8 times, and only then dropped for that step; the hard speed and position
+limits always admit q_dot = 0, so the last attempt always succeeds.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,14 +47,22 @@ class LimitedVelocity:
     saturated_joints: int
 
 
+def joint_limits(model: ArmModel, params: ResolutionParams, acceleration: float | None = 1.0
+                 ) -> JointLimits:
+    """The limits every method holds (speed, valve flow, braking-consistent position with
+    `params.limit_margin`, acceleration times `acceleration`) over one step `params.dt`."""
+    return JointLimits.for_model(model, params.dt, params.limit_margin, acceleration,
+                                 valve_fraction=params.valve_flow_fraction)
+
+
 def limit_bounds(model: ArmModel, q: FloatArray, previous: FloatArray | None,
                  params: ResolutionParams) -> VelocityBounds:
     """The bounds every method holds at q (the position the limits refer to) [rad/s]."""
-    return JointLimits.for_model(model, params.dt, params.limit_margin).bounds(q, previous)
+    return joint_limits(model, params).bounds(q, previous)
 
 
 def hard_bounds(model: ArmModel, q: FloatArray, params: ResolutionParams) -> VelocityBounds:
-    return JointLimits.for_model(model, params.dt, params.limit_margin).hard_bounds(q)
+    return joint_limits(model, params).hard_bounds(q)
 
 
 def smallest_box_factor(qdot: FloatArray, bounds: VelocityBounds) -> float:
@@ -65,13 +77,32 @@ def smallest_box_factor(qdot: FloatArray, bounds: VelocityBounds) -> float:
     return min(k, 1.0)
 
 
-def enforce_limits(model: ArmModel, jacobian: FloatArray, task: FloatArray,
+RELAXATIONS = (2.0, 4.0, 8.0)  # acceleration limits widened by these before being dropped
+
+
+def _attempts(model: ArmModel, q: FloatArray, qdot_null: FloatArray, bounds: VelocityBounds,
+              hard: VelocityBounds, params: ResolutionParams, previous: FloatArray | None
+              ) -> Iterator[tuple[VelocityBounds, FloatArray]]:
+    """(box, q_dot_N) to try in turn: the method's null-space velocity; the previous velocity
+    (q_dot = prev + (J W)# (s xdot - J prev): the task met with the least change of velocity);
+    then with the acceleration limits widened 2, 4, 8 times; then the hard box alone."""
+    yield bounds, qdot_null
+    if previous is not None:
+        yield bounds, previous
+        for factor in RELAXATIONS:
+            yield joint_limits(model, params, factor).bounds(q, previous), previous
+        yield hard, previous
+    yield hard, qdot_null
+    yield hard, np.zeros_like(qdot_null)
+
+
+def enforce_limits(model: ArmModel, q: FloatArray, jacobian: FloatArray, task: FloatArray,
                    qdot_null: FloatArray, bounds: VelocityBounds, hard: VelocityBounds,
-                   params: ResolutionParams, rates: FlowRates | None) -> LimitedVelocity:
-    """SNS of `task` (k_n xdot) with `qdot_null` within `bounds` (module docstring); `rates`
-    given: eqs 20-21 again on the result (the anti-saturation methods)."""
-    attempts = ((bounds, qdot_null), (hard, qdot_null), (hard, np.zeros_like(qdot_null)))
-    for box, qn in attempts:
+                   params: ResolutionParams, rates: FlowRates | None,
+                   previous: FloatArray | None = None) -> LimitedVelocity:
+    """SNS of `task` (k_n xdot) with `qdot_null` within `bounds` at limit position `q`
+    (module docstring); `rates` given: eqs 20-21 again on the result (anti-saturation)."""
+    for box, qn in _attempts(model, q, qdot_null, bounds, hard, params, previous):
         res = saturate_in_null_space(jacobian, task, qn, box.lower, box.upper,
                                      params.manipulability_threshold, params.max_damping)
         if res.feasible and within(res.qdot, box.lower, box.upper):

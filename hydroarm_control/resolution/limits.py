@@ -5,10 +5,15 @@ pink-style: a limit is one small class with `bounds(q, previous) -> (lower, uppe
 (`sns`) and the `optimal` QP hold. Three limits (issue 11):
 
     VelocityLimit       -v_max <= q_dot <= v_max                          (arm.velocity_limits)
+    ValveFlowLimit      G-_i(q) (-q_dot_i) <= c Q_v,i,  G+_i(q) q_dot_i <= c Q_v,i   (eqs 16, 19)
     PositionLimit       -v_b(q - q_min') <= q_dot <= v_b(q_max' - q)      braking-consistent
     AccelerationLimit   |q_dot - q_dot_prev| <= a dt                      (arm.acceleration_limits)
 
-with q_min' = q_min + margin, q_max' = q_max - margin and v_b(d) the largest speed from which a
+with Q_v,i the flow of joint i's valve at full command (pid.gains[].ff_flow_lpm, what the
+feed-forward assumes), c = resolution.valve_flow_fraction and G+-_i the flow consumption rates of
+eq 16 in each direction (eq 19: Q_i = G_i |q_dot_i|): a joint is not asked to move faster than
+its valve can feed it (beyond that it lags its setpoint, and a lagging joint turns the endpoint
+off its line); and q_min' = q_min + margin, q_max' = q_max - margin and v_b(d) the largest speed from which a
 joint stops within d braking at its acceleration limit a (`braking_speed`, about sqrt(2 a d)):
 a joint approaching a limit slows down by at most a dt per step instead of stopping dead. A joint
 already outside [q_min', q_max'] may move back (at up to v_max) but never further out.
@@ -27,6 +32,8 @@ from typing import Protocol
 import numpy as np
 
 from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.model.cylinders import CylinderGeometry
+from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.base import FloatArray
 from hydroarm_control.resolution.joint_limits import VelocityBounds
 
@@ -69,6 +76,23 @@ class VelocityLimit:
     def bounds(self, q: FloatArray, previous: FloatArray | None
                ) -> tuple[FloatArray, FloatArray]:
         return -self.v_max, self.v_max
+
+
+@dataclass(frozen=True)
+class ValveFlowLimit:
+    """|Q_i(q_i, q_dot_i)| <= capacity_i: the speed a joint's valve can feed at q (eq 19)."""
+
+    cylinders: CylinderGeometry
+    capacity: FloatArray  # [m^3/s] per joint (inf: no limit)
+    hard: bool = True
+
+    def bounds(self, q: FloatArray, previous: FloatArray | None
+               ) -> tuple[FloatArray, FloatArray]:
+        rates = FlowRates.at(self.cylinders, q)
+        ones = np.ones(q.shape[0])
+        g_plus, g_minus = rates.gradient(ones), rates.gradient(-ones)  # eq 16 per direction
+        with np.errstate(divide="ignore"):
+            return -self.capacity / g_minus, self.capacity / g_plus
 
 
 @dataclass(frozen=True)
@@ -119,10 +143,11 @@ class JointLimits:
 
     @classmethod
     def for_model(cls, model: ArmModel, dt: float, margin: float = 0.0,
-                  acceleration: bool = True, deceleration: FloatArray | None = None
-                  ) -> JointLimits:
-        """Speed, braking-consistent position (at the acceleration limits, or `deceleration`)
-        and, with `acceleration`, acceleration limits of `model` over one step `dt` [s]."""
+                  acceleration: float | None = 1.0, deceleration: FloatArray | None = None,
+                  valve_fraction: float = 0.0) -> JointLimits:
+        """Speed, valve flow (`valve_fraction` of each valve's full-command flow; 0: none),
+        braking-consistent position (at the acceleration limits, or `deceleration`) and
+        acceleration limits (times `acceleration`; None: none) of `model` over `dt` [s]."""
         if not dt > 0.0:
             raise ValueError(f"dt must be > 0, got {dt!r}")
         if not margin >= 0.0:
@@ -135,20 +160,29 @@ class JointLimits:
             VelocityLimit(model.velocity_limits),
             PositionLimit(lo_q, hi_q, np.asarray(decel, dtype=float), model.velocity_limits, dt),
         ]
-        if acceleration:
-            parts.append(AccelerationLimit(model.acceleration_limits, dt))
+        if valve_fraction > 0.0:
+            full = np.array([g.ff_flow for g in model.config.pid.gains])
+            cap = np.where(full > 0.0, valve_fraction * full, np.inf)
+            parts.append(ValveFlowLimit(model.cylinders, cap))
+        if acceleration is not None:
+            parts.append(AccelerationLimit(model.acceleration_limits * acceleration, dt))
         return cls(tuple(parts))
 
-    def hard_bounds(self, q: FloatArray) -> VelocityBounds:
-        """The hard limits only (they always contain q_dot = 0)."""
-        return self._compose(q, None, soft=False)
+    def hard_bounds(self, q: FloatArray, within: VelocityBounds | None = None) -> VelocityBounds:
+        """The hard limits only (they always contain q_dot = 0), intersected with `within`."""
+        return self._compose(q, None, within, soft=False)
 
-    def bounds(self, q: FloatArray, previous: FloatArray | None) -> VelocityBounds:
-        return self._compose(q, previous, soft=True)
+    def bounds(self, q: FloatArray, previous: FloatArray | None,
+               within: VelocityBounds | None = None) -> VelocityBounds:
+        """All limits at q after `previous`; `within`: a further hard box (containing 0)."""
+        return self._compose(q, previous, within, soft=True)
 
-    def _compose(self, q: FloatArray, previous: FloatArray | None, soft: bool) -> VelocityBounds:
+    def _compose(self, q: FloatArray, previous: FloatArray | None,
+                 within: VelocityBounds | None, soft: bool) -> VelocityBounds:
         n = q.shape[0]
         lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+        if within is not None:
+            lo, hi = np.maximum(lo, within.lower), np.minimum(hi, within.upper)
         softs = []
         for limit in self.limits:
             b = limit.bounds(q, previous)

@@ -42,6 +42,7 @@ from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionP
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.flow_lp import FlowProblem, QPMatrices, build_flow_problem
 from hydroarm_control.resolution.joint_limits import near_limit
+from hydroarm_control.resolution.limit_handling import joint_limits
 from hydroarm_control.resolution.paper import task_jacobian
 from hydroarm_control.resolution.pinv import damped_pseudo_inverse
 from hydroarm_control.resolution.registry import get_method, register
@@ -124,15 +125,14 @@ def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: Resol
                  ) -> FlowProblem:
     """The QP the `optimal` method solves at (q, xdot, previous), for inspection and tests.
 
-    With `params.limit_handling` (issue 11) the boxes also hold the arm's joint acceleration
-    limits against `previous`, and the position limits are kept at least `params.limit_margin`
-    inside, at `limit_q` (default q), braking no harder than the acceleration limits."""
+    With `params.limit_handling` (issue 11) the boxes also hold the limits every method holds
+    (`limit_handling.joint_limits`: valve flow, braking-consistent position, acceleration against
+    `previous`), at `limit_q` (default q), and the margin is at least `params.limit_margin`."""
     cfg = _settings(model, params)
-    margin, decel, accel = cfg.joint_limit_margin, cfg.limit_deceleration, None
+    margin, decel, limits = cfg.joint_limit_margin, cfg.limit_deceleration, None
     if params.limit_handling:
         margin = max(margin, params.limit_margin)
-        decel = min(decel, float(np.min(model.acceleration_limits)))
-        accel = model.acceleration_limits
+        limits = joint_limits(model, params)
     return build_flow_problem(
         model, q, xdot,
         jacobian=task_jacobian(model, q) if jacobian is None else jacobian,
@@ -140,7 +140,7 @@ def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: Resol
         dt=params.dt, margin=margin, deceleration=decel,
         flow_budget=params.q_f - params.q_leak, flow_reference=cfg.flow_reference,
         scale_weight=cfg.scale_weight, smoothness_weight=cfg.smoothness_weight,
-        previous=previous, acceleration=accel, limit_q=limit_q)
+        previous=previous, limit_q=limit_q, limits=limits)
 
 
 @dataclass(frozen=True)

@@ -124,9 +124,9 @@ class PaperMethod:
                     qn = k_n * null_velocity(qs, rates.gradient(qs),
                                              limit_gradient(q, model.lower, model.upper),
                                              params.k, params.k_m, model.velocity_limits)
-                lim = enforce_limits(model, jac, k_n * xdot, qn, bounds,
+                lim = enforce_limits(model, q_ref, jac, k_n * xdot, qn, bounds,
                                      hard_bounds(model, q_ref, params), params,
-                                     rates if self.anti_saturation else None)
+                                     rates if self.anti_saturation else None, previous)
                 qdot, active = lim.qdot, True
                 task_scale, saturated_joints = lim.task_scale, lim.saturated_joints
                 k_n *= lim.k_n
