@@ -94,6 +94,7 @@ class ChainParameters:
     k: float | None = _FROM_CONFIG
     k_m: float | None = _FROM_CONFIG
     optimal_time_budget_ms: float | None = _FROM_CONFIG
+    limit_handling: bool | None = _FROM_CONFIG  # issue 11: SNS after every method
     resync_threshold_deg: float = 10.0
     limit_margin_deg: float = 0.5
     halt_manipulability: float = 1e-4
@@ -114,6 +115,7 @@ class ChainParameters:
             "frame_id": cfg.base_frame, "method": r.method,
             "q_f_lpm": h.q_f / LPM, "q_max_lpm": h.q_max / LPM, "q_leak_lpm": h.q_leak / LPM,
             "k": r.k, "k_m": r.k_m, "optimal_time_budget_ms": cfg.optimal.time_budget * 1e3,
+            "limit_handling": r.limit_handling,
         }
         return replace(self, **{k: v for k, v in defaults.items() if getattr(self, k) is None})
 
@@ -153,7 +155,8 @@ def optimizer_core(model: ArmModel, p: ChainParameters) -> OptimizerCore:
                           f"({p.q_max_lpm})", source="ChainParameters")
     optimal = replace(cfg.optimal, time_budget=p.optimal_time_budget_ms * 1e-3)
     params = replace(ResolutionParams.from_config(cfg), k=p.k, k_m=p.k_m, q_f=q_f, q_max=q_max,
-                     q_leak=q_leak, dt=p.control_period_s, optimal=optimal)
+                     q_leak=q_leak, dt=p.control_period_s, optimal=optimal,
+                     limit_handling=bool(p.limit_handling))
     return OptimizerCore(model, p.method, params, OptimizerSettings(
         period=p.control_period_s,
         resync_threshold=math.radians(p.resync_threshold_deg),

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from hydroarm_control.experiments.launch import LaunchPlan, NodeSpec, ParamValue
 from hydroarm_control.experiments.protocol import Protocol, RunSpec
-from hydroarm_control.model.config import LPM, MPA
+from hydroarm_control.model.config import LPM, MPA, load_config
 
 RECORDER = "bag_recorder"
 PLANT = "sim_plant"
@@ -47,6 +47,9 @@ def run_info(protocol: Protocol, run: RunSpec) -> dict[str, object]:
         "algorithm_start_s": protocol.algorithm_start,
         "algorithm_end_s": protocol.algorithm_end,
         "reference": f"{protocol.reference.protocol}/{protocol.reference.run}",
+        # issue 11: the flow optimizer holds the joint limits by saturation in the null space
+        # (False: the paper's equations only); the report says which one its paths come from
+        "limit_handling": load_config().resolution.limit_handling,
         "role": run.role,
         "quick": protocol.is_quick,
         "source": protocol.source,

@@ -66,6 +66,10 @@ def parameter_specs() -> list[ParamSpec]:
         ParamSpec("method", r.method,
                   "Redundancy resolution method (the hydroarm_control.resolution registry).",
                   choices=available, read_only=False),
+        ParamSpec("limit_handling", r.limit_handling,
+                  "Hold the joint speed, valve, acceleration and position limits by saturation in "
+                  "the null space (issue 11, docs/resolution.md); false: the paper's equations "
+                  "only (pure eq 14 / eq 34), a joint may then pass its limit."),
         ParamSpec("q_f_lpm", h.q_f / LPM, "Eq 20 flow threshold Q_f [L/min].", lo=0.01,
                   hi=1000.0),
         ParamSpec("q_max_lpm", h.q_max / LPM, "Maximum pump flow Q_max [L/min] (saturated flag).",
@@ -115,7 +119,8 @@ class FlowOptimizerNode(Node):
         base = ResolutionParams.from_config(cfg)
         optimal = replace(cfg.optimal, time_budget=p["optimal_time_budget_ms"] * 1e-3)
         params = replace(base, k=p["k"], k_m=p["k_m"], q_f=q_f, q_max=q_max, q_leak=q_leak,
-                         dt=p["control_period_s"], optimal=optimal)
+                         dt=p["control_period_s"], optimal=optimal,
+                         limit_handling=p["limit_handling"])
         self.core = OptimizerCore(model, p["method"], params, OptimizerSettings(
             period=p["control_period_s"],
             resync_threshold=math.radians(p["resync_threshold_deg"]),

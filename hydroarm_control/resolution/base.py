@@ -78,3 +78,5 @@ class Resolution:
     task_scale: float = 1.0
     saturated_joints: int = 0
     limit_handling: bool = False
+    task_error: float = 0.0  # |J q_dot - scale xdot| [m/s] the limits forced (braking at the
+    # end of the reach, when no velocity within them keeps the direction); 0 otherwise

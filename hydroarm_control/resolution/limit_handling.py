@@ -13,12 +13,12 @@ is then applied again (a further k_n' <= 1, still along xdot), but never below t
 keeps every joint within its acceleration limit (a drop in speed faster than the joints may
 decelerate would break that limit; the flow stays below Q_f + Q_l in every other case).
 
-If no s >= 0 meets the bounds (a joint's acceleration limit cannot be met together with the
-task: joints that must brake at the end of the reach, or a ramp from rest that the method's
-null-space velocity does not follow), the previous velocity takes the place of the null-space
-velocity (the task met with the least change of velocity), then the acceleration limits are
-widened 2, 4 and 8 times, and only then dropped for that step; the hard speed and position
-limits always admit q_dot = 0, so the last attempt always succeeds.
+If no s >= 0 meets the bounds with the method's null-space velocity, the previous velocity takes
+its place (the task met with the least change of velocity). If that fails too (the acceleration
+limits cannot be met together with the commanded direction: joints that cannot brake in time at
+the end of the reach), the joints brake within their limits and the endpoint velocity is the
+closest to the commanded direction they allow (`sns.closest_in_box`, `task_error` > 0): no
+sudden stop, and a direction error bounded by what braking within the limits leaves.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from hydroarm_control.resolution.flow_cap import correction_coefficient
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds
 from hydroarm_control.resolution.limits import JointLimits
-from hydroarm_control.resolution.sns import saturate_in_null_space, within
+from hydroarm_control.resolution.sns import closest_in_box, saturate_in_null_space, within
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,7 @@ class LimitedVelocity:
     task_scale: float  # s of J q_dot = s k_n xdot
     k_n: float  # eq 20 factor applied again after SNS (1.0 when none)
     saturated_joints: int
+    task_error: float = 0.0  # |J q_dot - s k_n xdot| [m/s]: 0 but when braking at the reach end
 
 
 def joint_limits(model: ArmModel, params: ResolutionParams, acceleration: float | None = 1.0
@@ -77,23 +78,15 @@ def smallest_box_factor(qdot: FloatArray, bounds: VelocityBounds) -> float:
     return min(k, 1.0)
 
 
-RELAXATIONS = (2.0, 4.0, 8.0)  # acceleration limits widened by these before being dropped
-
-
 def _attempts(model: ArmModel, q: FloatArray, qdot_null: FloatArray, bounds: VelocityBounds,
               hard: VelocityBounds, params: ResolutionParams, previous: FloatArray | None
               ) -> Iterator[tuple[VelocityBounds, FloatArray]]:
-    """(box, q_dot_N) to try in turn: the method's null-space velocity; the previous velocity
-    (q_dot = prev + (J W)# (s xdot - J prev): the task met with the least change of velocity);
-    then with the acceleration limits widened 2, 4, 8 times; then the hard box alone."""
+    """(box, q_dot_N) to try in turn: the method's null-space velocity; then the previous
+    velocity (q_dot = prev + (J W)# (s xdot - J prev): the task met with the least change of
+    velocity). Without a previous velocity the bounds are the hard ones, which contain 0, so
+    the second attempt (q_dot_N = 0, s = 0 feasible) always succeeds."""
     yield bounds, qdot_null
-    if previous is not None:
-        yield bounds, previous
-        for factor in RELAXATIONS:
-            yield joint_limits(model, params, factor).bounds(q, previous), previous
-        yield hard, previous
-    yield hard, qdot_null
-    yield hard, np.zeros_like(qdot_null)
+    yield bounds, (np.zeros_like(qdot_null) if previous is None else previous)
 
 
 def enforce_limits(model: ArmModel, q: FloatArray, jacobian: FloatArray, task: FloatArray,
@@ -107,12 +100,13 @@ def enforce_limits(model: ArmModel, q: FloatArray, jacobian: FloatArray, task: F
                                      params.manipulability_threshold, params.max_damping)
         if res.feasible and within(res.qdot, box.lower, box.upper):
             break
-    else:  # unreachable: the hard box contains 0, so s = 0 with q_dot_N = 0 is feasible
-        return LimitedVelocity(np.zeros(model.n), 0.0, 1.0, 0)
+    else:  # no velocity within the bounds keeps the direction: brake within them
+        box = bounds
+        res = closest_in_box(jacobian, task, bounds.lower, bounds.upper)
     qdot, k_n = res.qdot, 1.0
     if rates is not None:
         k_n = correction_coefficient(float(rates.joint_flows(qdot).sum()), params.q_f)
         if k_n < 1.0:
             k_n = max(k_n, smallest_box_factor(qdot, box))
             qdot = qdot * k_n
-    return LimitedVelocity(qdot, res.scale, k_n, res.saturated)
+    return LimitedVelocity(qdot, res.scale, k_n, res.saturated, res.task_error * k_n)

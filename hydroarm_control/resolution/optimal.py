@@ -42,7 +42,9 @@ from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionP
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.flow_lp import FlowProblem, QPMatrices, build_flow_problem
 from hydroarm_control.resolution.joint_limits import near_limit
-from hydroarm_control.resolution.limit_handling import joint_limits
+from hydroarm_control.resolution.joint_limits import VelocityBounds
+from hydroarm_control.resolution.limit_handling import joint_limits, smallest_box_factor
+from hydroarm_control.resolution.sns import closest_in_box
 from hydroarm_control.resolution.paper import task_jacobian
 from hydroarm_control.resolution.pinv import damped_pseudo_inverse
 from hydroarm_control.resolution.registry import get_method, register
@@ -169,6 +171,7 @@ class OptimalMethod:
         # demand_flow_before: the pseudo-inverse's (eq 14) demand Q_d, for reference.
         reference = float(rates.joint_flows(inv.matrix @ xdot).sum()) + params.q_leak
         x0, x1, x2 = xdot.tolist()
+        task_error = 0.0
         if math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) < params.idle_speed:
             qdot, scale = np.zeros(model.n), 1.0  # hold, as every method does
             at_bound = False
@@ -179,14 +182,13 @@ class OptimalMethod:
                 try:
                     qdot, scale = self._optimum(problem, cfg)
                 except SolverError:
-                    if not (params.limit_handling and previous is not None):
+                    if not (params.limit_handling and previous is not None
+                            and problem.violation(previous, 0.0) > ACCEPT_VIOLATION):
                         raise
-                    # The acceleration box can make the task infeasible (a joint that cannot
-                    # slow down in time at the end of the reach): it yields, as in `sns`.
-                    problem = step_problem(model, q, xdot, params, None, jacobian=jac,
-                                           rates=rates, limit_q=limit_q)
-                    problem = replace(problem, previous=previous)
-                    qdot, scale = self._optimum(problem, cfg)
+                    # The acceleration box can leave no velocity along xdot (joints that cannot
+                    # brake in time at the end of the reach): brake within the boxes, as
+                    # every method does (`limit_handling`), closest to the direction of xdot.
+                    qdot, scale, task_error = _brake(problem, params)
                 # a joint on its box: the limits shape this step (the task may still be whole)
                 at_bound = bool(np.any(qdot >= problem.upper - 1e-9)
                                 or np.any(qdot <= problem.lower + 1e-9))
@@ -206,9 +208,10 @@ class OptimalMethod:
             damped=False,
             near_limit=near_limit(q, model.lower, model.upper, params.near_limit_fraction),
             compute_time=time.perf_counter() - start,
-            limit_active=at_bound,
+            limit_active=at_bound or task_error > 0.0,
             task_scale=scale,
             limit_handling=params.limit_handling,
+            task_error=task_error,
         )
 
     def _optimum(self, problem: FlowProblem, cfg: OptimalConfig) -> tuple[FloatArray, float]:
@@ -254,6 +257,19 @@ class OptimalMethod:
                                                         limit_q)
         return replace(result, method=self.name, fallback=True,
                        compute_time=time.perf_counter() - start)
+
+
+def _brake(problem: FlowProblem, params: ResolutionParams) -> tuple[FloatArray, float, float]:
+    """`sns.closest_in_box` in the QP's boxes, then the flow budget (scaling towards zero no
+    further than the boxes allow): (q_dot, s, |J q_dot - s xdot|)."""
+    res = closest_in_box(problem.jacobian, problem.xdot, problem.lower, problem.upper)
+    qdot, k = res.qdot, 1.0
+    flow = problem.flow(qdot)
+    if flow > problem.flow_budget > 0.0:
+        box = VelocityBounds(lower=problem.lower, upper=problem.upper)
+        k = max(problem.flow_budget / flow, smallest_box_factor(qdot, box))
+        qdot = qdot * k
+    return qdot, res.scale * k, res.task_error * k
 
 
 OPTIMAL = register(OptimalMethod())

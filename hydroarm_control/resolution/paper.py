@@ -113,7 +113,7 @@ class PaperMethod:
         else:
             k_n = 1.0
             before = after = float(flows.sum()) + params.q_leak
-        active, task_scale, saturated_joints = False, 1.0, 0
+        active, task_scale, saturated_joints, task_error = False, 1.0, 0, 0.0
         if params.limit_handling and speed >= params.idle_speed:
             q_ref = q if limit_q is None else limit_q
             bounds = limit_bounds(model, q_ref, previous, params)
@@ -129,6 +129,7 @@ class PaperMethod:
                                      rates if self.anti_saturation else None, previous)
                 qdot, active = lim.qdot, True
                 task_scale, saturated_joints = lim.task_scale, lim.saturated_joints
+                task_error = lim.task_error
                 k_n *= lim.k_n
                 flows = rates.joint_flows(qdot)
                 after = float(flows.sum()) + params.q_leak
@@ -152,6 +153,7 @@ class PaperMethod:
             task_scale=task_scale,
             saturated_joints=saturated_joints,
             limit_handling=params.limit_handling,
+            task_error=task_error,
         )
 
 

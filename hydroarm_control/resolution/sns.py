@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import lsq_linear
 
 from hydroarm_control.resolution.base import FloatArray
 from hydroarm_control.resolution.pinv import damped_pseudo_inverse, manipulability
@@ -50,6 +51,7 @@ class SnsResult:
     scale: float  # task scale s in [0, 1]
     saturated: int  # joints held at a bound
     feasible: bool  # False: no s >= 0 met the bounds (q_dot is then not usable)
+    task_error: float = 0.0  # |J q_dot - scale xdot| [m/s] (nonzero only for `closest_in_box`)
 
 
 def _tolerance(lower: FloatArray, upper: FloatArray) -> FloatArray:
@@ -128,3 +130,31 @@ def saturate_in_null_space(jacobian: FloatArray, xdot: FloatArray, qdot_null: Fl
         return SnsResult(np.zeros(n), 0.0, 0, False)
     s, qdot, k = best
     return SnsResult(np.minimum(np.maximum(qdot, lower), upper), s, k, True)
+
+
+def closest_in_box(jacobian: FloatArray, xdot: FloatArray, lower: FloatArray,
+                   upper: FloatArray) -> SnsResult:
+    """When no q_dot within the bounds meets J q_dot = s xdot for any s >= 0 (joints that cannot
+    brake in time at the end of the reach): the q_dot within the bounds whose endpoint velocity
+    is closest to the commanded direction, least squares
+
+        min ||J q_dot - s xdot||^2 + (w (s - 1))^2,   lower <= q_dot <= upper, 0 <= s <= 1,
+
+    with w = 1e-3 |xdot| (a tie-break towards more of the task). The bounds, and so the joints'
+    deceleration, hold; the direction error is what braking within them cannot avoid.
+    """
+    n = jacobian.shape[1]
+    w = 1e-3 * float(np.linalg.norm(xdot))
+    a = np.zeros((4, n + 1))
+    a[:3, :n] = jacobian
+    a[:3, n] = -xdot
+    a[3, n] = w
+    b = np.array([0.0, 0.0, 0.0, w])
+    lo = np.concatenate([lower, [0.0]])
+    hi = np.concatenate([upper, [1.0]])
+    hi = np.maximum(hi, lo)  # lsq_linear wants lo < hi; equal bounds are widened by round-off
+    res = lsq_linear(a, b, bounds=(lo, hi + 1e-15), method="bvls")
+    qdot = np.minimum(np.maximum(res.x[:n], lower), upper)
+    scale = float(min(1.0, max(0.0, res.x[n])))
+    error = float(np.linalg.norm(jacobian @ qdot - scale * xdot))
+    return SnsResult(qdot, scale, 0, True, error)
