@@ -50,8 +50,11 @@ def test_a_slow_move_at_that_pose_tracks_and_stops_still(quick_results, name) ->
 
 def test_the_subset_reaches_limits_and_the_stretched_arm(quick_results, config) -> None:
     """The cases are the hard ones: joints at limits, joint 2's gain scheduled well down."""
-    at_limit = [r for r in quick_results.values() if "joint2" in r.at_limit]
+    # (with saturation in the null space, issue 11 item 1, teleop +z stops at joint 5's limit
+    # and the end of the reach instead of swerving on into joint 2's)
+    at_limit = [r for r in quick_results.values() if r.at_limit]
     assert len(at_limit) >= 5
+    assert sum("joint2" in r.at_limit for r in quick_results.values()) >= 3
     stretched = [r for r in quick_results.values() if r.q_deg[3] < 10.0]
     assert len(stretched) >= 5
     assert min(r.gain_factor[1] for r in quick_results.values()) < 0.25

@@ -20,7 +20,7 @@ METHODS = ("pseudo_inverse", "anti_saturation", "flow_optimization",
 ANTI_SATURATING = ("anti_saturation", "anti_saturation_flow_optimization", "optimal")
 SPEED = 0.5  # [m/s]
 T0 = 1.0  # teleop starts [s]
-RAMP = 0.25  # the stick is pushed over 0.25 s (a step input is the teleop helper's issue)
+RAMP = 0.0  # a step on the stick: the planner ramps it (planner.max_acceleration_m_s2)
 # direction: (unit vector, segment length [s]); the segment ends about where the kinematic loop
 # reaches the end of the reach (test_joint_limits_sns), past the first joint limit.
 SEGMENTS = {
@@ -31,8 +31,8 @@ SEGMENTS = {
     "+x": ((1.0, 0.0, 0.0), 3.1),   # joints 1 and 5
     "+x+z": ((1.0, 0.0, 1.0), 2.7),  # joint 5
 }
-DEVIATION = 0.040  # [m] off the commanded line (what is reached: docs/resolution.md)
-PEAK_RATIO = 1.35  # peak endpoint speed / command (the issue's 1.1x is not reached, see docs)
+DEVIATION = 0.040  # [m] off the commanded line (reached: <= 35.3 mm, docs/resolution.md)
+PEAK_RATIO = 1.1  # peak endpoint speed / command while commanded (reached: <= 1.08)
 
 
 def segment(method: str, direction, length: float):
@@ -42,7 +42,7 @@ def segment(method: str, direction, length: float):
 
     def teleop(t: float):
         if T0 <= t < t1:
-            return SPEED * d * min(1.0, (t - T0) / RAMP)
+            return SPEED * d * (min(1.0, (t - T0) / RAMP) if RAMP > 0.0 else 1.0)
         return (0.0, 0.0, 0.0)
 
     run = run_inprocess(InProcessRun(duration_s=t1 + 0.3, method=method, no_target=True,
