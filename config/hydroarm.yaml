@@ -26,7 +26,7 @@ arm:
   # Not in the paper (assumed): joint acceleration limits (ArmModel.acceleration_limits), held
   # by every resolution method (docs/resolution.md, "Joint limits"; joints also brake within them
   # before a position limit) and the ramp every restart / resume starts with (docs/nodes.md,
-  # "Safety envelope"). Joints 1-4 reach their speed limit in 0.2 s, 5-7 in 0.2 s. None binds on
+  # "Safety envelope"). Every joint reaches its speed limit in 0.2 s. None binds on
   # the circle task: the paper's methods use at most 83, 215 and 244 deg/s^2 on joints 2, 4, 5
   # there (flow_optimization, 30 s, both supplies; docs/resolution.md "Joint limits").
   acceleration_limits_deg_s2: [300, 300, 300, 300, 450, 450, 600]
