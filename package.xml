@@ -24,6 +24,8 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>  <!-- hardware_bridge is a lifecycle node -->
+  <exec_depend>ros2launch</exec_depend>  <!-- `ros2 launch hydroarm *.launch.xml` -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>pinocchio</exec_depend>  <!-- pip: pin -->
   <exec_depend>python3-numpy</exec_depend>

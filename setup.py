@@ -24,6 +24,7 @@ EXECUTABLES = {
     "hydroarm-urdf": "hydroarm_control.model.urdf:main",
     "hydroarm-optimum": "hydroarm_control.optimum.cli:main",
     "hydroarm-stability": "hydroarm_control.experiments.stability:main",
+    "hydroarm-launch": "hydroarm_control.launcher.cli:main",
 }
 
 # Runtime Python dependencies by pip distribution name (test/test_package_metadata.py checks
@@ -50,6 +51,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/experiments", glob("config/experiments/*.yaml")),
         (f"share/{PACKAGE}/config/urdf", glob("config/urdf/*.urdf")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.xml")),
     ],
     # The runtime set (pins in requirements.txt). ROS itself (rclpy, the message packages) comes
     # from the ROS install, or from PyPI wheels with `pip install .[ros]`; test tools: `.[test]`.

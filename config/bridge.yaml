@@ -7,9 +7,15 @@
 # Loopback defaults: both ends on 127.0.0.1, so nothing leaves the machine until you point the
 # addresses at the dedicated network card facing the target (docs/hardware_bridge.md, "Connecting
 # a real arm"). 0.0.0.0 is refused: the bridge binds to one interface address only.
-hardware_bridge:
+#
+# `/**/hardware_bridge` matches the node in any namespace (the default /hydroarm, or -r __ns:=...).
+# The bridge is a lifecycle (managed) node: it starts unconfigured; `ros2 lifecycle set
+# /hydroarm/hardware_bridge configure` opens the link, `activate` starts commanding
+# (docs/hardware_bridge.md, "Lifecycle"). `autostart: true` does both at start-up.
+/**/hardware_bridge:
   ros__parameters:
-    prefix: /hydroarm            # topic namespace (hydroarm_msgs_py.topics)
+    autostart: false             # true: configure and activate at start-up (no lifecycle manager)
+    peer_check_timeout_s: 2.0    # configure fails unless a valid state comes within this (0: off)
     mode: valve                  # valve: forward valve_command; setpoint: forward joint_setpoint
     local_address: 127.0.0.1     # the host's address on the link (bind address)
     local_port: 25001            # the host's UDP port (the target sends states here)

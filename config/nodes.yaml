@@ -8,16 +8,18 @@
 # config/hydroarm.yaml (the one source of truth) and are not repeated here; set them here or with
 # -p to override (e.g. `method`, `q_max_lpm`). Units are in the names; docs/nodes.md lists every
 # parameter with its range. Floating-point parameters accept integers (10 means 10.0).
-/**:
-  ros__parameters:
-    prefix: /hydroarm                 # namespace of every topic (/clock, /diagnostics global)
+#
+# The keys are `/**/<node>`: they match the node in any namespace (the default /hydroarm, or the
+# one given by `--ros-args -r __ns:=/arm2` or a launch file). A bare `planner:` would match only
+# a node in the root namespace. The topics are relative names in the node's namespace; the old
+# `prefix` parameter is retired (docs/nodes.md, "Names and namespaces").
 
-target_generator:
+/**/target_generator:
   ros__parameters:
     start_time_s: 0.0                 # eq 36's t = time - start_time_s (sim time with sim_plant)
     duration_s: 0.0                   # publish targets for this long; 0: no end
 
-planner:
+/**/planner:
   ros__parameters:
     teleop_timeout_s: 0.75            # a twist that starts a command holds this long (keyboard)
     teleop_stream_timeout_s: 0.2      # a twist in a stream holds this long (key release -> stop)
@@ -29,7 +31,7 @@ planner:
     stamp_max_future_s: 0.5
     stamp_max_age_s: 1.0
 
-flow_optimizer:
+/**/flow_optimizer:
   ros__parameters:
     resync_threshold_deg: 10.0        # re-synchronise the setpoint to the measured joints
     limit_margin_deg: 0.5             # setpoints stay this far inside the joint limits
@@ -40,7 +42,7 @@ flow_optimizer:
     stamp_max_future_s: 0.5
     stamp_max_age_s: 1.0
 
-valve_controller:
+/**/valve_controller:
   ros__parameters:
     stale_timeout_s: 0.05             # joint states older than this: valves to null
     setpoint_timeout_s: 0.1           # setpoints stopped for this long: valves to null
@@ -49,7 +51,7 @@ valve_controller:
     stamp_max_future_s: 0.5
     stamp_max_age_s: 1.0
 
-sim_plant:
+/**/sim_plant:
   ros__parameters:
     duration_s: 0.0                   # exit after this sim time; 0: run forever
     lockstep: true                    # false: free-run on a wall timer at the control rate

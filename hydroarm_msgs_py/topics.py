@@ -1,8 +1,11 @@
 """The topic contract: every topic's name, standard message type, QoS class, frame and units.
 
 Only standard common_interfaces types are used, so bags open in `ros2 bag`, Foxglove and the
-`mcap` readers without custom message packages. Names are relative to a configurable prefix
-(default `/hydroarm`); `/clock` and `/diagnostics` are global, as ROS tools expect.
+`mcap` readers without custom message packages. Names are relative ROS names, resolved in the
+node's namespace: the nodes' default namespace is `/hydroarm` (so `ros2 run hydroarm planner`
+uses `/hydroarm/joint_states`), and `--ros-args -r __ns:=/arm2` (or a launch file's namespace)
+moves every topic and service. `/clock` and `/diagnostics` are global, as ROS tools expect.
+`Topic.resolve(namespace)` gives the full name a node in that namespace uses (bags, probes).
 
 Time-series topics carry a header stamp: the sim plant runs in lock-step with the control chain,
 and each message of a step is stamped with that step's sim time (see docs/lockstep.md).
@@ -16,7 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-DEFAULT_PREFIX = "/hydroarm"
+DEFAULT_NAMESPACE = "/hydroarm"  # the nodes' namespace unless __ns says otherwise
+DEFAULT_PREFIX = DEFAULT_NAMESPACE  # the former `prefix` parameter's name for it (bags use it)
 BASE_FRAME = "base_link"
 TOOL_FRAME = "tool0"
 
@@ -25,7 +29,8 @@ QosClass = Literal["reliable", "sensor", "latched"]
 
 @dataclass(frozen=True)
 class Topic:
-    """One entry of the contract. `name` is relative to the prefix unless it starts with '/'."""
+    """One entry of the contract. `name` is relative (resolved in the node's namespace) unless it
+    starts with '/'."""
 
     name: str
     msg_type: str  # ROS 2 type name, e.g. "sensor_msgs/msg/JointState"
@@ -33,8 +38,8 @@ class Topic:
     units: str
     description: str
 
-    def resolve(self, prefix: str = DEFAULT_PREFIX) -> str:
-        """Full topic name under `prefix` (global names are returned unchanged)."""
+    def resolve(self, prefix: str = DEFAULT_NAMESPACE) -> str:
+        """Full topic name in namespace `prefix` (global names are returned unchanged)."""
         if self.name.startswith("/"):
             return self.name
         return f"{prefix.rstrip('/')}/{self.name}" if prefix.strip("/") else f"/{self.name}"
@@ -148,5 +153,5 @@ TARGET_SCHEDULE_KEYS = (
     "end_time",  # last stamp that has a target point [s] ("inf": no end)
 )
 
-# Services (relative to the prefix).
+# Services (relative names, resolved in the node's namespace like the topics).
 PAUSE_SERVICE = "pause"  # std_srvs/srv/SetBool on flow_optimizer: true holds the arm still

@@ -507,9 +507,18 @@ def command(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def _interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `fake_target` executable."""
-    return command(argv)
+    """Entry point of the `fake_target` executable. SIGINT/SIGTERM while it is still building
+    its plant (numba compiles for a while) end it quietly with 0, like later ones."""
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return command(argv)
+    except KeyboardInterrupt:
+        return 0
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ from hydroarm_control.nodes.common import (
     ParameterError,
     ParamSpec,
     declare_parameters,
+    in_default_namespace,
     log_events,
     run_node,
     steady_now,
@@ -44,7 +45,10 @@ from hydroarm_control.nodes.common import (
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import ConversionError, ValveCommand, clock_msg, seconds_to_ns
 from hydroarm_sim.lockstep import LockstepSettings, PlantStepper, StepOutputs
+from hydroarm_sim.pacing import RealTimePacer
 
+NOBODY_STEPPING_S = 3.0  # [s] wall time waiting for the chain's first command before saying so
+NOBODY_STEPPING_REPEAT_S = 30.0  # [s] and again this often while nobody answers
 DEFAULT_CHAIN_SUBSCRIBERS = 4  # wait_for_subscribers: true -> planner, optimizer, controller,
 # and one recorder
 
@@ -105,7 +109,7 @@ class SimPlantNode(Node):
     exit_code = 0
 
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("sim_plant", **node_kwargs)
+        super().__init__("sim_plant", **in_default_namespace(node_kwargs))
         p = declare_parameters(self, parameter_specs())
         from hydroarm_sim.plant import HydraulicArmPlant
 
@@ -137,20 +141,22 @@ class SimPlantNode(Node):
             q0, pressure_setpoint=self.plant.pressure_setpoint, q_max=self.plant.q_max)
         self.lockstep: bool = p["lockstep"]
         self.rtf: float = p["real_time_factor"]
+        self.pacer = RealTimePacer(self.rtf)
         self.need_subscribers: int = p["wait_for_subscribers"]
-        prefix = p["prefix"]
         self.clock_pub = self.create_publisher(Clock, topics.CLOCK.name, qos.profile(topics.CLOCK))
-        self.js_pub = self.create_publisher(JointState, topics.JOINT_STATES.resolve(prefix),
+        self.js_pub = self.create_publisher(JointState, topics.JOINT_STATES.name,
                                             qos.profile(topics.JOINT_STATES))
-        self.hps_pub = self.create_publisher(DiagnosticArray, topics.HPS_STATE.resolve(prefix),
+        self.hps_pub = self.create_publisher(DiagnosticArray, topics.HPS_STATE.name,
                                              qos.profile(topics.HPS_STATE))
         self.hps_values_pub = self.create_publisher(  # plottable twin of hps_state
-            Float64MultiArray, topics.HPS_VALUES.resolve(prefix), qos.profile(topics.HPS_VALUES))
+            Float64MultiArray, topics.HPS_VALUES.name, qos.profile(topics.HPS_VALUES))
         self.chamber_pub = self.create_publisher(
-            JointState, topics.CHAMBER_PRESSURES.resolve(prefix),
+            JointState, topics.CHAMBER_PRESSURES.name,
             qos.profile(topics.CHAMBER_PRESSURES))
-        self.create_subscription(JointState, topics.VALVE_COMMAND.resolve(prefix),
-                                 self.on_valve_command, qos.profile(topics.VALVE_COMMAND))
+        self.valve_sub = self.create_subscription(JointState, topics.VALVE_COMMAND.name,
+                                                  self.on_valve_command,
+                                                  qos.profile(topics.VALVE_COMMAND))
+        self._next_nobody_warning = NOBODY_STEPPING_S
         self.started = False
         self.wall_start = 0.0
         self.sim_start_ns = 0
@@ -199,9 +205,14 @@ class SimPlantNode(Node):
         if not self.lockstep:
             self.stepper.offer(command)
             return
+        first = not self.stepper.chain_seen
         outcome = self.stepper.on_command(command)
         if self.stepper.events:  # the input check's one line (valve_rate_limited)
             log_events(self, self.stepper.events, warn=True)
+        if first and self.stepper.chain_seen:
+            self.get_logger().info(
+                f"the chain answered after {steady_now() - self.wall_start:.1f} s: stepping"
+                + (f" at {self.rtf:g}x real time from now" if self.rtf > 0.0 else ""))
         if outcome == "stepped":
             self.pace()
             self.publish_step(self.stepper.current)
@@ -214,17 +225,39 @@ class SimPlantNode(Node):
             return
         outcome = self.stepper.on_timeout()
         log_events(self, self.stepper.events, warn=True)
+        if outcome == "waiting_for_chain":
+            self.warn_nobody_stepping()
         if outcome == "finished":
             self.finish()
             return
         self.publish_step(self.stepper.current)  # a re-send, or the step after a null step
         self.timeout_timer.reset()
 
-    def pace(self) -> None:
-        if self.rtf <= 0.0:
+    def warn_nobody_stepping(self) -> None:
+        """Lock-step before the first valve command: the plant does not move until the chain
+        answers; say why it might not (once after a few seconds, then every 30 s)."""
+        waited = steady_now() - self.wall_start
+        if waited < self._next_nobody_warning:
             return
-        due = self.wall_start + self.stepper.stamp_ns * 1e-9 / self.rtf
-        delay = due - steady_now()
+        self._next_nobody_warning = waited + NOBODY_STEPPING_REPEAT_S
+        topic = self.valve_sub.topic_name
+        n = self.count_publishers(topic)
+        if n == 0:
+            why = (f"nothing publishes {topic}: start valve_controller (and the chain) in this "
+                   f"namespace ({self.get_namespace()}) and ROS_DOMAIN_ID, with "
+                   "use_sim_time:=true")
+        else:
+            why = (f"{topic} has {n} publisher(s) but none answered step 0: run every chain node "
+                   "with use_sim_time:=true (this plant's /clock is their time; on the wall clock "
+                   "they reject its stamps)")
+        self.get_logger().warning(
+            f"nobody is stepping the plant: no valve command for t = 0 after {waited:.0f} s, "
+            f"sim time stays at 0 ({why}); re-sending step 0 until then")
+
+    def pace(self) -> None:
+        """real_time_factor > 0: wait until the next step is due (hydroarm_sim.pacing; a stall
+        re-anchors the schedule instead of racing to catch up)."""
+        delay = self.pacer.delay(self.stepper.stamp_ns * 1e-9, steady_now())
         if delay > 0.0:
             time.sleep(delay)
 
@@ -266,18 +299,24 @@ class SimPlantNode(Node):
         published, so a recorder or a lagging node gets the last steps too."""
         from rclpy.duration import Duration
 
-        if not self.context.ok():  # stopped by a signal: the middleware is already gone
+        if not self.context.ok():
             return
+        # At the end of the run wait up to 2 s in all; stopped by a signal, the subscribers
+        # are stopping too: 0.5 s, so a launcher's SIGTERM timeout is never reached.
+        budget = 2.0 if self.finished else 0.5
+        deadline = steady_now() + budget
         for pub in (self.clock_pub, self.js_pub, self.hps_pub, self.chamber_pub,
                     self.hps_values_pub):
-            if not pub.wait_for_all_acked(Duration(seconds=2.0)):
+            left = max(0.0, deadline - steady_now())
+            if not pub.wait_for_all_acked(Duration(seconds=left)) and self.finished:
                 self.get_logger().warning(f"{pub.topic_name}: not every subscriber acknowledged "
-                                          "the last messages within 2 s")
+                                          f"the last messages within {budget:g} s")
 
     def health_values(self) -> dict[str, object]:
         values: dict[str, object] = dict(self.stepper.counters.snapshot())
         values["sim_time"] = self.stepper.stamp_ns * 1e-9
         values["mode"] = "lockstep" if self.lockstep else "free_run"
+        values["pace_re_anchors"] = self.pacer.re_anchors
         values["faults"] = ",".join(self.stepper.current.faults)
         values["plant_rejected_commands"] = getattr(self.plant, "rejected_commands", 0)
         return values
@@ -287,7 +326,8 @@ class SimPlantNode(Node):
         if not self.started:
             return "ok", f"waiting for {self.need_subscribers} joint_states subscribers"
         if not self.stepper.chain_seen:
-            return "warn", "waiting for the first valve command (is valve_controller running?)"
+            return "warn", ("waiting for the first valve command: nobody is stepping the plant "
+                            "(valve_controller and the chain running, with use_sim_time:=true?)")
         if c["timeouts"] or c["rejected"]:
             return "warn", f"{c['timeouts']} step timeouts, {c['rejected']} commands rejected"
         return "ok", f"t = {self.stepper.stamp_ns * 1e-9:.2f} s"

@@ -95,7 +95,6 @@ class BridgeConfig:
     setpoint_velocity_scale: float  # [-]
     watchdog_period: float  # [s]
     diagnostics_period: float  # [s]
-    prefix: str = "/hydroarm"
     command_deadline: float = 0.015  # [s] no command this long after the last: null at once
     source: str = field(default="", compare=False)
 
@@ -113,7 +112,6 @@ def parse_bridge_config(sec: Section) -> BridgeConfig:
                                            hi=10.0),
         watchdog_period=sec.number("watchdog_period_s", 0.005, lo=1e-4, hi=0.1),
         diagnostics_period=sec.number("diagnostics_period_s", 1.0, lo=0.01, hi=60.0),
-        prefix=sec.string("prefix", "/hydroarm"),
         command_deadline=sec.number("command_deadline_s", 0.015, lo=1e-3, hi=10.0),
         source=sec.source,
     )
@@ -182,7 +180,9 @@ def parse_fake_target_config(sec: Section) -> FakeTargetConfig:
 
 
 def _node_section(root: Section, node: str) -> Section:
-    return root.section(node).section("ros__parameters")
+    """`/**/<node>` (any namespace, as a params file for namespaced nodes says it) or `<node>`."""
+    key = node if root.has(node) and not root.has(f"/**/{node}") else f"/**/{node}"
+    return root.section(key).section("ros__parameters")
 
 
 def load_bridge_config(path: str | os.PathLike[str] | None = None) -> BridgeConfig:

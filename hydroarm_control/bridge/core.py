@@ -318,6 +318,14 @@ class BridgeCore:
             self._valves.reset()
         return self._submit(ValveCommand.null, "")
 
+    def stop_commanding(self) -> Message | None:
+        """ROS commanding ends (the node is deactivated or shut down): null valves go out now,
+        and, the commands being stale, every `null_period` after (`check_timeouts`)."""
+        with self._lock:
+            self._commands_fresh = False
+            self._commands_live = False
+            return self._send_null(self._now())
+
     def reject(self, reason: str) -> SendResult:
         """A ROS message the node could not even convert (names, lengths): count, send null."""
         if reason not in COMMAND_REJECT_REASONS:

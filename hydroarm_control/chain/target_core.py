@@ -4,7 +4,10 @@
 
 for stamps t_start <= t <= t_start + duration (no end when `duration_ns` is None). Outside that
 window there is no target, so the planner commands zero velocity. `schedule()` describes the
-window for the planner (lock-step waiting, docs/lockstep.md). Each stamp yields its point once.
+window for the planner (lock-step waiting, docs/lockstep.md). Each stamp yields its point once,
+and once more for each re-sent clock tick of the same stamp: the plant re-sends a step nobody
+answered (a planner that started after the first copy went out, at start-up), and the planner
+then needs that step's target again, or it would give up on it with a false warning.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ class TargetCore:
         self.settings = settings
         self._last_ns: int | None = None
         self.published = 0
+        self.resent = 0
 
     @property
     def end_ns(self) -> int | None:
@@ -42,15 +46,18 @@ class TargetCore:
         return end is not None and stamp_ns > end
 
     def on_tick(self, stamp_ns: int) -> TargetPoint | None:
-        """The target for this stamp, or None (outside the window, or already published)."""
+        """The target for this stamp, or None (outside the window, or older than the last)."""
         s = self.settings
         end = self.end_ns
         if stamp_ns < s.start_ns or (end is not None and stamp_ns > end):
             return None
-        if self._last_ns is not None and stamp_ns <= self._last_ns:
+        if self._last_ns is not None and stamp_ns < self._last_ns:
             return None
+        if stamp_ns == self._last_ns:
+            self.resent += 1  # a re-sent step (module docstring)
+        else:
+            self.published += 1
         self._last_ns = stamp_ns
-        self.published += 1
         t = ns_to_seconds(stamp_ns - s.start_ns)
         return TargetPoint(stamp_ns, s.circle.point(t), s.frame_id)
 

@@ -5,8 +5,9 @@
 
 (ROS parameter values are YAML: the JSON must be quoted inside the argument to stay a string.)
 
-Subscribes at start to every contract topic (`hydroarm_msgs_py.topics.ALL_TOPICS`) under
-`prefix`, then every `discovery_period_s` looks for more topics under the prefix (plus
+Subscribes at start to every contract topic (`hydroarm_msgs_py.topics.ALL_TOPICS`) in the
+namespace `prefix` (empty, the default: the recorder's own namespace, /hydroarm unless
+`-r __ns:=/arm2`), then every `discovery_period_s` looks for more topics under the prefix (plus
 `extra_topics`, default /clock and /diagnostics). Subscriptions are raw: the CDR bytes go straight
 to the file. QoS: reliable (depth `qos_depth`) unless a publisher offers only best effort.
 Messages are stamped with the node clock (sim time with use_sim_time). Under use_sim_time the
@@ -48,8 +49,7 @@ from hydroarm_control.bags.recording import (
     subscription_qos,
 )
 from hydroarm_control.bags.schemas import QosProfile
-from hydroarm_control.nodes.common import lock_parameters, make_executor
-from hydroarm_msgs_py import topics as contract
+from hydroarm_control.nodes.common import in_default_namespace, lock_parameters, make_executor
 
 
 def message_class(msgtype: str) -> Any:
@@ -89,10 +89,11 @@ EARLY_LIMIT = 10_000  # messages held while waiting for the first /clock (use_si
 class BagRecorder(Node):
     def __init__(self) -> None:
         # No /rosout: the recorder logs after shutdown when it closes the bag.
-        super().__init__("bag_recorder", enable_rosout=False)
+        super().__init__("bag_recorder", **in_default_namespace({"enable_rosout": False}))
         p = self.declare_parameter
         output = p("output", "").value or time.strftime("bags/run_%Y%m%d_%H%M%S")
-        prefix = p("prefix", contract.DEFAULT_PREFIX).value
+        # the namespace whose topics are recorded; empty: the recorder's own (default /hydroarm)
+        prefix = p("prefix", "").value or self.get_namespace()
         explicit = list(p("topics", [], _STRINGS).value or [])
         extra = list(p("extra_topics", list(DEFAULT_EXTRA_TOPICS), _STRINGS).value or [])
         exclude = list(p("exclude_topics", [], _STRINGS).value or [])

@@ -22,6 +22,8 @@ from __future__ import annotations
 import gc
 import math
 import os
+import re
+import signal
 import sys
 import traceback
 from collections.abc import Callable, Mapping, Sequence
@@ -200,6 +202,8 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]
             values[spec.name] = spec.check(value)
         except ValueError as err:
             raise ParameterError(node.get_name(), spec.name, value, str(err)) from None
+        if spec is PREFIX_SPEC:
+            _check_prefix(node, values[spec.name])
     lock_parameters(node, [s.name for s in specs if not s.read_only])
     return values
 
@@ -249,15 +253,37 @@ def _short(err: Exception) -> str:
     return text[-1] if text else type(err).__name__
 
 
+def in_default_namespace(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Node keyword arguments with the shipped namespace `/hydroarm` unless one is given.
+
+    The topics are relative names, so they follow the node's namespace; a `__ns` remap
+    (`ros2 run hydroarm planner --ros-args -r __ns:=/arm2`, a launch file's `namespace`)
+    overrides this default, as rcl applies remaps after the namespace the code asks for."""
+    kwargs.setdefault("namespace", topics.DEFAULT_NAMESPACE)
+    return kwargs
+
+
 def validate_prefix(value: Any) -> str:
-    if not isinstance(value, str) or not value.startswith("/") or " " in value:
-        raise ValueError("a topic namespace starting with '/', e.g. /hydroarm")
-    return value.rstrip("/") or "/"
+    if not isinstance(value, str) or (value and (not value.startswith("/") or " " in value)):
+        raise ValueError("empty, or the node's namespace (the parameter is retired)")
+    return value.rstrip("/") or ("/" if value else "")
 
 
-PREFIX_SPEC = ParamSpec("prefix", topics.DEFAULT_PREFIX,
-                        "Namespace of every hydroarm topic (/clock and /diagnostics are global).",
-                        validate=validate_prefix)
+PREFIX_SPEC = ParamSpec("prefix", "",
+                        "Retired: the topics follow the node's namespace (use -r __ns:=/arm2). "
+                        "Accepted only empty or equal to the namespace, so old params files "
+                        "still load.", validate=validate_prefix)
+
+
+def _check_prefix(node: Node, value: str) -> None:
+    """`prefix` once named the topics' namespace; a different value now would be ignored
+    silently, so it is refused with the ROS way to say it."""
+    ns = node.get_namespace()
+    if value and value != ns:
+        raise ParameterError(node.get_name(), "prefix", value,
+                             f"empty or the node's namespace {ns}: `prefix` is retired, the "
+                             f"topics follow the namespace; use --ros-args -r __ns:={value}")
+
 
 # The input stamp check every chain node applies (hydroarm_control.chain.stamps).
 STAMP_SPECS = (
@@ -323,7 +349,7 @@ class Health:
         self._values = values
         self._level = level
         self._name = node.get_fully_qualified_name().lstrip("/") or node.get_name()
-        self._pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+        self._pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,  # global
                                           qos.profile(topics.DIAGNOSTICS))
         self._timer = steady_timer(node, 1.0 / rate, self.publish)
 
@@ -417,15 +443,112 @@ def make_executor(context: Any = None) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
+class ShutdownSignals:
+    """SIGINT/SIGTERM for `run_node`: the spin ends *between* callbacks, never inside one.
+
+    rclpy's own handler shuts the context down at once, from another thread, so a callback
+    that is publishing at that moment failed with "publisher's context is invalid" and a
+    traceback. Here the first signal only sets `received`; the loop stops after the current
+    callback, `close()` runs with ROS still up (the valve controller can still send null
+    valves), then the node and the context go. A signal while the node is still being built,
+    a SIGTERM after an earlier signal, or a third signal interrupts at once (KeyboardInterrupt,
+    caught by `run_node`). SIGUSR1 prints every thread's stack (faulthandler), for a node that
+    does not stop.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self.count = 0
+        self.building = True
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> ShutdownSignals:
+        import faulthandler
+
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.count += 1
+        earlier = self.received is not None
+        self.received = signum
+        # ros2 launch on Ctrl-C: the terminal's SIGINT and launch's own reach the node together,
+        # so a second SIGINT is not yet an order to hurry; a SIGTERM after a first signal
+        # (a launcher's escalation after its timeout) or a third signal is
+        if self.building or self.count >= 3 or (earlier and signum == signal.SIGTERM):
+            raise KeyboardInterrupt
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin it until SIGINT/SIGTERM or until it finishes; 0 on a clean exit.
 
     A node ends the spin by setting `finished = True` (and `exit_code`); `close()`, if it has
-    one, runs before `destroy_node()`. Nodes in its `companions` (control_chain: the optimizer
-    and controller next to the planner) are spun by the same executor and destroyed with it.
-    A HydroarmError while building the node (a bad parameter) prints `ERROR: ...` and returns 1.
+    one, runs before `destroy_node()`, with ROS still up after a signal (`ShutdownSignals`).
+    Nodes in its `companions` (control_chain: the optimizer and controller next to the planner)
+    are spun by the same executor, closed first and destroyed with it. A HydroarmError while
+    building the node (a bad parameter) prints `ERROR: ...` and returns 1. SIGINT and SIGTERM
+    end the node with 0 and no traceback.
     """
-    rclpy.init(args=args)  # also installs the SIGINT/SIGTERM handlers that end the spin
+    from rclpy.signals import SignalHandlerOptions
+
+    argv, params_file = node_targeted_params(list(sys.argv if args is None else args))
+    with ShutdownSignals() as signals:
+        try:
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        finally:
+            if params_file is not None:
+                os.unlink(params_file)  # rcl has read it
+        return _spin(factory, signals)
+
+
+_NODE_PARAM = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*):([A-Za-z_][A-Za-z0-9_.]*):=(.*)$")
+
+
+def node_targeted_params(argv: list[str]) -> tuple[list[str], str | None]:
+    """`-p NODE:NAME:=VALUE` for a node in a namespace, which rcl matches only in the root
+    namespace: rewritten into a params file section `/**/NODE` (any namespace), so
+    `control_chain --ros-args -p flow_optimizer:method:=optimal -r __ns:=/arm2` still reaches
+    /arm2/flow_optimizer. Returns the new argv and the file to delete after rclpy.init."""
+    import tempfile
+
+    import yaml
+
+    out: list[str] = []
+    sections: dict[str, dict[str, Any]] = {}
+    it = iter(argv)
+    for arg in it:
+        if arg in ("-p", "--param"):
+            value = next(it, None)
+            m = _NODE_PARAM.match(value or "")
+            if m is not None:
+                node, name, raw = m.groups()
+                sections.setdefault(f"/**/{node}", {})[name] = yaml.safe_load(raw or "''")
+                continue
+            out.append(arg)
+            if value is not None:
+                out.append(value)
+        else:
+            out.append(arg)
+    if not sections:
+        return argv, None
+    fd, path = tempfile.mkstemp(prefix="hydroarm_params_", suffix=".yaml")
+    with os.fdopen(fd, "w") as f:
+        yaml.safe_dump({k: {"ros__parameters": v} for k, v in sections.items()}, f)
+    if "--ros-args" not in out:
+        out.append("--ros-args")
+    out += ["--params-file", path]
+    return out, path
+
+
+def _spin(factory: Callable[[], Node], signals: ShutdownSignals) -> int:
     node: Node | None = None
     executor = make_executor()
     code = 0
@@ -435,6 +558,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         except HydroarmError as err:
             print(f"ERROR: {err}", file=sys.stderr)
             return 1
+        signals.building = False
         companions = tuple(getattr(node, "companions", ()))  # more nodes of one process
         executor.add_node(node)
         for other in companions:
@@ -445,7 +569,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         gc.collect()
         gc.freeze()
         errors = 0
-        while rclpy.ok() and not getattr(node, "finished", False):
+        while (signals.received is None and rclpy.ok()
+               and not getattr(node, "finished", False)):
             try:
                 executor.spin_once(timeout_sec=0.1)
             except (KeyboardInterrupt, ExternalShutdownException):
@@ -456,24 +581,30 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
                     node.get_logger().error(
                         f"callback failed ({errors} so far); the node keeps running:\n"
                         f"{traceback.format_exc()}")
-        code = int(getattr(node, "exit_code", 0))
+        code = 0 if signals.received is not None else int(getattr(node, "exit_code", 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except HydroarmError as err:
         print(f"ERROR: {err}", file=sys.stderr)
         code = 1
     finally:
-        executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            closer = getattr(node, "close", None)
-            if callable(closer):
-                try:
-                    closer()
-                except Exception as err:  # noqa: BLE001  shutting down: report, do not mask
-                    print(f"warning: {node.get_name()}: close() failed: {err}", file=sys.stderr)
-            for other in getattr(node, "companions", ()):
-                other.destroy_node()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            executor.shutdown(timeout_sec=1.0)
+            if node is not None:
+                others = tuple(getattr(node, "companions", ()))
+                for each in (*others, node):  # the valve controller's null goes out first
+                    closer = getattr(each, "close", None)
+                    if callable(closer):
+                        try:
+                            closer()
+                        except Exception as err:  # noqa: BLE001  shutting down: report it
+                            print(f"warning: {each.get_name()}: close() failed: {err}",
+                                  file=sys.stderr)
+                for other in others:
+                    other.destroy_node()
+                node.destroy_node()
+        except KeyboardInterrupt:  # told again to hurry: leave the rest of the clean-up
+            pass
+        finally:
+            rclpy.try_shutdown()
     return code
-

@@ -5,7 +5,9 @@
     ros2 run hydroarm control_chain --realtime      # SCHED_FIFO + CPU affinity where permitted
 
 The three nodes keep their names, parameters, services and topics (`ros2 param set
-/flow_optimizer method optimal`, `<prefix>/pause`, /diagnostics per node): they are the node
+/hydroarm/flow_optimizer method optimal`, `/hydroarm/pause`, /diagnostics per node; `-r
+__ns:=/arm2` moves all three, and `-p flow_optimizer:method:=...` still reaches the node in a
+namespace: hydroarm_control.nodes.common.node_targeted_params): they are the node
 classes of planner.py, flow_optimizer.py and valve_controller.py, built in one process and spun
 by one executor. What changes is the hand-off. Only the planner subscribes to joint_states;
 one joint state goes, in that one callback, through the three cores by direct calls

@@ -2,9 +2,10 @@
 
 Thin shell over `hydroarm_control.chain.optimizer_core.OptimizerCore` (redundancy resolution of
 eqs 14-34 by the `method` parameter, setpoint integration, joint-limit clamp). `method` can be
-changed at run time (`ros2 param set /flow_optimizer method anti_saturation`); unknown names are
-refused with the list of available ones. The std_srvs/SetBool service `<prefix>/pause` holds the
-arm still (valves to null through the valve controller) until called with false.
+changed at run time (`ros2 param set /hydroarm/flow_optimizer method anti_saturation`); unknown
+names are refused with the list of available ones. The std_srvs/SetBool service `pause` (in the
+node's namespace: `/hydroarm/pause`) holds the arm still (valves to null through the valve
+controller) until called with false.
 
     ros2 run hydroarm flow_optimizer --ros-args -p use_sim_time:=true -p method:=pseudo_inverse
 """
@@ -39,6 +40,7 @@ from hydroarm_control.nodes.common import (
     ParameterError,
     ParamSpec,
     declare_parameters,
+    in_default_namespace,
     log_events,
     ros_now_ns,
     run_node,
@@ -107,7 +109,7 @@ def parameter_specs() -> list[ParamSpec]:
 
 class FlowOptimizerNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("flow_optimizer", **node_kwargs)
+        super().__init__("flow_optimizer", **in_default_namespace(node_kwargs))
         p = declare_parameters(self, parameter_specs())
         cfg = load_config()
         model = ArmModel(cfg)
@@ -129,25 +131,24 @@ class FlowOptimizerNode(Node):
             joint_state_timeout_ns=seconds_to_ns(p["joint_state_timeout_s"]),
             command_timeout_ns=seconds_to_ns(p["command_timeout_s"]),
             stamps=stamp_policy(p, sim_time_of(self))))
-        prefix = p["prefix"]
         self.setpoint_pub = self.create_publisher(
-            JointState, topics.JOINT_SETPOINT.resolve(prefix), qos.profile(topics.JOINT_SETPOINT))
+            JointState, topics.JOINT_SETPOINT.name, qos.profile(topics.JOINT_SETPOINT))
         self.estimate_pub = self.create_publisher(
-            DiagnosticArray, topics.FLOW_ESTIMATE.resolve(prefix),
+            DiagnosticArray, topics.FLOW_ESTIMATE.name,
             qos.profile(topics.FLOW_ESTIMATE))
-        self.status_pub = self.create_publisher(Int8, topics.STATUS.resolve(prefix),
+        self.status_pub = self.create_publisher(Int8, topics.STATUS.name,
                                                 qos.profile(topics.STATUS))
         # Plottable twins of flow_estimate (issue 15 item 6).
         self.joint_flows_pub = self.create_publisher(
-            JointState, topics.JOINT_FLOWS.resolve(prefix), qos.profile(topics.JOINT_FLOWS))
+            JointState, topics.JOINT_FLOWS.name, qos.profile(topics.JOINT_FLOWS))
         self.values_pub = self.create_publisher(
-            Float64MultiArray, topics.FLOW_VALUES.resolve(prefix),
+            Float64MultiArray, topics.FLOW_VALUES.name,
             qos.profile(topics.FLOW_VALUES))
-        self.create_subscription(JointState, topics.JOINT_STATES.resolve(prefix),
+        self.create_subscription(JointState, topics.JOINT_STATES.name,
                                  self.on_joint_state, qos.profile(topics.JOINT_STATES))
-        self.create_subscription(TwistStamped, topics.EE_VELOCITY_CMD.resolve(prefix),
+        self.create_subscription(TwistStamped, topics.EE_VELOCITY_CMD.name,
                                  self.on_command, qos.profile(topics.EE_VELOCITY_CMD))
-        self.create_service(SetBool, f"{prefix.rstrip('/')}/{topics.PAUSE_SERVICE}",
+        self.create_service(SetBool, topics.PAUSE_SERVICE,
                             self.on_pause)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.status_timer = steady_timer(self, 0.1, self.on_status_timer)
@@ -155,7 +156,8 @@ class FlowOptimizerNode(Node):
         self.health = Health(self, self.health_values, self.health_level)
         self.get_logger().info(
             f"flow_optimizer up: method {p['method']}, Q_f {p['q_f_lpm']} L/min, Q_max "
-            f"{p['q_max_lpm']} L/min, T {p['control_period_s']} s, topics under {prefix}")
+            f"{p['q_max_lpm']} L/min, T {p['control_period_s']} s, topics under "
+            f"{self.get_namespace()}")
 
     # ---- callbacks ------------------------------------------------------------------------
 

@@ -34,6 +34,7 @@ from hydroarm_control.nodes.common import (
     ParameterError,
     ParamSpec,
     declare_parameters,
+    in_default_namespace,
     log_events,
     ros_now_ns,
     run_node,
@@ -99,7 +100,7 @@ def parameter_specs() -> list[ParamSpec]:
 
 class PlannerNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("planner", **node_kwargs)
+        super().__init__("planner", **in_default_namespace(node_kwargs))
         p = declare_parameters(self, parameter_specs())
         model = ArmModel(load_config())
         self.names = model.joint_names
@@ -120,19 +121,18 @@ class PlannerNode(Node):
             teleop_window=TeleopWindow(seconds_to_ns(p["teleop_stamp_max_age_s"]),
                                        seconds_to_ns(p["teleop_stamp_max_future_s"])),
             max_acceleration=model.config.planner.max_acceleration))
-        prefix = p["prefix"]
-        self.target_topic = topics.TARGET_POINT.resolve(prefix)
-        self.pub = self.create_publisher(TwistStamped, topics.EE_VELOCITY_CMD.resolve(prefix),
+        self.target_topic = topics.TARGET_POINT.name
+        self.pub = self.create_publisher(TwistStamped, topics.EE_VELOCITY_CMD.name,
                                          qos.profile(topics.EE_VELOCITY_CMD))
-        self.create_subscription(JointState, topics.JOINT_STATES.resolve(prefix),
+        self.create_subscription(JointState, topics.JOINT_STATES.name,
                                  self.on_joint_state, qos.profile(topics.JOINT_STATES))
         self.create_subscription(PointStamped, self.target_topic, self.on_target,
                                  qos.profile(topics.TARGET_POINT))
-        self.create_subscription(DiagnosticArray, topics.TARGET_SCHEDULE.resolve(prefix),
+        self.create_subscription(DiagnosticArray, topics.TARGET_SCHEDULE.name,
                                  self.on_schedule, qos.profile(topics.TARGET_SCHEDULE))
-        self.create_subscription(TwistStamped, topics.CMD_TWIST.resolve(prefix),
+        self.create_subscription(TwistStamped, topics.CMD_TWIST.name,
                                  self.on_twist_stamped, qos.profile(topics.CMD_TWIST))
-        self.cmd_vel_topic = topics.CMD_VEL.resolve(prefix)
+        self.cmd_vel_topic = self.resolve_topic_name(topics.CMD_VEL.name)  # in the namespace
         self.cmd_vel_mode: str = p["cmd_vel_type"]
         self.cmd_vel_sub: Subscription | None = None
         self.cmd_vel_type = ""
@@ -149,7 +149,7 @@ class PlannerNode(Node):
             f"planner up: eq 37 k_v={p['k_v']} 1/s, max {p['max_speed_m_s']} m/s, "
             f"teleop hold {p['teleop_timeout_s']} s ({p['teleop_stream_timeout_s']} s in a "
             f"stream), ramps <= {model.config.planner.max_acceleration:g} m/s^2, cmd_vel type "
-            f"{self.cmd_vel_mode}, topics under {prefix}")
+            f"{self.cmd_vel_mode}, topics under {self.get_namespace()}")
 
     # ---- callbacks ------------------------------------------------------------------------
 

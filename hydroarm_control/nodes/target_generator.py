@@ -29,6 +29,7 @@ from hydroarm_control.nodes.common import (
     Health,
     ParamSpec,
     declare_parameters,
+    in_default_namespace,
     ros_now_ns,
     run_node,
 )
@@ -61,9 +62,8 @@ def parameter_specs() -> list[ParamSpec]:
 
 class TargetGeneratorNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("target_generator", **node_kwargs)
+        super().__init__("target_generator", **in_default_namespace(node_kwargs))
         p = declare_parameters(self, parameter_specs())
-        prefix = p["prefix"]
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         center = p["center_m"]
         self.settings = TargetSettings(
@@ -72,13 +72,13 @@ class TargetGeneratorNode(Node):
             seconds_to_ns(p["duration_s"]) if p["duration_s"] > 0.0 else None,
             p["frame_id"])
         self.counters = Counters("published", "rejected", "clock_rewinds")
-        self.pub = self.create_publisher(PointStamped, topics.TARGET_POINT.resolve(prefix),
+        self.pub = self.create_publisher(PointStamped, topics.TARGET_POINT.name,
                                          qos.profile(topics.TARGET_POINT))
         self.core: TargetCore
         if self.sim_time:
             self.core = TargetCore(self.settings)
             self.schedule_pub = self.create_publisher(
-                DiagnosticArray, topics.TARGET_SCHEDULE.resolve(prefix),
+                DiagnosticArray, topics.TARGET_SCHEDULE.name,
                 qos.profile(topics.TARGET_SCHEDULE))
             self.schedule_pub.publish(self.core.schedule().to_msg())
             self._last_clock: int | None = None

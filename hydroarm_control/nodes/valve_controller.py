@@ -30,6 +30,7 @@ from hydroarm_control.nodes.common import (
     Health,
     ParamSpec,
     declare_parameters,
+    in_default_namespace,
     log_events,
     ros_now_ns,
     run_node,
@@ -38,7 +39,7 @@ from hydroarm_control.nodes.common import (
 )
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import ConversionError, JointSetpoint, seconds_to_ns
+from hydroarm_msgs_py.convert import ConversionError, JointSetpoint, ValveCommand, seconds_to_ns
 
 
 def parameter_specs() -> list[ParamSpec]:
@@ -65,7 +66,7 @@ def parameter_specs() -> list[ParamSpec]:
 
 class ValveControllerNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("valve_controller", **node_kwargs)
+        super().__init__("valve_controller", **in_default_namespace(node_kwargs))
         p = declare_parameters(self, parameter_specs())
         cfg = load_config()
         model = ArmModel(cfg)
@@ -77,12 +78,11 @@ class ValveControllerNode(Node):
             stale_timeout_ns=seconds_to_ns(p["stale_timeout_s"]),
             setpoint_timeout_ns=seconds_to_ns(p["setpoint_timeout_s"]),
             stamps=stamp_policy(p, sim_time_of(self))))
-        prefix = p["prefix"]
-        self.pub = self.create_publisher(JointState, topics.VALVE_COMMAND.resolve(prefix),
+        self.pub = self.create_publisher(JointState, topics.VALVE_COMMAND.name,
                                          qos.profile(topics.VALVE_COMMAND))
-        self.create_subscription(JointState, topics.JOINT_STATES.resolve(prefix),
+        self.create_subscription(JointState, topics.JOINT_STATES.name,
                                  self.on_joint_state, qos.profile(topics.JOINT_STATES))
-        self.create_subscription(JointState, topics.JOINT_SETPOINT.resolve(prefix),
+        self.create_subscription(JointState, topics.JOINT_SETPOINT.name,
                                  self.on_setpoint, qos.profile(topics.JOINT_SETPOINT))
         # Staleness is judged on the node clock (sim time under use_sim_time).
         self.create_timer(1.0 / p["check_rate_hz"], self.on_check)
@@ -90,7 +90,7 @@ class ValveControllerNode(Node):
         self.health = Health(self, self.core.counters.snapshot, self.health_level)
         self.get_logger().info(
             f"valve_controller up: PID ({cfg.pid.units}), stale timeout "
-            f"{p['stale_timeout_s']} s, topics under {prefix}")
+            f"{p['stale_timeout_s']} s, topics under {self.get_namespace()}")
 
     def on_joint_state(self, msg: JointState) -> None:
         now = ros_now_ns(self)
@@ -115,6 +115,18 @@ class ValveControllerNode(Node):
             self.pub.publish(out.command.to_msg())
         if self.core.events:
             log_events(self, self.core.events, warn=out is not None and out.reason != "pid")
+
+    def close(self) -> None:
+        """Stopping (SIGINT/SIGTERM; run_node calls this with ROS still up): on wall time (a
+        real arm through hardware_bridge) the last word is every valve at null, stamped now.
+        In lock-step on sim time nothing is sent: the plant nulls a step nobody answers itself
+        (docs/lockstep.md), and a second command for an answered stamp would contradict it."""
+        from rclpy.duration import Duration
+
+        if not self.context.ok() or self.get_parameter("use_sim_time").value:
+            return
+        self.pub.publish(ValveCommand.null(ros_now_ns(self) or 0, self.names).to_msg())
+        self.pub.wait_for_all_acked(Duration(seconds=0.2))
 
     def health_level(self) -> tuple[str, str]:
         c = self.core.counters

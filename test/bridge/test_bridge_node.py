@@ -105,7 +105,11 @@ class Rig:
         self.peer = peer
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        overrides = [Parameter("local_port", value=free_udp_port()),
+        # active from the start unless a test says otherwise (test_bridge_lifecycle drives the
+        # transitions); the rig starts its state stream only after the node exists
+        params = {"autostart": True, "peer_check_timeout_s": 0.0, **params}
+        self.local_port = free_udp_port()
+        overrides = [Parameter("local_port", value=self.local_port),
                      Parameter("peer_port", value=peer.port)]
         overrides += [Parameter(k, value=v) for k, v in params.items()]
         self.bridge = HardwareBridgeNode(context=self.context, parameter_overrides=overrides)
@@ -122,7 +126,7 @@ class Rig:
 
     @property
     def address(self) -> tuple[str, int]:
-        return self.bridge.core.local
+        return ("127.0.0.1", self.local_port)
 
     def state(self, q: np.ndarray, *, seq: int | None = None, stamp: int | None = None,
               supply: float = 1.2e7, flow: float = 2e-4,

@@ -38,7 +38,7 @@ def _write(tmp: Path, section: str, key: str, value: object) -> Path:
 @pytest.mark.parametrize("key,value", BAD_BRIDGE)
 def test_a_bad_bridge_value_names_its_key(tmp_path: Path, key: str, value: object) -> None:
     with pytest.raises(ConfigError) as err:
-        load_bridge_config(_write(tmp_path, "hardware_bridge", key, value))
+        load_bridge_config(_write(tmp_path, "/**/hardware_bridge", key, value))
     assert err.value.key.endswith(key)
 
 
@@ -61,7 +61,8 @@ def test_a_bad_impairment_names_its_key(tmp_path: Path) -> None:
 
 def test_the_shipped_file_starts_the_node_as_a_ros_params_file() -> None:
     argv = [str(BIN / "hardware_bridge"), "--ros-args", "--params-file",
-            str(default_bridge_config_path()), "-p", "local_port:=0", "-p", "mode:=setpoint"]
+            str(default_bridge_config_path()), "-p", "local_port:=0", "-p", "mode:=setpoint",
+            "-p", "autostart:=true", "-p", "peer_check_timeout_s:=0.0"]
     proc = subprocess.Popen(argv, env=fresh_domain_environment(), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:

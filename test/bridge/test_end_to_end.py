@@ -147,7 +147,8 @@ def run_through_bridge(tmp: Path, faults: list[str]) -> BridgeRun:
         env=ch.env, stdout=target_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     target_log.close()
     try:
-        ch.start("hardware_bridge", {"local_port": host_port, "peer_port": target_port})
+        ch.start("hardware_bridge", {"local_port": host_port, "peer_port": target_port,
+                                     "autostart": True})
         for name in CHAIN:
             ch.start(name)
         with ros_session(ch.domain) as session:

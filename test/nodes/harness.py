@@ -15,7 +15,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -198,10 +198,12 @@ class Chain:
         return int(self.env["ROS_DOMAIN_ID"])
 
     def start(self, executable: str, params: Mapping[str, Any] | None = None,
-              name: str | None = None) -> subprocess.Popen[bytes]:
+              name: str | None = None, ros_args: Sequence[str] = ()) -> subprocess.Popen[bytes]:
+        """Start `executable`; `ros_args` go after the -p options (e.g. -r __ns:=/arm2)."""
         argv = [str(BIN / executable), "--ros-args"]
         for k, v in (params or {}).items():
             argv += ["-p", f"{k}:={param_arg(v)}"]
+        argv += list(ros_args)
         key = name or executable
         log = open(self.log_dir / f"{key}.log", "wb")  # noqa: SIM115  (closed with the process)
         proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=self.env,

@@ -183,7 +183,8 @@ def test_bad_input_on_every_topic_is_rejected_counted_and_never_reaches_a_valve(
             latest: dict[str, dict[str, str]] = {}
             for m in probe.get("/diagnostics"):
                 for st in m.status:
-                    latest[st.name] = health_values(m, st.name) or {}
+                    # status name = full node name: hydroarm/<node>
+                    latest[st.name.rsplit("/", 1)[-1]] = health_values(m, st.name) or {}
             missing[:] = [f"{node}: {k}" for node, keys in expected.items() for k in sorted(keys)
                           if int(latest.get(node, {}).get(k, "0")) < 1]
             return not missing

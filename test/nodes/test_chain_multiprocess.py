@@ -95,7 +95,7 @@ def test_the_process_chain_follows_teleop_tracks_the_circle_and_switches_method(
                 twist.publish(cmd.to_msg())
                 last_twist = now
                 time.sleep(0.01)
-            params = AsyncParameterClient(probe.node, "flow_optimizer")
+            params = AsyncParameterClient(probe.node, "/hydroarm/flow_optimizer")
             assert params.wait_for_services(timeout_sec=10.0)
             probe.wait_until(lambda: sim_now() >= SWITCH_AT, 60.0, "sim time of the switch")
             future = params.set_parameters([Parameter("method", value="flow_optimization")])

@@ -76,7 +76,7 @@ def test_one_process_keeps_names_parameters_services_and_publishes_valve_first(
             for name in (topics.EE_VELOCITY_CMD, topics.JOINT_SETPOINT):
                 assert node.count_subscribers(name.resolve("/hydroarm")) == 1  # the probe only
             assert node.count_subscribers(js.topic_name) == 1
-            params = AsyncParameterClient(node, "flow_optimizer")
+            params = AsyncParameterClient(node, "/hydroarm/flow_optimizer")
             assert params.wait_for_services(timeout_sec=10.0)
             future = params.set_parameters([Parameter("method", value="flow_optimization")])
             probe.wait_until(future.done, 10.0, "the parameter service")
@@ -105,7 +105,7 @@ def test_one_process_keeps_names_parameters_services_and_publishes_valve_first(
 
             def health(name: str) -> dict[str, str] | None:
                 for m in reversed(probe.get(diag)):
-                    values = health_values(m, name)
+                    values = health_values(m, f"hydroarm/{name}")  # full node name
                     if values is not None:
                         return values
                 return None

@@ -141,8 +141,12 @@ def test_the_target_core_samples_eq36_at_the_clock_stamps_inside_its_window() ->
         assert p is not None and p.stamp_ns == t
         np.testing.assert_allclose(p.position, eq36((0.0, 1.4, 1.4), 0.4, 1.27, k * 0.01),
                                    atol=1e-12)
-    assert core.on_tick(40_000 * MS) is not None  # the window's last stamp is included
-    assert core.on_tick(40_000 * MS) is None  # each stamp once (a re-sent clock tick)
+    last = core.on_tick(40_000 * MS)
+    assert last is not None  # the window's last stamp is included
+    again = core.on_tick(40_000 * MS)  # a re-sent clock tick: the same point once more
+    assert again is not None and again.stamp_ns == last.stamp_ns
+    np.testing.assert_array_equal(again.position, last.position)
+    assert core.on_tick(39_990 * MS) is None  # an older tick: nothing
     assert core.on_tick(40_010 * MS) is None and core.finished(40_010 * MS)
     sched = core.schedule()
     assert (sched.start_ns, sched.end_ns) == (10_000 * MS, 40_000 * MS)

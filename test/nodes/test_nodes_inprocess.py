@@ -189,10 +189,12 @@ def test_every_node_reports_its_counters_on_diagnostics(chain: ChainFixture) -> 
     def names() -> set[str]:
         return {st.name for m in probe.get("/diagnostics") for st in m.status}
 
-    probe.wait_until(lambda: {"planner", "flow_optimizer", "valve_controller"} <= names(), 5.0,
-                     "diagnostics of the three nodes")
-    last = [m for m in probe.get("/diagnostics") if m.status[0].name == "flow_optimizer"][-1]
-    values = health_values(last, "flow_optimizer")
+    # status names are the nodes' full names (so two arms' nodes stay apart on /diagnostics)
+    expected = {"hydroarm/planner", "hydroarm/flow_optimizer", "hydroarm/valve_controller"}
+    probe.wait_until(lambda: expected <= names(), 5.0, "diagnostics of the three nodes")
+    last = [m for m in probe.get("/diagnostics")
+            if m.status[0].name == "hydroarm/flow_optimizer"][-1]
+    values = health_values(last, "hydroarm/flow_optimizer")
     assert values is not None and "rejected" in values and "method" in values
 
 
@@ -250,15 +252,41 @@ def test_parameters_are_declared_with_descriptions_and_ranges() -> None:
         opt.destroy_node()
 
 
-def test_every_topic_moves_under_the_prefix_parameter() -> None:
+def test_every_topic_and_service_moves_with_the_ros_namespace() -> None:
+    """`-r __ns:=/robot2` (what `ros2 run ... --ros-args` and a launch file's namespace pass)
+    moves every topic and the pause service; /diagnostics stays global."""
+    from hydroarm_sim.node import SimPlantNode
+
     with ros_session() as ros:
-        nodes = [ros.add(cls(**ros.kwargs(prefix="/robot2"))) for cls in
-                 (PlannerNode, FlowOptimizerNode, ValveControllerNode)]
+        remap = ["--ros-args", "-r", "__ns:=/robot2"]
+        nodes = [ros.add(cls(**ros.kwargs(use_sim_time=True), cli_args=remap)) for cls in
+                 (PlannerNode, FlowOptimizerNode, ValveControllerNode, TargetGeneratorNode,
+                  SimPlantNode)]
+        assert {n.get_fully_qualified_name() for n in nodes} == {
+            "/robot2/planner", "/robot2/flow_optimizer", "/robot2/valve_controller",
+            "/robot2/target_generator", "/robot2/sim_plant"}
         probe = ros.probe()
-        for topic in ("/robot2/ee_velocity_cmd", "/robot2/joint_setpoint",
-                      "/robot2/valve_command", "/robot2/flow_estimate", "/robot2/status"):
-            probe.wait_for_publishers(topic)
-        for topic in ("/robot2/joint_states", "/robot2/target_point", "/robot2/cmd_vel"):
-            probe.wait_until(lambda t=topic: probe.node.count_subscribers(t) >= 1, 10.0, topic)
-        assert probe.node.count_publishers("/hydroarm/valve_command") == 0
-        assert nodes[0].get_parameter("prefix").value == "/robot2"
+        for t in topics.ALL_TOPICS:
+            if t.name.startswith("/") or t in (topics.CMD_TWIST, topics.CMD_VEL):
+                continue  # global, or subscribed only (below)
+            probe.wait_for_publishers(t.resolve("/robot2"))
+            assert probe.node.count_publishers(t.resolve()) == 0, t.name  # nothing left behind
+        for name in ("joint_states", "target_point", "cmd_vel", "cmd_twist", "valve_command",
+                     "joint_setpoint", "ee_velocity_cmd", "target_schedule"):
+            probe.wait_until(lambda t=name: probe.node.count_subscribers(f"/robot2/{t}") >= 1,
+                             10.0, name)
+        probe.wait_until(lambda: len(probe.node.get_publishers_info_by_topic("/diagnostics"))
+                         >= 5, 10.0, "/diagnostics stays global")
+        services = dict(probe.node.get_service_names_and_types())
+        assert "/robot2/pause" in services and "/hydroarm/pause" not in services
+
+
+def test_the_retired_prefix_parameter_is_refused_unless_it_names_the_namespace() -> None:
+    with ros_session() as ros:
+        with pytest.raises(ParameterError) as err:
+            PlannerNode(**ros.kwargs(prefix="/robot2"))
+        assert "prefix" in str(err.value) and "__ns:=/robot2" in str(err.value)
+        # an old params file saying prefix: /hydroarm still loads (it is the namespace)
+        node = PlannerNode(**ros.kwargs(prefix="/hydroarm"))
+        assert node.get_fully_qualified_name() == "/hydroarm/planner"
+        node.destroy_node()

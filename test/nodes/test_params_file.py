@@ -26,14 +26,14 @@ NODES = {"target_generator": TargetGeneratorNode, "planner": PlannerNode,
 
 def test_every_node_starts_on_the_params_file_and_knows_every_key() -> None:
     data = yaml.safe_load(PARAMS.read_text())
-    common = data["/**"]["ros__parameters"]
-    assert set(data) == {"/**", *NODES}
+    assert set(data) == {f"/**/{name}" for name in NODES}  # any namespace (docs/nodes.md)
     with ros_session() as ros:
         for name, cls in NODES.items():
             node = cls(context=ros.context,
                        cli_args=["--ros-args", "--params-file", str(PARAMS)])
             try:
-                for key, value in {**common, **data[name]["ros__parameters"]}.items():
+                assert node.get_namespace() == "/hydroarm"
+                for key, value in data[f"/**/{name}"]["ros__parameters"].items():
                     assert node.has_parameter(key), f"{name}: {key} is not a parameter"
                     got = node.get_parameter(key).value
                     if isinstance(value, float):
