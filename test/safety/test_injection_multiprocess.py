@@ -53,7 +53,7 @@ EARLY = (5100 * MS, 6300 * MS)
 
 def _last(probe, name: str, node: str) -> dict[str, str]:
     for msg in reversed(probe.get(name)):
-        values = health_values(msg, node)
+        values = health_values(msg, f"hydroarm/{node}")  # status name: the full node name
         if values is not None:
             return values
     raise AssertionError(f"no /diagnostics from {node}")

@@ -41,7 +41,7 @@ def test_use_sim_time_and_start_up_parameters_are_refused_at_run_time_with_a_rea
         results: dict[str, list[tuple[bool, str]]] = {}
         try:
             for name, (_params, key, value) in NODES.items():
-                client = AsyncParameterClient(probe.node, name)
+                client = AsyncParameterClient(probe.node, f"/hydroarm/{name}")  # default ns
                 assert client.wait_for_services(timeout_sec=30.0), f"{name}\n{procs.logs()}"
                 got = []
                 for param in (Parameter("use_sim_time", value=True),
@@ -54,7 +54,7 @@ def test_use_sim_time_and_start_up_parameters_are_refused_at_run_time_with_a_rea
                 probe.wait_until(future.done, 10.0, f"{name} get use_sim_time")
                 got.append((future.result().values[0].bool_value, ""))
                 results[name] = got
-            client = AsyncParameterClient(probe.node, "flow_optimizer")
+            client = AsyncParameterClient(probe.node, "/hydroarm/flow_optimizer")
             future = client.set_parameters([Parameter("method", value="pseudo_inverse")])
             probe.wait_until(future.done, 10.0, "flow_optimizer set method")
             method_ok = future.result().results[0].successful
