@@ -247,9 +247,9 @@ class SimPlantNode(Node):
                    f"namespace ({self.get_namespace()}) and ROS_DOMAIN_ID, with "
                    "use_sim_time:=true")
         else:
-            why = (f"{topic} has {n} publisher(s) but none answered step 0: run every chain node "
-                   "with use_sim_time:=true (this plant's /clock is their time; on the wall clock "
-                   "they reject its stamps)")
+            why = (f"{topic} has {n} publisher(s) but none answered step 0: the chain is still "
+                   "starting, or runs without use_sim_time:=true (this plant's /clock is its "
+                   "time; on the wall clock it rejects the plant's stamps)")
         self.get_logger().warning(
             f"nobody is stepping the plant: no valve command for t = 0 after {waited:.0f} s, "
             f"sim time stays at 0 ({why}); re-sending step 0 until then")
