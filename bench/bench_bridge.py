@@ -16,8 +16,9 @@ p99 of both are printed; goal: bridge p99 < 1 ms at 100 Hz.
 
 Then (issue 14) a UDP STATE in -> UDP VALVE_COMMAND out through the bridge and the control
 chain, this process playing the target: `control_chain --bridge` (bridge and chain in one
-process, no DDS in the path; goal p99 < 1 ms) against `hardware_bridge` + `control_chain` as
-two processes (joint_states and valve_command over DDS) and the raw echo, in the same run.
+process, no DDS in the path; goal p99 < 1 ms), also with `--realtime`, against
+`hardware_bridge` + `control_chain` as two processes (joint_states and valve_command over DDS)
+and the raw echo, in the same run.
 
 Also timed (not a goal, the figures docs/hardware_bridge.md quotes): how late after its timeout
 the core's receive loop declares the state stale when the target goes silent, and sends null
@@ -207,17 +208,24 @@ def measure_bridge(n: int, target: object = None) -> tuple[np.ndarray, dict[str,
     return np.array(out) * 1e-6, {"missed": missed, **drops}
 
 
+_START: list[tuple[float, ...]] = []  # the start pose, loaded once (not per datagram)
+
+
 def _state_datagram(seq: int, ack: int) -> bytes:
-    from hydroarm_control.model import load_config
     from hydroarm_msgs_py import udp_codec as c
 
-    q0 = tuple(load_config().planner.start_joints)
+    if not _START:
+        from hydroarm_control.model import load_config
+
+        _START.append(tuple(load_config().planner.start_joints))
+    q0 = _START[0]
     return c.encode(c.TargetState(
         seq % c.SEQUENCE_MODULO, time.monotonic_ns(), q0, (0.0,) * 7, 1.2e7, 1e-4, 0.0, 1.2e7,
         4.4e-4, ((6e6, 6e6),) * 7, c.TargetStatus.ENABLED, ack % c.SEQUENCE_MODULO))
 
 
-def measure_state_to_valve(n: int, composed: bool) -> tuple[np.ndarray, dict[str, int]]:
+def measure_state_to_valve(n: int, composed: bool, realtime: bool = False
+                           ) -> tuple[np.ndarray, dict[str, int]]:
     """UDP STATE in -> UDP VALVE_COMMAND out through the bridge and the chain, timed by this
     process acting as the target: composed (`control_chain --bridge`, one process, no DDS) or,
     as the baseline, `hardware_bridge` + `control_chain` as two processes (joint_states and
@@ -238,7 +246,8 @@ def measure_state_to_valve(n: int, composed: bool) -> tuple[np.ndarray, dict[str
             "-p", f"hardware_bridge:peer_port:={target_port}"]
     params = ["--ros-args", "--params-file", str(root / "config" / "bridge.yaml"), *link]
     if composed:
-        argvs = [[str(bin_dir / "control_chain"), "--bridge", *params]]
+        rt = ["--realtime"] if realtime else []
+        argvs = [[str(bin_dir / "control_chain"), "--bridge", *rt, *params]]
     else:
         argvs = [[str(bin_dir / "hardware_bridge"), *params],
                  [str(bin_dir / "control_chain")]]
@@ -442,12 +451,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     echo2 = measure_echo(n)
     composed, c_extra = measure_state_to_valve(n, composed=True)
     separate, s_extra = measure_state_to_valve(n, composed=False)
+    realtime, r_extra = measure_state_to_valve(n, composed=True, realtime=True)
     print("  UDP state -> UDP valve command through the bridge and the chain (load average "
           f"{os.getloadavg()[0]:.1f}):")
     print(f"  baseline raw UDP echo            : {_describe(echo2)}")
     print(f"  control_chain --bridge (1 process): {_describe(composed)} {c_extra or ''}")
     print(f"  hardware_bridge + control_chain   : {_describe(separate)} {s_extra or ''}"
           "  (DDS in the path)")
+    print(f"  control_chain --bridge --realtime : {_describe(realtime)} {r_extra or ''}")
     if composed.size:
         p99c = float(np.percentile(composed, 99, method="higher"))
         print(f"  goal p99 < {GOAL_P99_MS} ms composed: "
