@@ -103,6 +103,7 @@ def test_a_path_function_and_chain_parameters_are_used(arm: ArmModel) -> None:
 
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.flaky(reruns=1)  # start-up discovery under heavy load (test_control_chain.py)
 def test_the_in_process_bag_equals_the_node_graphs_bag(circle_run, tmp_path: Path) -> None:
     from test.nodes.harness import quiet_domain_environment
 

@@ -41,6 +41,11 @@ from test.nodes.harness import chain, quiet_domain_environment, ros_session
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
+# One rerun: on a heavily loaded machine a DDS pair can match after the plant starts stepping
+# (the plant waits for its joint_states subscribers only), so the recorder or the planner misses
+# the first messages of a topic (seen at load average 20: no target points before 0.69 s). A
+# real difference between the forms fails twice.
+@pytest.mark.flaky(reruns=1)
 def test_composed_separate_and_in_process_forms_give_bit_identical_bags(tmp_path: Path
                                                                         ) -> None:
     domain = int(quiet_domain_environment()["ROS_DOMAIN_ID"])
