@@ -243,7 +243,8 @@ def measure_state_to_valve(n: int, composed: bool, realtime: bool = False
     root = Path(__file__).resolve().parents[1]
     host_port, target_port = _free_port(), _free_port()
     link = ["-p", f"hardware_bridge:local_port:={host_port}",
-            "-p", f"hardware_bridge:peer_port:={target_port}"]
+            "-p", f"hardware_bridge:peer_port:={target_port}",
+            "-p", "hardware_bridge:autostart:=true"]  # a managed node: configure + activate
     params = ["--ros-args", "--params-file", str(root / "config" / "bridge.yaml"), *link]
     if composed:
         rt = ["--realtime"] if realtime else []

@@ -3,6 +3,8 @@
     ros2 run hydroarm control_chain --ros-args -p use_sim_time:=true \
         -p flow_optimizer:method:=anti_saturation_flow_optimization
     ros2 run hydroarm control_chain --realtime      # SCHED_FIFO + CPU affinity where permitted
+    ros2 run hydroarm control_chain --bridge --ros-args --params-file config/bridge.yaml \
+        -p hardware_bridge:autostart:=true         # the hardware bridge in the same process
 
 The three nodes keep their names, parameters, services and topics (`ros2 param set
 /hydroarm/flow_optimizer method optimal`, `/hydroarm/pause`, /diagnostics per node; `-r
