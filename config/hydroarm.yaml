@@ -156,7 +156,15 @@ dynamics_assumed:
 #   s.t. J q_dot = s xdot, 0 <= s <= 1, sum flows + Q_l <= Q_f, joint position and speed boxes.
 optimal:
   scale_weight: 10000.0            # W: dominant, so s is maximised before flow is minimised
-  smoothness_weight_s2_rad2: 118.0 # rho [s^2/rad^2]: keeps valve commands from jumping
+  # rho [s^2/rad^2]: keeps valve commands from jumping. TUNED on the Section 4.2/4.3 circle
+  # through the node graph (metric: issue 7's goals): the value where the >= 80 % share and the
+  # "velocity step <= the pseudo-inverse's" goals both just held (docs/optimal.md).
+  smoothness_weight_s2_rad2: 118.0
+  # rho holds up to this turning rate of the endpoint velocity and falls as (rate0/rate)^2 above
+  # it (resolution.optimal.turn_scaled_smoothness): the paper circle's w, the rate rho was chosen
+  # at, not tuned. Without it rho = 118 lags the optimum on faster-turning paths (kinematic
+  # circle at w = 2.5 rad/s: more flow than flow_optimization, 32 % of the achievable cut).
+  smoothness_turn_rate_rad_s: 1.27
   flow_reference_lpm: 25.0         # Q_ref: flow that costs 1 per second in the objective
   joint_limit_margin_deg: 1.0      # joint position limits are kept this far inside Table 1's
   limit_deceleration_deg_s2: 90.0  # joints brake before a limit no harder than this

@@ -19,6 +19,7 @@ import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +30,9 @@ from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.planning.planner import CircleTarget, PotentialFieldPlanner
 from hydroarm_control.resolution import ResolutionParams, Resolver, get_method
 from hydroarm_control.resolution.paper import PAPER_METHODS
+
+if TYPE_CHECKING:
+    from hydroarm_control.experiments.tasks import TargetPath
 
 FloatArray = NDArray[np.float64]
 
@@ -100,11 +104,15 @@ class CircleRun:
 
 
 def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None = None,
-               duration: float = 30.0, config: HydroarmConfig | None = None) -> CircleRun:
+               duration: float = 30.0, config: HydroarmConfig | None = None,
+               target: TargetPath | None = None,
+               start_joints: Sequence[float] | None = None) -> CircleRun:
     """Run the Section 4.2 circle task (eqs 36-37) kinematically with `method`.
 
     Planner, circle, start joints and step come from `config` (default the model's), its
     `planner` section; `params` default to the config's resolution gains and hydraulics.
+    `target` (any object with `point(t)`, e.g. a held-out path of `experiments.tasks`) and
+    `start_joints` [rad] replace the config's circle and start pose.
     """
     cfg = config if config is not None else model.config
     dt = cfg.planner.control_period
@@ -113,7 +121,7 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
         raise ValueError(f"duration must be at least one step ({dt} s), got {duration!r}")
     get_method(method)  # UnknownMethodError before any work
     p = params if params is not None else ResolutionParams.from_config(cfg)
-    circle = CircleTarget.from_config(cfg.planner)
+    circle: TargetPath = target if target is not None else CircleTarget.from_config(cfg.planner)
     planner = PotentialFieldPlanner.from_config(cfg.planner)
     resolver = Resolver(model, method, p)
 
@@ -130,7 +138,7 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
     step_time = np.empty(steps)
     t = np.arange(steps) * dt
 
-    q[0] = cfg.planner.start_joints
+    q[0] = cfg.planner.start_joints if start_joints is None else start_joints
     pos[0] = model.tool_position(q[0])
     for k in range(steps):
         target[k] = circle.point(float(t[k]))

@@ -325,6 +325,9 @@ class OptimalConfig:
     time_budget: float  # a solve using more CPU falls back to the paper's method [s]; 0: off
     solver: str  # QP backend name (see hydroarm_control.resolution.optimal.SOLVERS)
     max_iterations: int  # solver iteration cap (a cap hit counts as a failure -> fallback)
+    # rho holds at this turning rate of the endpoint velocity and falls as 1/rate^2 above it
+    # (resolution.optimal.turn_scaled_smoothness) [rad/s]; 0: rho is constant
+    smoothness_turn_rate: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -538,6 +541,7 @@ def _parse_optimal(sec: Section) -> OptimalConfig:
         time_budget=sec.number("time_budget_ms", lo=0.0, hi=1000.0) * 1e-3,
         solver=sec.string("solver", choices=OPTIMAL_SOLVERS),
         max_iterations=sec.integer("max_iterations", lo=1),
+        smoothness_turn_rate=sec.number("smoothness_turn_rate_rad_s", 0.0, lo=0.0),
     )
 
 

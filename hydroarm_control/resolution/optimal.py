@@ -121,6 +121,30 @@ def _settings(model: ArmModel, params: ResolutionParams) -> OptimalConfig:
     return params.optimal if params.optimal is not None else model.config.optimal
 
 
+def turn_scaled_smoothness(rho: float, xdot: FloatArray, jacobian: FloatArray,
+                           previous: FloatArray | None, dt: float, turn_rate: float) -> float:
+    """rho, lowered on paths whose endpoint velocity turns faster than `turn_rate` [rad/s].
+
+    The flow-optimal null-space motion turns with the endpoint velocity, so the per-step change
+    the (rho/2)||q_dot - q_dot_prev||^2 term resists grows with the turning rate w, and its cost
+    with w^2, while the flow saved does not. A rho chosen at one rate w_0 therefore makes the
+    solution lag the optimum on faster paths (on a circle at w = 2.5 rad/s, twice the paper's,
+    rho = 118 kept 32 % of the achievable cut against 96 % at rho = 0; docs/experiments.md).
+    Scaling rho by (w_0 / w)^2 above w_0 keeps the balance of the two terms at every rate. w is
+    the angle per step between xdot and J q_dot_prev (the previous command's endpoint velocity
+    at this pose) over dt. turn_rate 0 turns the scaling off.
+    """
+    if turn_rate <= 0.0 or previous is None or rho == 0.0:
+        return rho
+    before = jacobian @ previous
+    nb, nx = float(np.linalg.norm(before)), float(np.linalg.norm(xdot))
+    if nb < 1e-9 or nx < 1e-9:
+        return rho
+    cos = float(np.clip(before @ xdot / (nb * nx), -1.0, 1.0))
+    rate = math.acos(cos) / dt
+    return rho if rate <= turn_rate else rho * (turn_rate / rate) ** 2
+
+
 def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
                  previous: FloatArray | None = None, *, jacobian: FloatArray | None = None,
                  rates: FlowRates | None = None, limit_q: FloatArray | None = None
@@ -135,13 +159,16 @@ def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: Resol
     if params.limit_handling:
         margin = max(margin, params.limit_margin)
         limits = joint_limits(model, params)
+    jac = task_jacobian(model, q) if jacobian is None else jacobian
+    rho = turn_scaled_smoothness(cfg.smoothness_weight, xdot, jac, previous, params.dt,
+                                 cfg.smoothness_turn_rate)
     return build_flow_problem(
         model, q, xdot,
-        jacobian=task_jacobian(model, q) if jacobian is None else jacobian,
+        jacobian=jac,
         rates=FlowRates.at(model.cylinders, q) if rates is None else rates,
         dt=params.dt, margin=margin, deceleration=decel,
         flow_budget=params.q_f - params.q_leak, flow_reference=cfg.flow_reference,
-        scale_weight=cfg.scale_weight, smoothness_weight=cfg.smoothness_weight,
+        scale_weight=cfg.scale_weight, smoothness_weight=rho,
         previous=previous, limit_q=limit_q, limits=limits)
 
 
