@@ -38,12 +38,84 @@ protocol:
     - {name: pseudo_inverse, method: pseudo_inverse}                                    # eq 14
     - {name: anti_saturation, method: anti_saturation}                                  # eq 21
     - {name: anti_saturation_flow_optimization, method: anti_saturation_flow_optimization}  # eq 34 + 21
+    # Ablation (not in the paper): eq 34 + 21 without the eq 30 flow gradient.
+    - {name: anti_saturation_flow_optimization_k0, method: anti_saturation_flow_optimization,
+       parameters: {k: 0.0}, role: ablation, beyond_paper: true}
     - {name: optimal, method: optimal, beyond_paper: true}                              # issue 7
     # Not in the paper: the same protocol with an unlimited pump, for v_unsaturated of issue 7's
     # "speed won back" (v_method - v_AS) / (v_unsaturated - v_AS), and the 23.5 L/min peak.
     # 62 L/min is the rig's nominal pump flow (Section 4.1), well above any demand of the circle.
     - {name: pseudo_inverse_unlimited, method: pseudo_inverse, q_max_lpm: 62.0,
        role: unsaturated, beyond_paper: true}
+  # The claims and their pass margins, fixed before the runs (issue 13): half of the effect the
+  # paper reports for that comparison, against both the paper's baseline and the ablation that
+  # switches the mechanism off (k = 0). Checks that hold by construction are in `sanity`.
+  claims:
+    - claim: "anti_saturation_flow_optimization is faster than anti_saturation"
+      run: anti_saturation_flow_optimization
+      against: anti_saturation
+      metric: mean_endpoint_speed
+      better: higher
+      margin_pct: 3.76
+      why: "half the paper's +7.52 %"
+      paper: "267.48 -> 287.60 mm/s (+7.52 %)"
+      source: "Section 4.3, Figure 13"
+    - claim: "the flow gradient (eq 30) is what makes it faster (vs k = 0)"
+      run: anti_saturation_flow_optimization
+      against: anti_saturation_flow_optimization_k0
+      metric: mean_endpoint_speed
+      better: higher
+      margin_pct: 3.76
+      why: "half the paper's +7.52 %"
+      paper: "+7.52 % vs anti_saturation"
+      source: "Section 4.3, Figure 13, eq 30"
+    - claim: "anti_saturation_flow_optimization has a smaller average position error than anti_saturation"
+      run: anti_saturation_flow_optimization
+      against: anti_saturation
+      metric: mean_position_error
+      margin_pct: 21.3
+      why: "half the paper's -42.59 %"
+      paper: "42.83 -> 24.59 mm (-42.59 %)"
+      source: "Section 4.3, Figure 14"
+    - claim: "... and than with k = 0"
+      run: anti_saturation_flow_optimization
+      against: anti_saturation_flow_optimization_k0
+      metric: mean_position_error
+      margin_pct: 21.3
+      why: "half the paper's -42.59 %"
+      paper: "-42.59 % vs anti_saturation"
+      source: "Section 4.3, Figure 14, eq 30"
+    - claim: "anti_saturation_flow_optimization has a smaller maximum position error than anti_saturation"
+      run: anti_saturation_flow_optimization
+      against: anti_saturation
+      metric: max_position_error
+      margin_pct: 10.29
+      why: "half the paper's -20.58 %"
+      paper: "90.51 -> 71.88 mm (-20.58 %)"
+      source: "Section 4.3, Figure 14"
+    - claim: "anti-saturation (eqs 20-21) keeps the direction: a smaller max direction error than the pseudo-inverse"
+      run: anti_saturation_flow_optimization
+      against: pseudo_inverse
+      metric: max_direction_error
+      margin_pct: 35.87
+      why: "half the paper's -71.73 %"
+      paper: "28.97 -> 8.19 deg (-71.73 %)"
+      source: "Section 4.3, Figure 14"
+    - claim: "anti_saturation_flow_optimization uses less system flow (eq 38 energy) than anti_saturation"
+      run: anti_saturation_flow_optimization
+      against: anti_saturation
+      metric: mean_system_flow
+      margin_pct: 2.19
+      why: "half the paper's -4.37 % (energy = this flow x 12 MPa, reported with it)"
+      paper: "80.128 -> 76.643 kJ (-4.37 %)"
+      source: "Section 4.3, eq 38"
+    # Issue 7's goals for the optimal method (not paper effects; counted separately).
+    - {claim: "optimal: >= 75 % of the speed lost to saturation won back", group: optimal,
+       kind: within, run: optimal, metric: speed_won_back, better: higher, limit_pct: 75.0,
+       why: "issue 7's goal", source: "issue 7"}
+    - {claim: "optimal: lower average position error than anti_saturation_flow_optimization",
+       group: optimal, run: optimal, against: anti_saturation_flow_optimization,
+       metric: mean_position_error, margin_pct: 0.0, why: "issue 7's goal", source: "issue 7"}
   quick:
     algorithm_start_s: 1.0
     algorithm_end_s: 9.0

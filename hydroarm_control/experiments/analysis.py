@@ -32,6 +32,54 @@ from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import LPM
 
 BOUND_SAMPLES = 600  # sampled steps per run for the lower bound (an LP each, ~1 ms)
+OWN_SAMPLES = 300  # sampled steps per run for the share on the run's own states
+
+
+def own_states_flows(data: RunData, model: ArmModel, window: Window, *,
+                     samples: int = OWN_SAMPLES) -> tuple[float, float, float]:
+    """(Q_method, Q_pi, Q_bound) averaged over sampled steps of the run's own states [m^3/s].
+
+    At each sampled setpoint step: q the last measured joint state, q_dot the commanded joint
+    velocities, x_a = J(q) q_dot the endpoint velocity that command achieves at that pose.
+    Q_method = eq 17-19 demand of q_dot; Q_pi = that of the pure eq 14 pseudo-inverse J+ x_a (no
+    limit handling); Q_bound = the instantaneous lower bound for x_a (`flow_lower_bound`).
+    Judging the method against Q_pi and Q_bound of the same x_a means a method cannot earn a
+    share by slowing down, and the bound follows the method's own poses, not the baseline's
+    (issue 13). NaN when the bound is unavailable or no step can be sampled."""
+    try:
+        from hydroarm_control.resolution.optimal import flow_lower_bound
+    except Exception:  # noqa: BLE001 (optional solver)
+        return math.nan, math.nan, math.nan
+    from hydroarm_control.resolution.base import ResolutionParams
+
+    params = ResolutionParams.from_config(model.config)
+    idx = np.flatnonzero(window.mask(data.t_setpoint))
+    if len(idx) == 0 or len(data.t_state) == 0:
+        return math.nan, math.nan, math.nan
+    if len(idx) > samples:
+        idx = idx[np.linspace(0, len(idx) - 1, samples).round().astype(int)]
+    state = np.searchsorted(data.t_state, data.t_setpoint[idx], side="right") - 1
+    qm, qp, qb = [], [], []
+    for i, j in zip(idx, state):
+        if j < 0:
+            continue
+        q, qdot = data.q[j], data.qdot_setpoint[i]
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
+            continue
+        jac = model.position_jacobian(q)
+        xa = jac @ qdot
+        if float(np.linalg.norm(xa)) < 1e-6:
+            continue
+        try:
+            bound = flow_lower_bound(model, q, xa, params)
+        except Exception:  # noqa: BLE001 (a failed LP is skipped, as in the bag analysis)
+            continue
+        qm.append(model.demand_flow(q, qdot))
+        qp.append(model.demand_flow(q, np.linalg.pinv(jac) @ xa))
+        qb.append(bound)
+    if not qm:
+        return math.nan, math.nan, math.nan
+    return float(np.mean(qm)), float(np.mean(qp)), float(np.mean(qb))
 
 
 def _f(value: float | None, factor: float = 1.0) -> float:
@@ -125,7 +173,9 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
                        lower_bound=False, velocity_filter=protocol.motion_filter)
         a = replace(a, values={**a.values, **{k: path.values.get(k) for k in PATH_KEYS}})
     lower = math.nan
+    own = (math.nan, math.nan, math.nan)
     if bound:
+        own = own_states_flows(data, model, window)
         value, note = lower_bound_average(data, model, window, samples=bound_samples)
         lower = _f(value, LPM)
         a = replace(a, values={**a.values, "avg_flow_lower_bound_lpm": value},
@@ -161,6 +211,7 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
         p99_compute_time=_f(v.get("compute_time_p99_ms"), 1e-3),
         mean_joint_speeds=extras["mean_joint_speeds"],  # type: ignore[arg-type]
         lower_bound_flow=lower,
+        own_method_flow=own[0], own_pinv_flow=own[1], own_bound_flow=own[2],
         max_velocity_step=extras["max_velocity_step"],  # type: ignore[arg-type]
         limit_violation=extras["limit_violation"],  # type: ignore[arg-type]
         min_limit_margin=extras["min_limit_margin"],  # type: ignore[arg-type]

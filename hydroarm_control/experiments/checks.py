@@ -1,54 +1,49 @@
-"""The expected directions of every Section 4 effect, and issue 7's goals, as PASS/FAIL checks.
+"""The Section 4 claims as PASS/FAIL checks with effect sizes, ablations and stated margins.
 
-Each check compares runs of the same job (never against the paper's magnitudes): the paper says
-which way each effect goes, the simulator's physics must say the same.
+Each check compares runs of the same job (never against the paper's magnitudes). Three groups:
 
-Section 4.2 (no saturation): flow optimisation (eq 34) lowers the average demand flow, the
-  system flow and the energy (eq 38) against the pseudo-inverse (eq 14), with the same endpoint
-  path.
-Section 4.3 (saturation): the pseudo-inverse's flow is pinned at Q_max and it leaves the path
-  (largest direction error); anti-saturation (eqs 20-21) keeps the direction but slows the
-  endpoint; anti-saturation + flow optimisation is faster than anti-saturation with a smaller
-  position error (and uses less energy).
-Issue 7 (`optimal`): >= 20 % lower average demand flow than the pseudo-inverse without
-  saturation and >= 80 % of the possible reduction (pseudo-inverse -> instantaneous lower bound);
-  under saturation >= 75 % of the lost speed won back and a lower average position error than
-  anti_saturation_flow_optimization; joint limits never violated; largest step-to-step joint
-  velocity change no larger than the pseudo-inverse's.
+paper    the effects the paper reports, each as "the full method beats its ablation (or the
+         paper's baseline) by a margin", the claims and margins read from the protocol file
+         (`claims:` of config/experiments/*.yaml), fixed before the run: FO against FO with
+         k = 0 (eq 30's flow gradient off) and against k_m = 0 (eq 33's joint-limit term off);
+         ASFO against AS and against ASFO with k = 0. Only these count as reproduced effects.
+optimal  issue 7's goals for the `optimal` method (also `claims:` rows, group optimal), plus the
+         joint-limit and smoothness goals below.
+sanity   checks that hold by construction of the setup and so prove no effect: the pseudo-
+         inverse's pump flow pinned at Q_max and "the unlimited pump needs more than Q_max"
+         (k_v was chosen so the pseudo-inverse peaks at 26.6 L/min), "anti-saturation slows the
+         endpoint" (eq 21 scales the velocity by k_n <= 1). Reported, not counted.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from hydroarm_control.bags import metrics as bag_metrics
 from hydroarm_control.experiments.metrics import RunMetrics
+from hydroarm_control.experiments.protocol import ClaimSpec
 
 LPM = 1e-3 / 60.0
 
-# "Same endpoint path" (Section 4.2, Figure 11a: "almost unchanged"): the paper gives no number;
-# we require the average distance between the two paths to stay below 2.5 % of the 0.4 m radius.
-SAME_PATH_MEAN_ERROR = 0.010  # [m]
-# "Flow pinned at Q_max": the pump delivers at least this share of Q_max at its peak.
+# "Flow pinned at Q_max" (sanity): the pump delivers at least this share of Q_max at its peak.
 PINNED_SHARE = 0.95
-OPTIMAL_FLOW_REDUCTION = 0.20
-OPTIMAL_BOUND_SHARE = 0.80
-OPTIMAL_SPEED_WON_BACK = 0.75
 LIMIT_TOLERANCE = math.radians(0.1)  # encoder-level tolerance on "never violated" [rad]
 
 
 @dataclass(frozen=True)
 class Check:
-    """One expected direction or goal: which protocol, what is claimed, the numbers, PASS/FAIL."""
+    """One claim: which protocol, what is claimed, the numbers, PASS/FAIL, its group."""
 
     protocol: str
     claim: str
     passed: bool
     detail: str
     source: str  # the paper section / issue that states it
-    group: str = "paper"  # "paper" (directions of Section 4) or "optimal" (issue 7 goals)
+    group: str = "paper"  # "paper" (counted effects), "optimal" (issue 7), "sanity"
+    effect: float = math.nan  # the measured effect in the claim's terms (% or SI)
+    margin: str = ""  # the stated pass margin, as text
 
     @property
     def line(self) -> str:
@@ -63,15 +58,26 @@ def _pct(new: float, old: float) -> str:
     return f"{100.0 * (new - old) / old:+.2f} %" if old else "n/a"
 
 
-def flow_reduction_share(method: RunMetrics, baseline: RunMetrics) -> float:
-    """Issue 7: share of the possible reduction (baseline -> instantaneous bound) captured.
-
-    (Q_baseline - Q_method) / (Q_baseline - Q_bound), average demand flows over the window, with
-    the bound averaged over the baseline (pseudo-inverse) run's steps, as `hydroarm-bag analyse`
-    reports it; NaN when no reduction is possible."""
-    share = bag_metrics.share_of_reduction(baseline.mean_demand_flow, method.mean_demand_flow,
-                                           baseline.lower_bound_flow)
+def bound_share(method: float, baseline: float, bound: float) -> float:
+    """(baseline - method) / (baseline - bound); NaN when no cut is possible."""
+    share = bag_metrics.share_of_reduction(baseline, method, bound)
     return math.nan if share is None else share / 100.0
+
+
+def flow_reduction_share(method: RunMetrics, baseline: RunMetrics) -> float:
+    """Share of the cut (baseline -> instantaneous bound) along the *baseline's* states:
+    (Q_baseline - Q_method) / (Q_baseline - Q_bound(baseline run)). Shown for comparison with
+    earlier reports; the goal is judged on the method's own states (`own_states_share`)."""
+    return bound_share(method.mean_demand_flow, baseline.mean_demand_flow,
+                       baseline.lower_bound_flow)
+
+
+def own_states_share(method: RunMetrics) -> float:
+    """Share of the achievable cut on the method's own states: at the sampled steps of its own
+    run, (Q_pi - Q_method) / (Q_pi - Q_bound), with Q_pi the pseudo-inverse's (eq 14) demand and
+    Q_bound the instantaneous bound, both for the endpoint velocity the method's command
+    achieves at that pose (analysis.own_states_flows)."""
+    return bound_share(method.own_method_flow, method.own_pinv_flow, method.own_bound_flow)
 
 
 def speed_won_back(method: RunMetrics, anti_saturation: RunMetrics,
@@ -94,109 +100,109 @@ def _check(out: list[Check], protocol: str, claim: str, passed: bool, detail: st
     out.append(Check(protocol, claim, bool(passed), detail, source, group))
 
 
-def section_4_2_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> list[Check]:
-    out: list[Check] = []
-    pi, fo = runs.get("pseudo_inverse"), runs.get("flow_optimization")
-    if pi is not None and fo is not None:
-        _check(out, protocol, "flow_optimization lowers the average demand flow (eq 18)",
-               fo.mean_theoretical_flow < pi.mean_theoretical_flow,
-               f"{_lpm(pi.mean_theoretical_flow)} -> {_lpm(fo.mean_theoretical_flow)} "
-               f"({_pct(fo.mean_theoretical_flow, pi.mean_theoretical_flow)}; paper -12.12 %)",
-               "Section 4.2, Figure 8")
-        _check(out, protocol, "flow_optimization lowers the average system (pump) flow",
-               fo.mean_system_flow < pi.mean_system_flow,
-               f"{_lpm(pi.mean_system_flow)} -> {_lpm(fo.mean_system_flow)} "
-               f"({_pct(fo.mean_system_flow, pi.mean_system_flow)}; paper -9.85 %)",
-               "Section 4.2, Figure 10")
-        _check(out, protocol, "flow_optimization lowers the energy (eq 38)",
-               fo.energy < pi.energy,
-               f"{pi.energy / 1e3:.3f} kJ -> {fo.energy / 1e3:.3f} kJ "
-               f"({_pct(fo.energy, pi.energy)}; paper -9.85 %)", "Section 4.2, eq 38")
-        _check(out, protocol, "flow_optimization keeps the endpoint path of the pseudo-inverse",
-               fo.mean_position_error < SAME_PATH_MEAN_ERROR,
-               f"mean distance between the paths {fo.mean_position_error * 1e3:.2f} mm "
-               f"(max {fo.max_position_error * 1e3:.2f} mm; criterion mean < "
-               f"{SAME_PATH_MEAN_ERROR * 1e3:.0f} mm)", "Section 4.2, Figure 11a")
-    opt = runs.get("optimal")
-    if pi is not None and opt is not None:
-        cut = 1.0 - opt.mean_demand_flow / pi.mean_demand_flow
-        _check(out, protocol, "optimal: >= 20 % lower average demand flow than pseudo_inverse",
-               cut >= OPTIMAL_FLOW_REDUCTION,
-               f"{_lpm(pi.mean_demand_flow)} -> {_lpm(opt.mean_demand_flow)} "
-               f"({-100 * cut:+.2f} %)", "issue 7", "optimal")
-        share = flow_reduction_share(opt, pi)
-        if not math.isnan(pi.lower_bound_flow):  # NaN: not computed (--no-bound), no check
-            _check(out, protocol, "optimal: >= 80 % of the possible flow reduction captured",
-                   share >= OPTIMAL_BOUND_SHARE,
-                   f"{100 * share:.1f} % (instantaneous bound along the pseudo-inverse run "
-                   f"{_lpm(pi.lower_bound_flow)})",
-                   "issue 7", "optimal")
-    out += _common_optimal_checks(protocol, runs)
-    return out
+# ---- claims of the protocol file ----------------------------------------------------------
+
+# How a metric is shown in a claim's detail: factor from SI, unit.
+_SHOW: Mapping[str, tuple[float, str]] = {
+    "mean_theoretical_flow": (1 / LPM, "L/min"), "mean_system_flow": (1 / LPM, "L/min"),
+    "mean_demand_flow": (1 / LPM, "L/min"), "mean_endpoint_speed": (1e3, "mm/s"),
+    "mean_position_error": (1e3, "mm"), "max_position_error": (1e3, "mm"),
+    "max_direction_error": (180 / math.pi, "deg"), "min_limit_margin": (180 / math.pi, "deg"),
+    "max_velocity_step": (180 / math.pi, "deg/s"), "bound_share_own": (100.0, "%"),
+    "speed_won_back": (100.0, "%"), "limit_violation": (180 / math.pi, "deg"),
+}
 
 
-def section_4_3_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> list[Check]:
+def claim_value(spec_metric: str, run: RunMetrics, runs: Mapping[str, RunMetrics]) -> float:
+    """The value of a claim's metric for one run (SI; shares as fractions)."""
+    if spec_metric == "bound_share_own":
+        return own_states_share(run)
+    if spec_metric == "speed_won_back":
+        aso, unl = runs.get("anti_saturation"), unsaturated_run(runs)
+        return math.nan if aso is None or unl is None else speed_won_back(run, aso, unl)
+    return float(getattr(run, spec_metric))
+
+
+def _show(metric: str, value: float) -> str:
+    f, unit = _SHOW.get(metric, (1.0, ""))
+    return "n/a" if not math.isfinite(value) else f"{value * f:.2f} {unit}".rstrip()
+
+
+def evaluate_claim(protocol: str, spec: ClaimSpec, runs: Mapping[str, RunMetrics]
+                   ) -> Check | None:
+    """One claim of the protocol file as a Check; None when its runs are not in this job."""
+    run = runs.get(spec.run)
+    other = runs.get(spec.against) if spec.against else None
+    if run is None or (spec.against and other is None):
+        return None
+    value = claim_value(spec.metric, run, runs)
+    paper = f"; paper {spec.paper}" if spec.paper else ""
+    if spec.kind == "within":
+        assert spec.limit is not None
+        ok = value <= spec.limit if spec.better == "lower" else value >= spec.limit
+        rel = "<=" if spec.better == "lower" else ">="
+        detail = (f"{_show(spec.metric, value)} (pass: {rel} {_show(spec.metric, spec.limit)})"
+                  + paper)
+        return Check(protocol, spec.claim, bool(ok and math.isfinite(value)), detail,
+                     spec.source, spec.group, value, f"{rel} {_show(spec.metric, spec.limit)}")
+    assert other is not None
+    base = claim_value(spec.metric, other, runs)
+    if spec.kind == "equal":
+        assert spec.margin_pct is not None
+        diff = 100.0 * (value - base) / base if base else math.nan
+        ok = math.isfinite(diff) and abs(diff) <= spec.margin_pct
+        detail = (f"{_show(spec.metric, value)} vs {_show(spec.metric, base)} ({spec.against}), "
+                  f"{diff:+.2f} % (pass: within +-{spec.margin_pct:g} %)" + paper)
+        return Check(protocol, spec.claim, bool(ok), detail, spec.source, spec.group, diff,
+                     f"+-{spec.margin_pct:g} %")
+    # "beats": the improvement of `run` over `against`, in % of `against` or in SI.
+    gain = (base - value) if spec.better == "lower" else (value - base)
+    if spec.margin_pct is not None:
+        effect = 100.0 * gain / abs(base) if base else math.nan
+        margin_text = f">= {spec.margin_pct:g} %"
+        ok = math.isfinite(effect) and effect >= spec.margin_pct
+        effect_text = f"{effect:+.2f} %"
+    else:
+        assert spec.margin is not None
+        effect = gain
+        margin_text = f">= {_show(spec.metric, spec.margin)}"
+        ok = math.isfinite(effect) and effect >= spec.margin
+        effect_text = f"{_show(spec.metric, effect)}"
+    word = "lower" if spec.better == "lower" else "higher"
+    detail = (f"{_show(spec.metric, base)} ({spec.against}) -> {_show(spec.metric, value)}: "
+              f"{effect_text} {word} (pass: {margin_text})" + paper)
+    return Check(protocol, spec.claim, bool(ok), detail, spec.source, spec.group, effect,
+                 margin_text)
+
+
+def claim_checks(protocol: str, claims: Sequence[ClaimSpec], runs: Mapping[str, RunMetrics]
+                 ) -> list[Check]:
+    out = [evaluate_claim(protocol, c, runs) for c in claims]
+    return [c for c in out if c is not None]
+
+
+# ---- sanity: true by construction, reported and not counted --------------------------------
+
+
+def sanity_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> list[Check]:
     out: list[Check] = []
-    pi = runs.get("pseudo_inverse")
-    aso = runs.get("anti_saturation")
-    asfo = runs.get("anti_saturation_flow_optimization")
-    unl = unsaturated_run(runs)
-    if pi is not None:
+    pi, aso, unl = runs.get("pseudo_inverse"), runs.get("anti_saturation"), unsaturated_run(runs)
+    if pi is not None and unl is not None:
         pinned = pi.peak_system_flow >= PINNED_SHARE * pi.q_max and pi.saturated_fraction > 0.0
         _check(out, protocol, "pseudo_inverse: the pump flow is pinned at Q_max",
                pinned, f"peak {_lpm(pi.peak_system_flow)} of Q_max {_lpm(pi.q_max)}, demand above "
-               f"Q_max {100 * pi.saturated_fraction:.1f} % of the time", "Section 4.3, Figure 12")
-    if pi is not None and unl is not None:
+               f"Q_max {100 * pi.saturated_fraction:.1f} % of the time", "Section 4.3, Figure 12",
+               "sanity")
         _check(out, protocol, "without the pump limit the pseudo-inverse needs more than Q_max",
                unl.peak_system_flow > pi.q_max,
                f"unlimited-pump peak {_lpm(unl.peak_system_flow)} (paper 23.5 L/min) > "
-               f"{_lpm(pi.q_max)}", "Section 4.3, Figure 12")
-    if pi is not None and aso is not None and asfo is not None:
-        _check(out, protocol, "pseudo_inverse leaves the path: the largest direction error",
-               pi.max_direction_error > max(aso.max_direction_error, asfo.max_direction_error),
-               f"max direction error {math.degrees(pi.max_direction_error):.2f} deg vs "
-               f"{math.degrees(aso.max_direction_error):.2f} (anti_saturation), "
-               f"{math.degrees(asfo.max_direction_error):.2f} (+flow optimisation); paper 28.97 "
-               f"vs 8.19 deg", "Section 4.3, Figure 14")
+               f"{_lpm(pi.q_max)}", "Section 4.3, Figure 12", "sanity")
     if aso is not None and unl is not None:
         _check(out, protocol, "anti_saturation slows the endpoint",
                aso.mean_endpoint_speed < unl.mean_endpoint_speed,
                f"{aso.mean_endpoint_speed * 1e3:.2f} mm/s vs {unl.mean_endpoint_speed * 1e3:.2f} "
-               "mm/s with the unlimited pump"
-               + (f", {pi.mean_endpoint_speed * 1e3:.2f} mm/s for the saturated pseudo-inverse"
-                  if pi is not None else "") + " (paper 267.48 vs 308.05)",
-               "Section 4.3, Figure 13")
-    if aso is not None and asfo is not None:
-        _check(out, protocol, "anti_saturation_flow_optimization is faster than anti_saturation",
-               asfo.mean_endpoint_speed > aso.mean_endpoint_speed,
-               f"{aso.mean_endpoint_speed * 1e3:.2f} -> {asfo.mean_endpoint_speed * 1e3:.2f} mm/s "
-               f"({_pct(asfo.mean_endpoint_speed, aso.mean_endpoint_speed)}; paper +7.52 %)",
-               "Section 4.3, Figure 13")
-        _check(out, protocol,
-               "anti_saturation_flow_optimization has a smaller position error than anti_saturation",
-               asfo.mean_position_error < aso.mean_position_error,
-               f"mean {aso.mean_position_error * 1e3:.2f} -> {asfo.mean_position_error * 1e3:.2f} mm"
-               f" ({_pct(asfo.mean_position_error, aso.mean_position_error)}; paper -42.59 %)",
-               "Section 4.3, Figure 14")
-        _check(out, protocol, "anti_saturation_flow_optimization uses less energy than "
-               "anti_saturation", asfo.energy < aso.energy,
-               f"{aso.energy / 1e3:.3f} -> {asfo.energy / 1e3:.3f} kJ "
-               f"({_pct(asfo.energy, aso.energy)}; paper -4.37 %)", "Section 4.3, eq 38")
-    opt = runs.get("optimal")
-    if opt is not None and aso is not None and unl is not None:
-        won = speed_won_back(opt, aso, unl)
-        detail = f"{100 * won:.1f} % of the lost speed won back"
-        if asfo is not None:
-            detail += f" (anti_saturation_flow_optimization {100 * speed_won_back(asfo, aso, unl):.1f} %)"
-        _check(out, protocol, "optimal: >= 75 % of the speed lost to saturation won back",
-               won >= OPTIMAL_SPEED_WON_BACK, detail, "issue 7", "optimal")
-    if opt is not None and asfo is not None:
-        _check(out, protocol, "optimal: lower average position error than "
-               "anti_saturation_flow_optimization",
-               opt.mean_position_error < asfo.mean_position_error,
-               f"{opt.mean_position_error * 1e3:.2f} vs {asfo.mean_position_error * 1e3:.2f} mm",
-               "issue 7", "optimal")
-    out += _common_optimal_checks(protocol, runs)
+               "mm/s with the unlimited pump (paper 267.48 vs 308.05)", "Section 4.3, Figure 13",
+               "sanity")
     return out
 
 
@@ -217,11 +223,9 @@ def _common_optimal_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> lis
     return out
 
 
-def protocol_checks(base_protocol: str, protocol: str,
+def protocol_checks(protocol: str, claims: Sequence[ClaimSpec],
                     runs: Mapping[str, RunMetrics]) -> list[Check]:
-    """The checks of one protocol (`base_protocol` selects which: section_4_2 or section_4_3)."""
-    if base_protocol == "section_4_2":
-        return section_4_2_checks(protocol, runs)
-    if base_protocol == "section_4_3":
-        return section_4_3_checks(protocol, runs)
-    return _common_optimal_checks(protocol, runs)
+    """Every check of one protocol: its file's claims (paper, optimal), the optimal method's
+    joint-limit and smoothness goals, and the sanity list."""
+    return (claim_checks(protocol, claims, runs) + _common_optimal_checks(protocol, runs)
+            + sanity_checks(protocol, runs))

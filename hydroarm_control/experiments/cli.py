@@ -136,7 +136,7 @@ def command(argv: Sequence[str] | None = None) -> int:
     reports = []
     for p in protocols:
         runs = dict(result.metrics.get(p.name, {}))
-        checks = protocol_checks(p.base_name, p.name, runs)
+        checks = protocol_checks(p.name, p.claims, runs)
         table = compare_table_text(p, runs, result.analyses.get(p.name, {}))
         log("")
         log(f"== {p.title}" + (" (quick)" if p.is_quick else ""))

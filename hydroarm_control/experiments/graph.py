@@ -51,6 +51,7 @@ def run_info(protocol: Protocol, run: RunSpec) -> dict[str, object]:
         # (False: the paper's equations only); the report says which one its paths come from
         "limit_handling": load_config().resolution.limit_handling,
         "role": run.role,
+        "parameters": dict(run.parameters),
         "quick": protocol.is_quick,
         "source": protocol.source,
         "chain": chain_form(protocol, run),
@@ -80,7 +81,8 @@ def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
         # while the chain computes, and a load-dependent fallback would make the run depend on
         # how busy the machine is (the iteration cap still applies, deterministically).
         "flow_optimizer": {**common, "method": run.method, "q_f_lpm": q_f_lpm,
-                           "q_max_lpm": q_max_lpm, "optimal_time_budget_ms": 0.0},
+                           "q_max_lpm": q_max_lpm, "optimal_time_budget_ms": 0.0,
+                           **{k: float(v) for k, v in run.parameters.items()}},  # ablations
         "valve_controller": {**common},
         PLANT: {
             **common,

@@ -49,4 +49,9 @@ class RunMetrics:
     role: str = "method"  # "unsaturated" for the unlimited-pump run (issue 7's v_unsaturated)
     fallback_steps: int = 0  # steps where the method fell back (optimal)
     steps: int = 0  # control steps in the window
+    # On the run's own states (analysis.own_states_flows): the method's demand, the pure eq 14
+    # pseudo-inverse's and the instantaneous bound's, for the endpoint velocity achieved [m^3/s]
+    own_method_flow: float = float("nan")
+    own_pinv_flow: float = float("nan")
+    own_bound_flow: float = float("nan")
     bag: str = field(default="", compare=False)

@@ -19,7 +19,12 @@ from typing import Literal
 from hydroarm_control.model.config import LPM, MPA, N_JOINTS, Section, config_dir, read_yaml
 from hydroarm_control.model.errors import ConfigError
 
-RunRole = Literal["method", "unsaturated"]
+RunRole = Literal["method", "unsaturated", "ablation"]
+# Resolution gains a run may override (an ablation: k = 0 switches off eq 30's flow gradient,
+# k_m = 0 eq 34's joint-limit term); passed to flow_optimizer's parameters of the same name.
+RUN_PARAMETERS = ("k", "k_m")
+ClaimKind = Literal["beats", "within", "equal"]
+ClaimGroup = Literal["paper", "optimal"]
 ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
 
 QUICK_SUFFIX = "_quick"
@@ -32,8 +37,34 @@ class RunSpec:
     name: str  # unique in the protocol; the bag directory name
     method: str  # resolution method (registry name)
     q_max: float | None = None  # [m^3/s] overrides the protocol's Q_max (unlimited-pump run)
-    role: RunRole = "method"  # "unsaturated": the unlimited-pump run of issue 7
+    role: RunRole = "method"  # "unsaturated": the unlimited-pump run; "ablation": a mechanism off
     beyond_paper: bool = False  # not one of the paper's runs
+    parameters: Mapping[str, float] = field(default_factory=dict)  # RUN_PARAMETERS overrides
+
+
+@dataclass(frozen=True)
+class ClaimSpec:
+    """One claim with its pass margin, fixed in the protocol file before the run.
+
+    kind "beats": `run` beats `against` on `metric` (better = lower/higher) by at least
+      `margin_pct` percent of `against`'s value, or by `margin` in the metric's SI unit;
+    kind "within": `run`'s `metric` is at most (better = lower) or at least (higher) `limit`
+      (SI; a share as a fraction), e.g. the distance to the reference path; kind "equal": |run - against| <= `margin_pct` % of `against`.
+    """
+
+    claim: str
+    kind: ClaimKind
+    run: str
+    metric: str
+    source: str
+    against: str = ""
+    better: Literal["lower", "higher"] = "lower"
+    margin_pct: float | None = None
+    margin: float | None = None  # SI
+    limit: float | None = None  # SI
+    paper: str = ""  # the paper's own figure for this comparison, for the report
+    why: str = ""  # why this margin
+    group: ClaimGroup = "paper"
 
 
 @dataclass(frozen=True)
@@ -67,6 +98,7 @@ class Protocol:
     path_window: tuple[float, float]  # [s] the "stable period" of Figures 11 and 14
     reference: RunRef
     runs: tuple[RunSpec, ...]
+    claims: tuple[ClaimSpec, ...] = ()
     quick_overrides: Mapping[str, object] = field(default_factory=dict, compare=False)
     node_parameters: Mapping[str, Mapping[str, ParamValue]] = field(default_factory=dict,
                                                                      compare=False)
@@ -214,6 +246,8 @@ def parse_protocol(root: Section) -> Protocol:
         path_window=_window(sec, "path_window_s"),
         reference=RunRef(ref.string("protocol"), ref.string("run")),
         runs=runs,
+        claims=tuple(_parse_claim(c, names) for c in sec.sections("claims", None))
+        if sec.has("claims") else (),
         quick_overrides=_parse_quick(sec),
         node_parameters=_parse_node_parameters(sec),
         source_file=root.source,
@@ -229,13 +263,61 @@ def _parse_run(row: Section) -> RunSpec:
     if not name.replace("_", "").isalnum():
         raise row.error("name", name, "letters, digits and underscores (a directory name)")
     q_max = row.number("q_max_lpm", None, lo=0.0, lo_open=True) if row.has("q_max_lpm") else None
-    role = row.string("role", "method", choices=("method", "unsaturated"))
+    role = row.string("role", "method", choices=("method", "unsaturated", "ablation"))
+    parameters: dict[str, float] = {}
+    if row.has("parameters"):
+        ps = row.section("parameters")
+        for key in ps.data:
+            if key not in RUN_PARAMETERS:
+                raise ps.error(str(key), ps.data[key], f"one of {', '.join(RUN_PARAMETERS)}")
+            parameters[str(key)] = ps.number(str(key))
     return RunSpec(
         name=name,
         method=row.string("method"),
         q_max=None if q_max is None else q_max * LPM,
         role=role,  # type: ignore[arg-type]
         beyond_paper=row.boolean("beyond_paper", False),
+        parameters=parameters,
+    )
+
+
+# Claim margins in the file carry their unit in the key; the loader converts to SI.
+_MARGIN_UNITS = {"margin_deg": math.pi / 180.0, "margin_mm": 1e-3, "margin_lpm": LPM,
+                 "margin_mm_s": 1e-3}
+_LIMIT_UNITS = {"limit_deg": math.pi / 180.0, "limit_mm": 1e-3, "limit_lpm": LPM,
+                "limit_pct": 0.01}
+
+
+def _parse_claim(row: Section, runs: list[str]) -> ClaimSpec:
+    kind = row.string("kind", "beats", choices=("beats", "within", "equal"))
+    run = row.string("run")
+    against = row.string("against") if row.has("against") else ""
+    for key, value in (("run", run), ("against", against)):
+        if value and value not in runs:
+            raise row.error(key, value, f"a run of this protocol ({', '.join(runs)})")
+    if kind in ("beats", "equal") and not against:
+        raise row.error("against", "<missing>", f"the run a '{kind}' claim compares with")
+    margin_pct = row.number("margin_pct", None, lo=0.0) if row.has("margin_pct") else None
+    margin = limit = None
+    for key, factor in _MARGIN_UNITS.items():
+        if row.has(key):
+            margin = row.number(key, lo=0.0) * factor
+    for key, factor in _LIMIT_UNITS.items():
+        if row.has(key):
+            limit = row.number(key) * factor
+    if kind == "beats" and (margin_pct is None) == (margin is None):
+        raise row.error("margin_pct", margin_pct, "exactly one margin (margin_pct or margin_<unit>)")
+    if kind == "equal" and margin_pct is None:
+        raise row.error("margin_pct", "<missing>", "a tolerance in percent")
+    if kind == "within" and limit is None:
+        raise row.error("limit_mm", "<missing>", "a limit (limit_<unit>)")
+    return ClaimSpec(
+        claim=row.string("claim"), kind=kind, run=run,  # type: ignore[arg-type]
+        metric=row.string("metric"), source=row.string("source"), against=against,
+        better=row.string("better", "lower", choices=("lower", "higher")),  # type: ignore[arg-type]
+        margin_pct=margin_pct, margin=margin, limit=limit, paper=row.string("paper") if row.has("paper") else "",
+        why=row.string("why") if row.has("why") else "",
+        group=row.string("group", "paper", choices=("paper", "optimal")),  # type: ignore[arg-type]
     )
 
 

@@ -44,7 +44,8 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
     PaperFigure(S42, "pseudo_inverse", "mean_system_flow", 15.687, "L/min",
                 "Section 4.2, Figure 10", "average system (pump outlet) flow, 10-40 s"),
     PaperFigure(S42, "flow_optimization", "mean_system_flow", 14.197, "L/min",
-                "Section 4.2, Figure 10; abstract", "-9.85 %"),
+                "Section 4.2, Figure 10; abstract",
+                "-9.50 % (the paper writes 9.85 %, which is its energy change, eq 38)"),
     PaperFigure(S42, "pseudo_inverse", "energy", 94.490, "kJ", "Section 4.2, eq 38",
                 "10-40 s at 12 MPa"),
     PaperFigure(S42, "flow_optimization", "energy", 85.182, "kJ", "Section 4.2, eq 38",
@@ -90,8 +91,11 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
 # The percentages the paper states (abstract, Sections 4.2-4.3): (protocol, method, baseline,
 # metric) -> percent change of `method` against `baseline`.
 PAPER_CHANGES: tuple[tuple[str, str, str, str, float, str], ...] = (
-    (S42, "flow_optimization", "pseudo_inverse", "mean_system_flow", -9.85,
-     "Section 4.2, Figure 10; abstract"),
+    # 15.687 -> 14.197 L/min is -9.50 %; the paper labels it 9.85 %, its energy change (eq 38,
+    # 94.490 -> 85.182 kJ). The two differ although E = p Q at constant p: the paper's flows and
+    # energies cannot both be averages over the same 10-40 s.
+    (S42, "flow_optimization", "pseudo_inverse", "mean_system_flow", -9.50,
+     "Section 4.2, Figure 10 (15.687 -> 14.197 L/min; the text's 9.85 % is the energy's)"),
     (S42, "flow_optimization", "pseudo_inverse", "mean_theoretical_flow", -12.12,
      "Section 4.2, Figure 8"),
     (S42, "flow_optimization", "pseudo_inverse", "energy", -9.85, "Section 4.2, eq 38"),

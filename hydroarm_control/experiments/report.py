@@ -16,12 +16,14 @@ from hydroarm_control.experiments.assumptions import Assumption
 from hydroarm_control.experiments.checks import (
     Check,
     flow_reduction_share,
+    own_states_share,
     speed_won_back,
     unsaturated_run,
 )
 from hydroarm_control.experiments.metrics import RunMetrics
 from hydroarm_control.experiments.protocol import Protocol
 from hydroarm_control.experiments.reference import PAPER_CHANGES, PaperFigure, figures_for
+from hydroarm_control.experiments.tuning import TUNING_RECORD, value_of
 
 LPM = 1e-3 / 60.0
 
@@ -82,7 +84,7 @@ CAUSES: Mapping[str, str] = {
         "(ours were chosen once on the kinematic circle loop, see the parameters below), and on "
         "the assumed joint speed limits. The rig's measured system flow also "
         "carries pump and valve dynamics the paper itself blames for the gap between its 12.12 % "
-        "theoretical and 9.85 % measured reduction; our plant's valves are ideal critical-centre "
+        "theoretical and 9.50 % measured reduction; our plant's valves are ideal critical-centre "
         "orifices with an assumed 40 Hz spool, so measured and theoretical flow stay closer."),
     "speed": (
         "The endpoint speed is set by eq 37 with an assumed k_v and speed cap, and under "
@@ -129,6 +131,7 @@ class JobReport:
     commit: str = ""
     machine: str = ""
     notes: tuple[str, ...] = ()
+    extra_sections: tuple[str, ...] = ()  # markdown of the held-out suite / sensitivity study
 
 
 # ------------------------------------------------------------------------------------------
@@ -248,6 +251,13 @@ def _checks_block(checks: Sequence[Check]) -> str:
     return "```\n" + "\n".join(c.line for c in checks) + "\n```"
 
 
+def _claims_table(checks: Sequence[Check]) -> str:
+    """Paper claims: the effect against the ablation / baseline beside the stated margin."""
+    rows = [["PASS" if c.passed else "FAIL", c.claim, c.detail, c.source] for c in checks]
+    return _table(["", "claim", "measured (pass margin fixed in the protocol file)", "source"],
+                  rows)
+
+
 def _optimal_section(job: JobReport) -> str:
     out = ["## Beyond the paper: the `optimal` method (issue 7)", ""]
     rows = []
@@ -259,19 +269,27 @@ def _optimal_section(job: JobReport) -> str:
             if m.role == "unsaturated":
                 continue
             share = flow_reduction_share(m, base) if name != "pseudo_inverse" else 0.0
+            own = own_states_share(m)
             rows.append([pr.protocol.name, name, fmt(m.mean_demand_flow, "mean_demand_flow"),
                          fmt(m.lower_bound_flow, "lower_bound_flow"),
-                         "n/a" if not math.isfinite(share) else f"{100 * share:.1f} %"])
+                         "n/a" if not math.isfinite(share) else f"{100 * share:.1f} %",
+                         fmt(m.own_pinv_flow, "lower_bound_flow"),
+                         fmt(m.own_bound_flow, "lower_bound_flow"),
+                         "n/a" if not math.isfinite(own) else f"{100 * own:.1f} %"])
     out += ["### Share of the possible flow reduction captured", "",
             "The instantaneous lower bound is, at each recorded step, the least demand flow any "
             "instantaneous method could use for that step's endpoint velocity within the joint "
             "limits (the optimal method's problem without smoothing, solved to optimality "
             "offline by the bag analysis). Share = (Q_pseudo_inverse - Q_method) / "
-            "(Q_pseudo_inverse - Q_bound), average demand flows over the window, the bound "
-            "averaged along the protocol's pseudo-inverse run. It measures flow optimisation "
-            "without saturation; under saturation a method that slows the endpoint uses less "
-            "than the full-speed bound, so shares there can pass 100 %.", "",
-            _table(["protocol", "run", "avg demand [L/min]", "avg bound [L/min]", "share"], rows),
+            "(Q_pseudo_inverse - Q_bound). Two versions: *along the pseudo-inverse run* (the "
+            "bound averaged over the pseudo-inverse run's states, as earlier reports gave it) "
+            "and *on its own states*, the one the goal is judged on: at sampled steps of the "
+            "method's own run, the pure eq 14 pseudo-inverse's demand and the bound for the "
+            "endpoint velocity the method's command achieves at that pose, so neither a "
+            "different posture nor slowing down can earn a share.", "",
+            _table(["protocol", "run", "avg demand [L/min]", "bound along PI run [L/min]",
+                    "share (PI run)", "eq 14 on own states [L/min]", "bound on own states "
+                    "[L/min]", "share (own states)"], rows),
             ""]
     rows = []
     for pr in job.protocols:
@@ -315,14 +333,28 @@ def _assumptions_section(job: JobReport) -> str:
     rows = [[f"`{a.file}` `{a.key}`", a.label, f"`{_value_text(a.value)}`",
              a.reason or "(no reason given in the file)"] for a in job.assumptions]
     out = ["## Parameters the paper does not give", "",
-           "Chosen once, before any run, and the same for every method and run; the experiments "
-           "set only what the paper's protocols set (Q_max, Q_f, supply pressure, circle, times). "
-           "Values and reasons are read from the config files the runs used.", "",
+           "The same for every method and run; the experiments set only what the paper's "
+           "protocols set (Q_max, Q_f, supply pressure, circle, times) and the ablations' k or "
+           "k_m. Values and reasons are read from the config files the runs used. Not all were "
+           "chosen blind: see the *Tuning record*.", "",
            _table(["key", "what", "value", "reason (from the file)"], rows), ""]
     if job.pid_assumed:
         out += [f"PID gains of {', '.join(job.pid_assumed)} are assumed (Table 3 gives joints 2, "
                 "4 and 5 only); see `pid.gains` in `config/hydroarm.yaml`.", ""]
     return "\n".join(out)
+
+
+def _tuning_section() -> str:
+    rows = [[f"`{t.file}` `{t.key}`" if t.file else f"`{t.key}`", t.label,
+             "" if value_of(t) is None else f"`{_value_text(value_of(t))}`", t.task, t.metric,
+             t.consequence] for t in TUNING_RECORD]
+    return "\n".join([
+        "## Tuning record", "",
+        "Every value chosen by looking at results, with the task and the metric it was tuned "
+        "on (`hydroarm_control/experiments/tuning.py`). All were tuned on the paper's circle; "
+        "the held-out suite and the sensitivity study run them frozen.", "",
+        _table(["key", "what", "value", "tuned on (task)", "metric looked at",
+                "what it weakens"], rows), ""])
 
 
 def _value_text(v: object) -> str:
@@ -360,7 +392,17 @@ def _protocol_section(pr: ProtocolReport, job: JobReport) -> str:
         out += ["### The paper's percentages", "",
                 _table(["comparison", "figure", "ours", "paper", "direction", "source"], rows), ""]
     paper_checks = [c for c in pr.checks if c.group == "paper"]
-    out += ["### Expected directions", "", _checks_block(paper_checks), ""]
+    sanity = [c for c in pr.checks if c.group == "sanity"]
+    out += ["### The paper's effects, each against its ablation", "",
+            "A claim passes only if the full method beats its ablation (or the paper's own "
+            "baseline) by the margin in the protocol file, fixed before the run as half of the "
+            "effect the paper reports (`claims:` in "
+            f"`{Path(p.source_file).name}`). Energy (eq 38) is the system flow times the "
+            "constant 12 MPa and is reported with the flow, not as an effect of its own.", "",
+            _claims_table(paper_checks) if paper_checks else "_No claims (runs missing)._", ""]
+    if sanity:
+        out += ["### Sanity checks (true by construction, not counted as effects)", "",
+                _checks_block(sanity), ""]
     if pr.figures:
         out += ["### Figures", ""]
         out += [f"![{Path(f).stem}]({f})" for f in pr.figures]
@@ -385,11 +427,9 @@ def _differences_section(job: JobReport) -> str:
                     f"{pr.protocol.name}/{f.run} {d.label}: {fmt(ours, key)} vs {f.value:g} "
                     f"{f.unit} ({_p(diff)})")
     out = ["## Where the magnitudes differ, by how much and why", "",
-           "Figures more than 10 % away from the paper's, grouped by cause. No parameter was "
-           "tuned toward the effects the paper reports (flow reductions, speed gains, errors); "
-           "where an input was set from a figure of the paper, its reason in the parameters table "
-           "says so (k_v: the paper's normal endpoint speed), and it is the same for every "
-           "method.", ""]
+           "Figures more than 10 % away from the paper's, grouped by cause. Several inputs were "
+           "chosen after seeing results on this circle; the *Tuning record* below lists each "
+           "with the task and metric it was tuned on.", ""]
     if not families:
         out += ["_All figures are within 10 % of the paper's._", ""]
     for family, items in families.items():
@@ -423,6 +463,7 @@ def render(job: JobReport) -> str:
     all_checks = [c for pr in job.protocols for c in pr.checks]
     paper = [c for c in all_checks if c.group == "paper"]
     opt = [c for c in all_checks if c.group == "optimal"]
+    sanity = [c for c in all_checks if c.group == "sanity"]
     runs = sum(len(pr.metrics) for pr in job.protocols)
     head = [
         "# hydroarm: the Section 4 experiments of Cheng et al. (2021)" +
@@ -430,8 +471,10 @@ def render(job: JobReport) -> str:
         f"Generated by `{job.command}`" + (f" at commit `{job.commit}`" if job.commit else "") +
         f"; {runs} runs in {job.wall_time:.0f} s wall time" +
         (f" on {job.machine}" if job.machine else "") + ".", "",
-        f"**Expected directions (paper): {sum(c.passed for c in paper)}/{len(paper)} PASS. "
-        f"Goals of the optimal method (issue 7): {sum(c.passed for c in opt)}/{len(opt)} PASS.**",
+        f"**Paper effects beating their ablation by the stated margin: "
+        f"{sum(c.passed for c in paper)}/{len(paper)} PASS. Goals of the optimal method "
+        f"(issue 7): {sum(c.passed for c in opt)}/{len(opt)} PASS.** Sanity checks (true by "
+        f"construction, not counted): {sum(c.passed for c in sanity)}/{len(sanity)}.",
         "",
     ]
     if job.quick:
@@ -445,8 +488,15 @@ def render(job: JobReport) -> str:
         "and bag_recorder, in lock-step on sim time (sim_plant owns /clock), one bag per run. The "
         "metrics are those of `hydroarm-bag analyse` on those bags. The physics is the simulator "
         "of `hydroarm_sim` (pump station, servo valves, cylinders, Pinocchio dynamics); the "
-        "parameters the paper does not give were chosen once, the same for every method (listed "
-        "with their reasons at the end), and none was tuned toward the effects checked here.",
+        "parameters the paper does not give are the same for every method (listed with their "
+        "reasons at the end); those chosen after seeing results on this circle are in the "
+        "*Tuning record*, with what they were tuned on.", "",
+        "**Which pseudo-inverse.** Every position and direction error (Figures 11 and 14) is "
+        "measured against the path of the Section 4.2 `pseudo_inverse` run made through the "
+        "node graph. That run is eq 14 as the flow_optimizer node executes it, with its joint "
+        "limit handling (the node does not let a setpoint pass a Table 1 limit; pure eq 14 "
+        "takes joint 5 about 4.8 deg past its limit on this circle), not pure eq 14. The "
+        "'share on own states' of the optimal method, in contrast, compares with pure eq 14.",
         ""]
     if job.notes:
         head += [f"- {n}" for n in job.notes] + [""]
@@ -458,7 +508,8 @@ def render(job: JobReport) -> str:
                          str(c.get("timeouts", "?")), str(c.get("rejected", "?"))])
     if not run_rows:
         run_rows = [["(no runs made: the bags were re-analysed)", "", "", "", "", ""]]
-    tail = [_optimal_section(job), _differences_section(job), _assumptions_section(job),
+    tail = [_optimal_section(job), *job.extra_sections, _differences_section(job),
+            _tuning_section(), _assumptions_section(job),
             "## Run times", "",
             "Timeouts count plant steps taken without the chain's valve command (lock-step "
             "broken: not reproducible); 0 means the bag depends only on the inputs. Rejected "

@@ -25,7 +25,13 @@ def test_section_4_2_holds_the_papers_settings() -> None:
     assert p.analysis_window == (10.0, 40.0)
     # the stable period of Figures 11/14 starts after the approach and ends before the stop
     assert 10.0 < p.path_window[0] < p.path_window[1] < 40.0
-    assert [r.method for r in p.runs] == ["pseudo_inverse", "flow_optimization", "optimal"]
+    assert [r.method for r in p.runs if r.role == "method"] == [
+        "pseudo_inverse", "flow_optimization", "optimal"]
+    # the ablations switch one gain off each and are otherwise the method itself
+    ablations = {r.name: r for r in p.runs if r.role == "ablation"}
+    assert ablations["flow_optimization_k0"].parameters == {"k": 0.0}
+    assert ablations["flow_optimization_km0"].parameters == {"k_m": 0.0}
+    assert all(r.method == "flow_optimization" for r in ablations.values())
 
 
 def test_section_4_3_is_4_2_with_the_saturating_pump() -> None:

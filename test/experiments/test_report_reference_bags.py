@@ -52,7 +52,7 @@ def reference_job(arm):
         analyses.setdefault(proto, {})[run] = a
     reports = []
     for name, p in protocols.items():
-        checks = protocol_checks(p.base_name, p.name, metrics[name])
+        checks = protocol_checks(p.name, p.claims, metrics[name])
         table = compare_table_text(p, metrics[name], analyses[name])
         reports.append(ProtocolReport(p, metrics[name], tuple(checks), table))
     job = JobReport(protocols=tuple(reports), command="test", quick=False, wall_time=1.0,
@@ -93,7 +93,8 @@ def test_the_report_on_reference_bags_has_every_section_and_check(reference_job)
     for pr in reference_job["job"].protocols:
         assert pr.checks
         for c in pr.checks:
-            assert c.line in text
+            assert (c.claim in text and c.detail in text) if c.group == "paper" \
+                else c.line in text
         # the compare table carries the paper's column
         assert "paper" in pr.compare_table.splitlines()[1]
     assert "pseudo_inverse 15.687; flow_optimization 14.197" in text
@@ -117,4 +118,17 @@ def test_the_saturated_reference_runs_show_the_papers_directions(reference_job) 
     assert pi.max_direction_error > max(aso.max_direction_error, asfo.max_direction_error)
     assert math.isfinite(pi.max_direction_error)
     checks = [c for pr in reference_job["job"].protocols for c in pr.checks]
-    assert len(checks) == 9 and all(c.passed for c in checks), [c.line for c in checks]
+    # every claim whose runs are among the reference bags (no ablation runs there) is checked
+    present = {(proto, run) for proto, run in BAGS.values()}
+    expected = sum(1 for p in reference_job["protocols"].values() for c in p.claims
+                   if (p.name, c.run) in present
+                   and (not c.against or (p.name, c.against) in present)
+                   and c.metric != "bound_share_own")  # needs the bound (bound=False here)
+    assert len([c for c in checks if c.group != "sanity"]) >= expected
+    # On these bags the max position error falls by 9.2 %, the right direction but short of
+    # half the paper's 20.58 %: that claim FAILs, the others PASS.
+    failed = [c for c in checks if not c.passed]
+    assert [c.claim for c in failed] == [
+        "anti_saturation_flow_optimization has a smaller maximum position error than "
+        "anti_saturation"], [c.line for c in failed]
+    assert 0.0 < failed[0].effect < 10.29
