@@ -33,6 +33,7 @@ from hydroarm_control.model.config import LPM
 
 BOUND_SAMPLES = 600  # sampled steps per run for the lower bound (an LP each, ~1 ms)
 OWN_SAMPLES = 300  # sampled steps per run for the share on the run's own states
+OWN_STATE_METHODS = ("flow_optimization", "optimal")  # the runs whose own-state share is shown
 
 
 def own_states_flows(data: RunData, model: ArmModel, window: Window, *,
@@ -149,6 +150,34 @@ def filtered_speed(data: RunData, window: Window, span: float) -> float:
     return bm.time_average(t[ms], np.linalg.norm(vel[ms], axis=1))
 
 
+def path_errors_3d(run: RunData, reference: RunData, window: Window, span: float,
+                   min_speed: float = 0.01) -> tuple[float, float, float, float]:
+    """Figure 14's errors in 3-D (paths off the x = 0 plane): (max, mean position error [m],
+    mean, 95th-percentile direction error [rad]) of `run` against `reference`'s path over
+    `window`, both paths mean filtered over `span` as for the circle. The bag analysis
+    projects onto the paper's x = 0 plane, which would flatten a horizontal circle to a line.
+    A direction error near a path's self-crossing (a figure-eight's centre, revisited points)
+    can match the other branch; the 95th percentile is reported rather than the maximum."""
+    n = bm.samples_for(span, reference.t_state)
+    ref_mask = window.mask(reference.t_state)
+    ref_path = bm.mean_filter(reference.endpoint, n)[ref_mask]
+    mask = window.mask(run.t_state)
+    if ref_mask.sum() < 2 or mask.sum() < 2:
+        return (math.nan,) * 4
+    path = bm.mean_filter(run.endpoint, bm.samples_for(span, run.t_state))
+    vel = bm.mean_filter(bm.velocities(run.t_state, path), bm.samples_for(span, run.t_state))
+    try:
+        dist, tangent = bm.nearest_on_path(path[mask], ref_path)
+    except ValueError:
+        return (math.nan,) * 4
+    t = run.t_state[mask]
+    ang = bm.direction_errors(vel[mask], tangent, min_speed)
+    ok = ang[np.isfinite(ang)]
+    return (float(np.max(dist)), bm.time_average(t, dist),
+            float(np.mean(ok)) if len(ok) else math.nan,
+            float(np.percentile(ok, 95)) if len(ok) else math.nan)
+
+
 def smoothed_reference(reference: RunData, span: float) -> RunData:
     """A run with its endpoint path mean-filtered over `span` [s], for Figure 14's errors.
 
@@ -174,7 +203,7 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
         a = replace(a, values={**a.values, **{k: path.values.get(k) for k in PATH_KEYS}})
     lower = math.nan
     own = (math.nan, math.nan, math.nan)
-    if bound:
+    if bound and run.method in OWN_STATE_METHODS:
         own = own_states_flows(data, model, window)
         value, note = lower_bound_average(data, model, window, samples=bound_samples)
         lower = _f(value, LPM)

@@ -11,7 +11,7 @@ the endpoint velocity command exactly as on the circle.
     polygon      the corners of a closed polygon visited at a constant speed (a path with corners)
     waypoints    point-to-point moves: each point held for `dwell` seconds (steps in the target)
 
-Tasks (`HeldOutTask`) are read from `config/experiments/heldout.yaml` by `load_tasks`.
+Tasks (`HeldOutTask`) are read from `config/experiments/suites/heldout.yaml` by `load_suite`.
 """
 
 from __future__ import annotations
@@ -128,14 +128,15 @@ class HeldOutTask:
 
 @dataclass(frozen=True)
 class Suite:
-    """The held-out tasks and the two supplies they run at (Sections 4.2 and 4.3)."""
+    """The held-out tasks and the two supplies they run at (no saturation; as severe a
+    saturation as the paper's Section 4.3 on its circle)."""
 
     tasks: tuple[HeldOutTask, ...]
-    free_q_max: float  # [m^3/s] the Section 4.2 supply (no saturation on the circle)
+    free_q_max: float  # [m^3/s] a pump no task saturates (reference path, v_unsaturated)
     free_q_f: float
-    saturated_q_max: float  # [m^3/s] the Section 4.3 supply
-    saturated_q_f: float
-    unlimited_q_max: float  # [m^3/s] the reference / v_unsaturated pump
+    saturated_share_of_peak: float  # Q_max = this x the unsaturated pseudo-inverse's peak
+    saturated_q_f_share: float  # Q_f = this x Q_max
+    target_start: float = 1.0  # [s] sim time the targets start moving
     source_file: str = ""
 
     def task(self, name: str) -> HeldOutTask:
@@ -197,15 +198,16 @@ def parse_suite(root: Section) -> Suite:
         tasks=tuple(tasks),
         free_q_max=sec.number("free_q_max_lpm", lo=0.0, lo_open=True) * LPM,
         free_q_f=sec.number("free_q_f_lpm", lo=0.0, lo_open=True) * LPM,
-        saturated_q_max=sec.number("saturated_q_max_lpm", lo=0.0, lo_open=True) * LPM,
-        saturated_q_f=sec.number("saturated_q_f_lpm", lo=0.0, lo_open=True) * LPM,
-        unlimited_q_max=sec.number("unlimited_q_max_lpm", lo=0.0, lo_open=True) * LPM,
-        source_file=root.source if hasattr(root, "source") else "",
+        saturated_share_of_peak=sec.number("saturated_share_of_peak", lo=0.0, lo_open=True,
+                                           hi=1.0),
+        saturated_q_f_share=sec.number("saturated_q_f_share", lo=0.0, lo_open=True, hi=1.0),
+        target_start=sec.number("target_start_s", 1.0, lo=0.0),
+        source_file=root.source,
     )
 
 
 def load_suite(path: str | os.PathLike[str] | None = None) -> Suite:
-    """`config/experiments/heldout.yaml` (or `path`), validated."""
+    """`config/experiments/suites/heldout.yaml` (or `path`), validated."""
     p = Path(path) if path is not None else config_dir() / "experiments" / "suites" / "heldout.yaml"
     if not p.exists():
         raise ConfigError("<file>", str(p), "a held-out suite file")
