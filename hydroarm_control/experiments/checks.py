@@ -42,7 +42,7 @@ class Check:
     detail: str
     source: str  # the paper section / issue that states it
     group: str = "paper"  # "paper" (counted effects), "optimal" (issue 7), "sanity"
-    effect: float = math.nan  # the measured effect in the claim's terms (% or SI)
+    effect: float = math.nan  # the measured effect: % of the ablation, or in the margin's unit
     margin: str = ""  # the stated pass margin, as text
 
     @property
@@ -144,7 +144,8 @@ def evaluate_claim(protocol: str, spec: ClaimSpec, runs: Mapping[str, RunMetrics
         detail = (f"{_show(spec.metric, value)} (pass: {rel} {_show(spec.metric, spec.limit)})"
                   + paper)
         return Check(protocol, spec.claim, bool(ok and math.isfinite(value)), detail,
-                     spec.source, spec.group, value, f"{rel} {_show(spec.metric, spec.limit)}")
+                     spec.source, spec.group, value * _SHOW.get(spec.metric, (1.0, ""))[0],
+                     f"{rel} {_show(spec.metric, spec.limit)}")
     assert other is not None
     base = claim_value(spec.metric, other, runs)
     if spec.kind == "equal":
@@ -164,9 +165,9 @@ def evaluate_claim(protocol: str, spec: ClaimSpec, runs: Mapping[str, RunMetrics
         effect_text = f"{effect:+.2f} %"
     else:
         assert spec.margin is not None
-        effect = gain
+        effect = gain * _SHOW.get(spec.metric, (1.0, ""))[0]  # in the shown unit
         margin_text = f">= {_show(spec.metric, spec.margin)}"
-        ok = math.isfinite(effect) and effect >= spec.margin
+        ok = math.isfinite(gain) and gain >= spec.margin
         effect_text = f"{_show(spec.metric, effect)}"
     word = "lower" if spec.better == "lower" else "higher"
     detail = (f"{_show(spec.metric, base)} ({spec.against}) -> {_show(spec.metric, value)}: "

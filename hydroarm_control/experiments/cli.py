@@ -4,12 +4,16 @@
     hydroarm-experiments --quick          # a few seconds of sim time per run (CI)
     hydroarm-experiments --protocol section_4_3 --out /tmp/r/report.md
     hydroarm-experiments --skip-runs      # re-analyse the bags already under bags/runs
+    hydroarm-experiments --suite heldout  # only the held-out task suite (in process)
+    hydroarm-experiments --suite sensitivity   # only the assumption sensitivity study
 
 For every run of `config/experiments/*.yaml` it starts the node graph as separate processes
 (see `launch.py`), records one bag under `bags/runs/<protocol>/<run>/`, prints a progress line,
 then per protocol the `hydroarm-bag compare` table with the paper's figures beside it and the
 PASS/FAIL line of every expected direction, and writes report.md with the plot command's
-figures next to it. Exit code: 0 when every run completed and the report was written (1 when a
+figures next to it. Then (not with --quick or --no-suites) the held-out task suite and the
+assumption sensitivity study, in process on all cores (`suite.py`, `study.py`), whose
+sections go into the same report. Exit code: 0 when every run completed and the report was written (1 when a
 run failed, 2 on a bad protocol file, 3 with --strict when a check FAILs).
 """
 
@@ -44,6 +48,7 @@ if TYPE_CHECKING:
 Log = Callable[[str], None]
 # Runs are latency-bound (DDS round trips between six processes), so two share two cores well.
 DEFAULT_JOBS = min(2, os.cpu_count() or 1)
+SUITES = ("heldout", "sensitivity")
 
 
 def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -71,6 +76,13 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                     help="skip issue 7's instantaneous lower bound (an LP per sampled step)")
     ap.add_argument("--timeout", type=float, default=None,
                     help="wall-clock limit per run [s] (default 60 s + 4x the sim time)")
+    ap.add_argument("--suite", action="append", choices=SUITES, metavar="NAME",
+                    help="run only this in-process suite (heldout, sensitivity; repeatable), "
+                         "no node graph; the report gets only its sections")
+    ap.add_argument("--no-suites", action="store_true",
+                    help="the protocols only, without the held-out suite and the study")
+    ap.add_argument("--suite-jobs", type=int, default=None,
+                    help="worker processes for the suites (default: every usable core)")
     ap.add_argument("--strict", action="store_true",
                     help="exit with code 3 when any expected direction or goal FAILs")
     args = ap.parse_args(argv)
@@ -103,10 +115,65 @@ def _plots(planned: Sequence[PlannedRun], protocol: Protocol,
     return tuple(os.path.relpath(p, out_dir) for p in paths)
 
 
+def _cpu_children() -> float:
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def run_suites(names: Sequence[str], command_text: str, jobs: int | None, log: Log
+               ) -> tuple[list[str], bool]:
+    """The named in-process suites: their report sections, and whether all their goals held."""
+    from hydroarm_control.experiments.study import load_study, run_study, study_section
+    from hydroarm_control.experiments.suite import run_suite, suite_section
+    from hydroarm_control.experiments.tasks import load_suite
+
+    sections: list[str] = []
+    all_ok = True
+    for name in names:
+        t0, cpu0 = time.monotonic(), _cpu_children()
+        if name == "heldout":
+            suite = load_suite()
+            results = run_suite(suite, ArmModel.from_config(), jobs=jobs)
+            wall = time.monotonic() - t0
+            sections.append(suite_section(suite, results, command_text, wall))
+            goals = [g for r in results for g in r.goals()]
+            all_ok &= all(ok for _, ok, _ in goals)
+            log(f"held-out suite: {len(results)} tasks, {sum(ok for _, ok, _ in goals)}/"
+                f"{len(goals)} goals and directions hold; {wall:.0f} s wall, "
+                f"{_cpu_children() - cpu0:.0f} CPU-s in the workers")
+        else:
+            study = load_study()
+            plants = run_study(study, jobs=jobs)
+            wall = time.monotonic() - t0
+            sections.append(study_section(study, plants, command_text, wall))
+            checks = [c for p in plants for c in p.checks]
+            all_ok &= all(c.passed for c in checks)
+            log(f"sensitivity study: {len(plants)} plants, {sum(c.passed for c in checks)}/"
+                f"{len(checks)} claim evaluations hold; {wall:.0f} s wall, "
+                f"{_cpu_children() - cpu0:.0f} CPU-s in the workers")
+    return sections, all_ok
+
+
 def command(argv: Sequence[str] | None = None) -> int:
     args = _parse_args(argv)
     started = time.monotonic()
     log = lambda s: print(s, flush=True)  # noqa: E731
+    command_text = "hydroarm-experiments" + ("" if not argv else " " + shlex.join(list(argv)))
+    if args.suite:
+        try:
+            sections, ok = run_suites(args.suite, command_text, args.suite_jobs, log)
+        except HydroarmError as err:
+            print(f"ERROR: {err}", file=sys.stderr)
+            return 1
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text("\n".join([
+            f"# hydroarm: {', '.join(args.suite)} (in process)", "",
+            f"Commit `{_git_commit()}`, {platform.machine()}, {os.cpu_count()} cores; "
+            f"{time.monotonic() - started:.0f} s.", "", *sections]), encoding="utf-8")
+        log(f"report: {args.out}  ({time.monotonic() - started:.0f} s)")
+        return 3 if (not ok and args.strict) else 0
     try:
         protocols = load_protocols(args.protocol, quick=args.quick)
     except HydroarmError as err:
@@ -147,9 +214,17 @@ def command(argv: Sequence[str] | None = None) -> int:
         reports.append(ProtocolReport(p, runs, tuple(checks), table, figures,
                                       {pr.run.name: str(pr.bag_dir) for pr in planned
                                        if pr.protocol.name == p.name}))
+    extra: list[str] = []
+    if not (args.quick or args.no_suites):
+        log("")
+        try:
+            extra, _ = run_suites(SUITES, command_text, args.suite_jobs, log)
+        except HydroarmError as err:
+            print(f"ERROR: {err}", file=sys.stderr)
+            return 1
     job = JobReport(
         protocols=tuple(reports),
-        command="hydroarm-experiments" + ("" if not argv else " " + shlex.join(list(argv))),
+        command=command_text, extra_sections=tuple(extra),
         quick=args.quick, wall_time=time.monotonic() - started, run_wall_times=walls,
         run_counters=counters,
         assumptions=tuple(assumptions()), pid_assumed=tuple(pid_assumptions()),

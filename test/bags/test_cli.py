@@ -64,8 +64,19 @@ def test_plot_writes_the_figures(bags, tmp_path, capsys):
     names = sorted(os.listdir(tmp_path / "fig"))
     assert names == ["desired_joint_velocities.png", "endpoint_path.png", "endpoint_speed.png",
                      "joint_positions.png", "joint_velocities.png", "system_flow.png"]
+    import matplotlib.image as mpimg
+
     for n in names:
         assert (tmp_path / "fig" / n).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        img = mpimg.imread(tmp_path / "fig" / n)
+        assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+        # something is drawn: more than background and axes (lines in their own colours)
+        assert len(np.unique(img.reshape(-1, img.shape[2]), axis=0)) > 20, n
+    # the figures show the runs' data: one run alone draws a different system-flow figure
+    assert main(["plot", str(bags["pinv"]), "--out", str(tmp_path / "one")]) == 0
+    both = mpimg.imread(tmp_path / "fig" / "system_flow.png")
+    one = mpimg.imread(tmp_path / "one" / "system_flow.png")
+    assert both.shape != one.shape or not np.array_equal(both, one)
 
 
 def test_export_writes_one_csv_per_topic(bags, tmp_path, capsys):

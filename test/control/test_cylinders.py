@@ -126,10 +126,24 @@ def test_flows_are_zero_at_zero_velocity_and_never_negative(arm) -> None:
         assert np.all(arm.joint_flows(q, rng.normal(0.0, 2.0, 7)) >= 0.0)
 
 
+def rate_by_hand(i: int, qi: float, qdi: float) -> float:
+    """Eq 16, G_i = f_i(q_i) A_i [m^3/rad], with eq 19's area for the direction of motion."""
+    if i in SWING:
+        return SWING[i] * 1e-6 * 180.0 / math.pi
+    _, _, _, a1, a2 = LINEAR[i]
+    return abs(gamma_by_hand(i, qi)) * (a1 if qdi >= 0 else a2) * 1e-4
+
+
 def test_flow_consumption_rate_is_eq_16_with_the_direction_area(arm) -> None:
+    """G_i from Table 2 and eq 7 written out, not from the flows; Figure 4's ordering."""
     rng = np.random.default_rng(26)
     for _ in range(100):
         q = arm.random_configuration(rng)
         qdot = rng.uniform(-1.0, 1.0, 7)
         g = arm.flow_consumption_rates(q, qdot)
-        np.testing.assert_allclose(g * np.abs(qdot), arm.joint_flows(q, qdot), rtol=1e-14)
+        want = [rate_by_hand(i, q[i], qdot[i]) for i in range(7)]
+        np.testing.assert_allclose(g, want, rtol=1e-12)
+    # Figure 4: joint 2 consumes the most, then joint 4; joints 5 and 6 much less (start pose)
+    q0 = np.radians([0, -30, 0, 60, 0, 0, 0])
+    g = arm.flow_consumption_rates(q0, np.ones(7))
+    assert g[1] > g[3] > max(g[4], g[5])

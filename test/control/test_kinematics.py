@@ -58,8 +58,10 @@ def test_limits_in_the_model_are_table_1s(arm) -> None:
 def test_forward_kinematics_at_the_null_position_is_the_dh_product(arm) -> None:
     t = arm.forward_kinematics(np.zeros(7))
     np.testing.assert_allclose(t, dh_forward(np.zeros(7)), atol=1e-12)
-    # The null position by hand: base height 1015 mm, then the chain sums to this point [m].
-    np.testing.assert_allclose(t[:3, 3], dh_forward(np.zeros(7))[:3, 3], atol=1e-12)
+    # The null position by hand (Figure 2): a1 points back along -y, a2 up, d3 and a4 forward
+    # along +y, d6 up, d7 forward: y = -a1 + d3 + a4 + d7, z = d1 + a2 + d6 [m].
+    np.testing.assert_allclose(t[:3, 3], [0.0, -0.055 + 0.846 + 0.360 + 0.277,
+                                          1.015 + 0.225 + 0.464], atol=1e-12)
 
 
 @pytest.mark.parametrize("q_deg", [
