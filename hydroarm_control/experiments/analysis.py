@@ -205,6 +205,7 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
     own = (math.nan, math.nan, math.nan)
     if bound and run.method in OWN_STATE_METHODS:
         own = own_states_flows(data, model, window)
+    if bound:
         value, note = lower_bound_average(data, model, window, samples=bound_samples)
         lower = _f(value, LPM)
         a = replace(a, values={**a.values, "avg_flow_lower_bound_lpm": value},

@@ -168,7 +168,7 @@ def evaluate_claim(protocol: str, spec: ClaimSpec, runs: Mapping[str, RunMetrics
         effect = gain * _SHOW.get(spec.metric, (1.0, ""))[0]  # in the shown unit
         margin_text = f">= {_show(spec.metric, spec.margin)}"
         ok = math.isfinite(gain) and gain >= spec.margin
-        effect_text = f"{_show(spec.metric, effect)}"
+        effect_text = f"{_show(spec.metric, gain)}"
     word = "lower" if spec.better == "lower" else "higher"
     detail = (f"{_show(spec.metric, base)} ({spec.against}) -> {_show(spec.metric, value)}: "
               f"{effect_text} {word} (pass: {margin_text})" + paper)

@@ -121,6 +121,9 @@ def _settings(model: ArmModel, params: ResolutionParams) -> OptimalConfig:
     return params.optimal if params.optimal is not None else model.config.optimal
 
 
+TURN_SCALE_FLOOR = 0.01  # rho is never scaled below 1 % (turn_scaled_smoothness)
+
+
 def turn_scaled_smoothness(rho: float, xdot: FloatArray, jacobian: FloatArray,
                            previous: FloatArray | None, dt: float, turn_rate: float) -> float:
     """rho, lowered on paths whose endpoint velocity turns faster than `turn_rate` [rad/s].
@@ -132,7 +135,9 @@ def turn_scaled_smoothness(rho: float, xdot: FloatArray, jacobian: FloatArray,
     rho = 118 kept 32 % of the achievable cut against 96 % at rho = 0; docs/experiments.md).
     Scaling rho by (w_0 / w)^2 above w_0 keeps the balance of the two terms at every rate. w is
     the angle per step between xdot and J q_dot_prev (the previous command's endpoint velocity
-    at this pose) over dt. turn_rate 0 turns the scaling off.
+    at this pose) over dt. turn_rate 0 turns the scaling off. The scale stops at
+    TURN_SCALE_FLOOR (a corner or a jump of the target would take rho to ~0 and leave the QP
+    nearly singular, its solution then only as exact as the solver's tolerance).
     """
     if turn_rate <= 0.0 or previous is None or rho == 0.0:
         return rho
@@ -142,7 +147,7 @@ def turn_scaled_smoothness(rho: float, xdot: FloatArray, jacobian: FloatArray,
         return rho
     cos = float(np.clip(before @ xdot / (nb * nx), -1.0, 1.0))
     rate = math.acos(cos) / dt
-    return rho if rate <= turn_rate else rho * (turn_rate / rate) ** 2
+    return rho if rate <= turn_rate else rho * max((turn_rate / rate) ** 2, TURN_SCALE_FLOOR)
 
 
 def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,

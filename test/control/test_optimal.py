@@ -208,7 +208,11 @@ def test_smoothed_optimum_is_no_worse_than_the_lp_vertex_in_its_own_objective(ar
         res = resolve(arm, q, xdot, "optimal", p, previous=prev)
         problem = step_problem(arm, q, xdot, p, prev)
         qd_lp, s_lp = split_lp(problem)
-        assert problem.objective(res.qdot, res.scale) <= problem.objective(qd_lp, s_lp) + 1e-9
+        # to the solver's accuracy on s: W s is ~1e4, and s is exact to ~1e-12 when rho is small
+        # (the turn-rate scaling, optimal.turn_scaled_smoothness, lowers it on these random
+        # previous commands), so 1e-9 relative
+        lp = problem.objective(qd_lp, s_lp)
+        assert problem.objective(res.qdot, res.scale) <= lp + 1e-9 * max(1.0, abs(lp))
         # and the LP is the least flow: smoothing can only cost flow
         if res.scale == pytest.approx(s_lp, abs=1e-9):
             assert problem.flow(res.qdot) >= problem.flow(qd_lp) * (1 - 1e-7) - 1e-13
