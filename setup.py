@@ -50,6 +50,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/experiments", glob("config/experiments/*.yaml")),
+        (f"share/{PACKAGE}/config/experiments/suites", glob("config/experiments/suites/*.yaml")),
         (f"share/{PACKAGE}/config/urdf", glob("config/urdf/*.urdf")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.xml")),
     ],

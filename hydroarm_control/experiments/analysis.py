@@ -61,7 +61,7 @@ def own_states_flows(data: RunData, model: ArmModel, window: Window, *,
         idx = idx[np.linspace(0, len(idx) - 1, samples).round().astype(int)]
     state = np.searchsorted(data.t_state, data.t_setpoint[idx], side="right") - 1
     qm, qp, qb = [], [], []
-    for i, j in zip(idx, state):
+    for i, j in zip(idx, state, strict=True):
         if j < 0:
             continue
         q, qdot = data.q[j], data.qdot_setpoint[i]

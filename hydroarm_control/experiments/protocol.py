@@ -49,7 +49,8 @@ class ClaimSpec:
     kind "beats": `run` beats `against` on `metric` (better = lower/higher) by at least
       `margin_pct` percent of `against`'s value, or by `margin` in the metric's SI unit;
     kind "within": `run`'s `metric` is at most (better = lower) or at least (higher) `limit`
-      (SI; a share as a fraction), e.g. the distance to the reference path; kind "equal": |run - against| <= `margin_pct` % of `against`.
+      (SI; a share as a fraction), e.g. the distance to the reference path;
+    kind "equal": |run - against| <= `margin_pct` % of `against`.
     """
 
     claim: str
@@ -306,7 +307,8 @@ def _parse_claim(row: Section, runs: list[str]) -> ClaimSpec:
         if row.has(key):
             limit = row.number(key) * factor
     if kind == "beats" and (margin_pct is None) == (margin is None):
-        raise row.error("margin_pct", margin_pct, "exactly one margin (margin_pct or margin_<unit>)")
+        raise row.error("margin_pct", margin_pct,
+                        "exactly one margin (margin_pct or margin_<unit>)")
     if kind == "equal" and margin_pct is None:
         raise row.error("margin_pct", "<missing>", "a tolerance in percent")
     if kind == "within" and limit is None:
@@ -315,7 +317,8 @@ def _parse_claim(row: Section, runs: list[str]) -> ClaimSpec:
         claim=row.string("claim"), kind=kind, run=run,  # type: ignore[arg-type]
         metric=row.string("metric"), source=row.string("source"), against=against,
         better=row.string("better", "lower", choices=("lower", "higher")),  # type: ignore[arg-type]
-        margin_pct=margin_pct, margin=margin, limit=limit, paper=row.string("paper") if row.has("paper") else "",
+        margin_pct=margin_pct, margin=margin, limit=limit,
+        paper=row.string("paper") if row.has("paper") else "",
         why=row.string("why") if row.has("why") else "",
         group=row.string("group", "paper", choices=("paper", "optimal")),  # type: ignore[arg-type]
     )

@@ -399,7 +399,8 @@ def _protocol_section(pr: ProtocolReport, job: JobReport) -> str:
             "effect the paper reports (`claims:` in "
             f"`{Path(p.source_file).name}`). Energy (eq 38) is the system flow times the "
             "constant 12 MPa and is reported with the flow, not as an effect of its own.", "",
-            _claims_table(paper_checks) if paper_checks else "_No claims (runs missing)._", ""]
+            _claims_table(paper_checks) if paper_checks else "_No claims (runs missing)._", "",
+            "As printed by the command:", "", _checks_block(paper_checks), ""]
     if sanity:
         out += ["### Sanity checks (true by construction, not counted as effects)", "",
                 _checks_block(sanity), ""]

@@ -29,8 +29,15 @@ from hydroarm_control.experiments.metrics import RunMetrics
 from hydroarm_control.experiments.pool import PoolRun, default_jobs, result_data, run_many
 from hydroarm_control.experiments.protocol import Protocol, load_protocol
 from hydroarm_control.model.arm import ArmModel
-from hydroarm_control.model.config import LPM, MPA, HydroarmConfig, Section, config_dir, \
-    load_config, read_yaml
+from hydroarm_control.model.config import (
+    LPM,
+    MPA,
+    HydroarmConfig,
+    Section,
+    config_dir,
+    load_config,
+    read_yaml,
+)
 from hydroarm_sim.config import SimConfig, load_sim_config
 
 Scale = Callable[[SimConfig, HydroarmConfig, float], tuple[SimConfig, HydroarmConfig]]
@@ -219,7 +226,7 @@ def run_study(study: Study, *, jobs: int | None = None, progress: bool = True
     if n <= 1:
         return [_analyse_plant(*t) for t in todo]
     with ProcessPoolExecutor(max_workers=n) as pool:
-        return list(pool.map(_analyse_plant, *zip(*todo)))
+        return list(pool.map(_analyse_plant, *zip(*todo, strict=True)))
 
 
 def nominal_checks(study: Study, *, jobs: int | None = None) -> list[Check]:

@@ -176,7 +176,7 @@ def analyse_suite(suite: Suite, data: Mapping[tuple[str, ...], RunData],
     if n <= 1:
         return [_analyse_task(*args, model) for args in todo]
     with ProcessPoolExecutor(max_workers=n) as pool:
-        return list(pool.map(_analyse_task, *zip(*todo)))
+        return list(pool.map(_analyse_task, *zip(*todo, strict=True)))
 
 
 def _analyse_task(suite: Suite, task: HeldOutTask, data: Mapping[tuple[str, ...], RunData],
@@ -302,7 +302,8 @@ def suite_section(suite: Suite, results: Sequence[TaskResult], command: str,
         aso, asfo, opt = (r.m("saturated", n) for n in
                           ("anti_saturation", "anti_saturation_flow_optimization", "optimal"))
         costs = r.saturation_costs_speed
-        rows.append([r.task.name, _f(unl.mean_endpoint_speed, 1e3), _f(aso.mean_endpoint_speed, 1e3),
+        rows.append([r.task.name, _f(unl.mean_endpoint_speed, 1e3),
+                     _f(aso.mean_endpoint_speed, 1e3),
                      _f(asfo.mean_endpoint_speed, 1e3), _f(opt.mean_endpoint_speed, 1e3),
                      _pct(r.speed_cost),
                      _pct(r.won_back("anti_saturation_flow_optimization")) if costs else "-",

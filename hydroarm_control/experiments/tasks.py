@@ -58,7 +58,8 @@ class CirclePath:
     def point(self, t: float) -> FloatArray:
         c = np.asarray(self.center, dtype=np.float64)
         a = self.omega * t
-        return c + self.radius * (math.cos(a) * _unit(self.u, "u") + math.sin(a) * _unit(self.v, "v"))
+        return c + self.radius * (math.cos(a) * _unit(self.u, "u")
+                                  + math.sin(a) * _unit(self.v, "v"))
 
 
 @dataclass(frozen=True)
@@ -143,7 +144,8 @@ class Suite:
         for t in self.tasks:
             if t.name == name:
                 return t
-        raise KeyError(f"no held-out task {name!r}; tasks: {', '.join(t.name for t in self.tasks)}")
+        names = ", ".join(t.name for t in self.tasks)
+        raise KeyError(f"no held-out task {name!r}; tasks: {names}")
 
 
 def _vec3(sec: Section, key: str, default: tuple[float, float, float] | None = None
@@ -208,7 +210,8 @@ def parse_suite(root: Section) -> Suite:
 
 def load_suite(path: str | os.PathLike[str] | None = None) -> Suite:
     """`config/experiments/suites/heldout.yaml` (or `path`), validated."""
-    p = Path(path) if path is not None else config_dir() / "experiments" / "suites" / "heldout.yaml"
+    p = Path(path) if path is not None else \
+        config_dir() / "experiments" / "suites" / "heldout.yaml"
     if not p.exists():
         raise ConfigError("<file>", str(p), "a held-out suite file")
     return parse_suite(read_yaml(p))

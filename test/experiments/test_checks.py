@@ -74,7 +74,8 @@ def runs_4_3() -> dict[str, RunMetrics]:
                                   saturated_fraction=0.3, max_direction_error=math.radians(29),
                                   max_velocity_step=0.05),
         "anti_saturation": metrics("anti_saturation", mean_endpoint_speed=0.267,
-                                   max_direction_error=math.radians(9), mean_system_flow=15.5 * LPM,
+                                   max_direction_error=math.radians(9),
+                                   mean_system_flow=15.5 * LPM,
                                    mean_position_error=0.043, max_position_error=0.090),
         "anti_saturation_flow_optimization": metrics(
             "anti_saturation_flow_optimization", mean_endpoint_speed=0.288,

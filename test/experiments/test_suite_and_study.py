@@ -10,14 +10,19 @@ import numpy as np
 import pytest
 
 from hydroarm_control.experiments.checks import Check
-from hydroarm_control.experiments.inprocess import InProcessRun, run_inprocess
-from hydroarm_control.experiments.pool import result_data, run_many, PoolRun
-from hydroarm_control.experiments.study import FACTORS, Plant, PlantResult, load_study, \
-    study_section
+from hydroarm_control.experiments.inprocess import InProcessRun
+from hydroarm_control.experiments.pool import PoolRun, result_data, run_many
+from hydroarm_control.experiments.study import (
+    FACTORS,
+    Plant,
+    PlantResult,
+    load_study,
+    study_section,
+)
 from hydroarm_control.experiments.suite import TaskResult, saturated_supply
 from hydroarm_control.experiments.tasks import CirclePath, load_suite
-from hydroarm_sim.config import load_sim_config
 from hydroarm_control.model.config import load_config
+from hydroarm_sim.config import load_sim_config
 from test.experiments.test_checks import LPM, metrics
 
 
