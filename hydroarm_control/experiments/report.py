@@ -459,6 +459,24 @@ def _differences_section(job: JobReport) -> str:
     return "\n".join(out)
 
 
+def _which_pseudo_inverse(job: JobReport) -> str:
+    """Which path Figure 14's errors are measured against, with its own limit margin."""
+    ref = next((pr.metrics.get(pr.protocol.reference.run) for pr in job.protocols
+                if pr.protocol.name == pr.protocol.reference.protocol), None)
+    margin = ""
+    if ref is not None and math.isfinite(ref.min_limit_margin):
+        margin = (f" In this job that run came no closer than "
+                  f"{math.degrees(ref.min_limit_margin):.2f} deg to a joint limit "
+                  f"(largest excursion past one {math.degrees(ref.limit_violation):.2f} deg).")
+    return ("**Which pseudo-inverse.** Every position and direction error (Figures 11 and 14) "
+            "is measured against the path of the Section 4.2 `pseudo_inverse` run made through "
+            "the node graph: the `pseudo_inverse` method as the flow_optimizer node runs it, "
+            "with the joint-limit handling of the node and the method (docs/nodes.md, "
+            "docs/resolution.md), not pure eq 14, which takes joint 5 about 4.8 deg past its "
+            "limit on this circle." + margin + " The optimal method's share of the cut on its "
+            "own states, in contrast, compares with pure eq 14.")
+
+
 def render(job: JobReport) -> str:
     """The whole report.md."""
     all_checks = [c for pr in job.protocols for c in pr.checks]
@@ -492,13 +510,7 @@ def render(job: JobReport) -> str:
         "parameters the paper does not give are the same for every method (listed with their "
         "reasons at the end); those chosen after seeing results on this circle are in the "
         "*Tuning record*, with what they were tuned on.", "",
-        "**Which pseudo-inverse.** Every position and direction error (Figures 11 and 14) is "
-        "measured against the path of the Section 4.2 `pseudo_inverse` run made through the "
-        "node graph. That run is eq 14 as the flow_optimizer node executes it, with its joint "
-        "limit handling (the node does not let a setpoint pass a Table 1 limit; pure eq 14 "
-        "takes joint 5 about 4.8 deg past its limit on this circle), not pure eq 14. The "
-        "'share on own states' of the optimal method, in contrast, compares with pure eq 14.",
-        ""]
+        _which_pseudo_inverse(job), ""]
     if job.notes:
         head += [f"- {n}" for n in job.notes] + [""]
     body = [_protocol_section(pr, job) for pr in job.protocols]

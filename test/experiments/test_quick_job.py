@@ -29,7 +29,8 @@ BIN = Path(sys.executable).parent
 @pytest.fixture(scope="module")
 def job(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     out = tmp_path_factory.mktemp("quick_job")
-    cmd = [str(BIN / "hydroarm-experiments"), "--quick", "--jobs", "2",
+    # a generous wall limit per run: the CI machine is shared, a loaded run is slow, not stuck
+    cmd = [str(BIN / "hydroarm-experiments"), "--quick", "--jobs", "2", "--timeout", "600",
            "--bags-dir", str(out / "bags"), "--out", str(out / "report" / "report.md")]
     proc = subprocess.run(cmd, env=fresh_domain_environment(), capture_output=True, text=True,
                           timeout=900)
