@@ -325,7 +325,11 @@ METRICS: tuple[MetricSpec, ...] = (
     MetricSpec("compute_time_p99_ms", "compute time per step, p99", "ms", 3),
     MetricSpec("fallback_steps", "fallback steps", "", 0, relative=False),
     MetricSpec("avg_flow_lower_bound_lpm", "instantaneous flow lower bound", "L/min", 3),
-    MetricSpec("possible_reduction_share_pct", "share of possible reduction", "%", 1,
+    MetricSpec("possible_reduction_share_pct", "share of the per-step achievable cut", "%", 1,
+               relative=False),
+    MetricSpec("whole_task_optimum_lpm", "whole-task flow optimum (hydroarm-optimum)", "L/min",
+               3),
+    MetricSpec("whole_task_share_pct", "share of the whole-task achievable cut", "%", 1,
                relative=False),
 )
 METRIC_SPECS: Mapping[str, MetricSpec] = {s.key: s for s in METRICS}
@@ -478,9 +482,41 @@ def lower_bound_average(run: RunData, model: ArmModel, window: Window, *, sample
     return float(np.mean(values)) / LPM, note
 
 
+def whole_task_optimum(run: RunData, model: ArmModel, window: Window) -> tuple[float | None, str]:
+    """Issue 17: the least mean demand flow any method could have used along this run's
+    endpoint path in `window`, at its timing (`hydroarm_control.optimum`) [L/min]."""
+    from hydroarm_control.optimum import (
+        FlowKinematics,
+        OptimumError,
+        OptimumSettings,
+        TaskPath,
+        min_mean_flow,
+    )
+
+    t, first = np.unique(run.t_state, return_index=True)
+    keep = window.mask(t)
+    if keep.sum() < 3:
+        return None, "whole-task optimum needs at least 3 joint states in the window"
+    q, t = run.q[first][keep], t[keep]
+    dts = np.diff(t)
+    dt = float(np.median(dts))
+    if float(np.max(np.abs(dts - dt))) > 0.05 * dt:
+        return None, "whole-task optimum needs evenly stamped joint states (a lock-step run)"
+    positions = run.endpoint[first][keep]
+    try:
+        path = TaskPath(positions=positions, dt=dt, q_guess=q)
+        opt = min_mean_flow(FlowKinematics.of(model), path,
+                            OptimumSettings(q_leak=model.config.hydraulics.q_leak,
+                                            closure_tolerance=0.0))
+    except OptimumError as err:
+        return None, f"whole-task optimum unavailable: {err}"
+    return opt.mean_flow / LPM, ""
+
+
 def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[str] | RunData
             | None = None, window: str | Window | tuple[float, float] | None = None, *,
             model: ArmModel | None = None, lower_bound: bool = True, bound_samples: int = 1500,
+            optimum: bool = False, whole_task: tuple[float | None, str] | None = None,
             velocity_filter: float | None = None, min_speed: float = 0.01,
             progress: ProgressFn | None = None) -> Analysis:
     """All metrics of one run (see the module docstring). `window` defaults to the run's
@@ -575,6 +611,24 @@ def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[
             if why_ref:
                 notes.append(f"reference: {why_ref}")
 
+    v["whole_task_optimum_lpm"] = v["whole_task_share_pct"] = None
+    if optimum:
+        # Along the pseudo-inverse reference's path (the task every run is judged on) when there
+        # is one, else along the run's own path.
+        on_reference = ref is not None and ref.method == "pseudo_inverse"
+        best, why = whole_task if whole_task is not None and on_reference else \
+            whole_task_optimum(ref if on_reference else data, model, win)
+        v["whole_task_optimum_lpm"] = best
+        if why:
+            notes.append(why)
+        elif on_reference:
+            ref_demand, _ = _avg_peak(ref.t_flow, ref.demand_after, win.mask(ref.t_flow))
+            v["whole_task_share_pct"] = m.share_of_reduction(
+                ref_demand, v["avg_demand_flow_lpm"], best)
+        else:
+            notes.append("whole-task optimum along this run's own path (no pseudo_inverse "
+                         "reference given)")
+
     return Analysis(bag=data.path, name=data.name, method=data.method, window=win,
                     values=v, reference=ref.name if ref is not None else None,
                     run_info=data.run_info, notes=tuple(notes))
@@ -606,13 +660,18 @@ def _default_window(run: RunData) -> Window:
 def analyse_many(paths: list[str | os.PathLike[str]], *, reference: str | os.PathLike[str]
                  | None = None, window: str | Window | None = None,
                  model: ArmModel | None = None, lower_bound: bool = True,
-                 progress: ProgressFn | None = None) -> list[Analysis]:
+                 optimum: bool = False, progress: ProgressFn | None = None) -> list[Analysis]:
     """Analyse several runs against one reference, loading the reference and the model once."""
     model = model or ArmModel.from_config()
     ref = load_run(reference, model, progress=progress) if reference is not None else None
+    whole_task = None  # along the reference's path: solved once for every run
+    if optimum and ref is not None and ref.method == "pseudo_inverse":
+        win = Window.parse(window) if window is not None else _default_window(ref)
+        whole_task = whole_task_optimum(ref, model, win)
     out = []
     for p in paths:
         same = ref is not None and Path(p).resolve() == Path(ref.path).resolve()
         out.append(analyse(ref if same else p, ref, window, model=model,
-                           lower_bound=lower_bound, progress=progress))
+                           lower_bound=lower_bound, optimum=optimum, whole_task=whole_task,
+                           progress=progress))
     return out

@@ -37,7 +37,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     try:
         result = analyse(args.bag, args.reference, args.window, lower_bound=not args.no_bound,
                          bound_samples=args.bound_samples, velocity_filter=args.direction_filter,
-                         progress=bar)
+                         optimum=args.optimum, progress=bar)
     finally:
         bar.close()
     if args.json:
@@ -57,11 +57,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
     try:
         table = compare(args.bags, reference=args.reference, window=args.window,
                         baseline=_baseline(args.baseline), unsaturated=args.unsaturated,
-                        lower_bound=not args.no_bound, progress=bar)
+                        lower_bound=not args.no_bound, optimum=args.optimum, progress=bar)
     finally:
         bar.close()
     print(table.to_markdown() if args.markdown else table.to_text())
     return 0
+
+
+_OPTIMUM_HELP = ("also the whole-task flow optimum (hydroarm-optimum) along the pseudo_inverse "
+                 "reference's path, and each run's share of that cut (a trajectory optimisation "
+                 "over the window: seconds per 1000 steps)")
 
 
 def _baseline(text: str | None) -> int | str:
@@ -163,6 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mean filter [s] on velocities and reference tangents for the direction "
                    "error (default: run_info direction_filter_s, else 0.05)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--optimum", action="store_true", help=_OPTIMUM_HELP)
     p.set_defaults(func=cmd_analyse)
 
     p = add("compare", "one table of several runs, with %% differences as the paper reports")
@@ -174,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--unsaturated", help="the same protocol with an unlimited pump: adds the "
                    "share of the speed lost to saturation each method wins back (issue 7)")
     p.add_argument("--no-bound", action="store_true", help="skip the flow lower bound")
+    p.add_argument("--optimum", action="store_true", help=_OPTIMUM_HELP)
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")
     p.set_defaults(func=cmd_compare)
 

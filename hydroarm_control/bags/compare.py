@@ -166,11 +166,12 @@ def table_from_analyses(analyses: Sequence[Analysis], *, baseline: int | str = 0
 def compare(bags: Sequence[str | os.PathLike[str]], *, reference: str | os.PathLike[str]
             | None = None, window: str | Window | None = None, baseline: int | str = 0,
             unsaturated: str | os.PathLike[str] | None = None, model: ArmModel | None = None,
-            lower_bound: bool = True, progress: ProgressFn | None = None) -> ComparisonTable:
+            lower_bound: bool = True, optimum: bool = False,
+            progress: ProgressFn | None = None) -> ComparisonTable:
     """Analyse `bags` (against `reference`) and tabulate them; see the module docstring."""
     model = model or ArmModel.from_config()
     analyses = analyse_many(list(bags), reference=reference, window=window, model=model,
-                            lower_bound=lower_bound, progress=progress)
+                            lower_bound=lower_bound, optimum=optimum, progress=progress)
     won_back = None
     if unsaturated is not None:
         win = analyses[0].window

@@ -191,3 +191,24 @@ def test_window_parsing_and_errors(tmp_path):
         w.write(c, 0, b"\x00\x01\x00\x00\x00")
     with pytest.raises(MissingTopicError, match="joint_states"):
         load_run(tmp_path / "nojs" / "b")
+
+
+def test_whole_task_share_is_measured_against_the_optimum_along_the_reference_path(arm) -> None:
+    """Issue 17: the share of the whole-task achievable cut, next to the per-step one."""
+    from pathlib import Path
+
+    from hydroarm_control.bags.analysis import analyse_many
+
+    ref_dir = Path(__file__).resolve().parents[2] / "bags" / "reference"
+    pinv, fo = ref_dir / "nosat_pseudo_inverse", ref_dir / "nosat_flow_optimization"
+    a_pinv, a_fo = analyse_many([pinv, fo], reference=pinv, window="3:5", model=arm,
+                                lower_bound=False, optimum=True)
+    best = a_fo["whole_task_optimum_lpm"]
+    assert best == a_pinv["whole_task_optimum_lpm"]  # one task: the reference's path
+    # The pseudo-inverse's own joints follow that path: the optimum cannot use more.
+    assert best < a_pinv["avg_demand_flow_lpm"]
+    assert a_pinv["whole_task_share_pct"] == pytest.approx(0.0, abs=1e-9)
+    expected = (a_pinv["avg_demand_flow_lpm"] - a_fo["avg_demand_flow_lpm"]) / \
+        (a_pinv["avg_demand_flow_lpm"] - best) * 100.0
+    assert a_fo["whole_task_share_pct"] == pytest.approx(expected)
+    assert 0.0 < a_fo["whole_task_share_pct"] < 100.0
