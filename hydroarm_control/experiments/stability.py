@@ -4,6 +4,7 @@
     hydroarm-stability --quick              # the CI subset (test/experiments/test_stability.py)
     hydroarm-stability --no-schedule        # the same with the PID gain schedule off (ablation)
     hydroarm-stability --markdown out.md    # also write the table as Markdown
+    hydroarm-stability --circle             # the Section 4 circle runs, schedule off and on
 
 Every case is one lock-step run of `hydroarm_control.experiments.inprocess` (the simulated
 plant and the composed chain: planner, flow optimizer and valve controller cores, the shipped
@@ -60,6 +61,7 @@ LIMIT_MARGIN_DEG = 0.5  # the flow optimizer's default limit_margin_deg
 NEAR_LIMIT_DEG = 1.0  # a held joint this close to a limit is reported "at limit"
 STILL_MM = 0.05  # below this peak-to-peak no frequency is reported
 DRIFT_HZ = 1.0  # a dominant frequency below this (a 3 s window resolves 0.33 Hz) is a drift
+STEP_JOINTS = (1, 3, 4)  # joints 2, 4, 5: Table 3's
 
 
 @dataclass(frozen=True)
@@ -294,6 +296,75 @@ def sweep(config: HydroarmConfig, cases: Sequence[HoldCase], settings: SweepSett
     return results
 
 
+# ---- the Section 4 circle with and without the schedule -------------------------------------
+
+CIRCLE_RUNS = (  # (name, method, Q_max [L/min], Q_f [L/min]): Sections 4.2 and 4.3
+    ("4.2 pseudo_inverse", "pseudo_inverse", 26.5, 25.0),
+    ("4.2 flow_optimization", "flow_optimization", 26.5, 25.0),
+    ("4.3 pseudo_inverse", "pseudo_inverse", 17.0, 15.0),
+    ("4.3 anti_saturation", "anti_saturation", 17.0, 15.0),
+    ("4.3 anti_saturation_flow_optimization", "anti_saturation_flow_optimization", 17.0, 15.0),
+)
+RIPPLE_WINDOW_S = 0.1  # joint velocity ripple: velocity minus its moving mean over this
+
+
+@dataclass(frozen=True)
+class CircleFigures:
+    """Section 4 figures of one circle run (after the first `skip_s` of the algorithm)."""
+
+    name: str
+    schedule: bool
+    tracking_mean_mm: float  # |FK(q) - FK(q_set)|: the PID's tracking of its setpoint
+    tracking_p99_mm: float
+    target_mean_mm: float  # |FK(q) - target|: eq 37's lag plus the tracking
+    pump_mean_lpm: float
+    ripple_rms_deg_s: tuple[float, float, float]  # joints 2, 4, 5 velocity ripple
+    peak_valve: float  # largest |valve command|
+    min_gain: float  # smallest schedule factor of joint 2 over the run
+
+
+def circle_figures(config: HydroarmConfig, name: str, method: str, q_max_lpm: float,
+                   q_f_lpm: float, schedule: bool, hold_s: float = 2.0, seconds: float = 30.0,
+                   skip_s: float = 5.0) -> CircleFigures:
+    """One Section 4 circle run (eq 36 target from `hold_s`), in process, lock step."""
+    chain_cfg = config if schedule else unscheduled(config)
+    res = run_inprocess(InProcessRun(
+        duration_s=hold_s + seconds, method=method, q_max_lpm=q_max_lpm, q_f_lpm=q_f_lpm,
+        target_start_s=hold_s, chain_config=chain_cfg, plant_config=config))
+    model = ArmModel(config)
+    period = float(res.t[1] - res.t[0])
+    m = (res.t >= hold_s + skip_s) & np.all(np.isfinite(res.q_set), axis=1)
+    x_set = np.array([model.tool_position(q) for q in res.q_set[m]])
+    track = np.linalg.norm(res.endpoint[m] - x_set, axis=1) * 1e3
+    target = np.linalg.norm(res.endpoint[m] - res.target[m], axis=1) * 1e3
+    w = max(1, round(RIPPLE_WINDOW_S / period))
+    ripple = []
+    for j in STEP_JOINTS:
+        v = res.qdot[m, j]
+        smooth = np.convolve(v, np.ones(w) / w, mode="same")
+        ripple.append(float(np.degrees(np.sqrt(np.mean((v - smooth)[w:-w] ** 2)))))
+    pid = JointPid.from_config(chain_cfg, model)
+    gains = [pid.schedule.factor(q)[1] for q in res.q[m][::10]]
+    return CircleFigures(
+        name=name, schedule=schedule, tracking_mean_mm=float(track.mean()),
+        tracking_p99_mm=float(np.percentile(track, 99)), target_mean_mm=float(target.mean()),
+        pump_mean_lpm=float(np.mean(res.pump_flow[m])) * 60_000.0,
+        ripple_rms_deg_s=(ripple[0], ripple[1], ripple[2]),
+        peak_valve=float(np.max(np.abs(res.valve[m]))), min_gain=float(min(gains)))
+
+
+def circle_table(figures: Sequence[CircleFigures]) -> str:
+    rows = ["| run | schedule | tracking mean / p99 [mm] | endpoint to target mean [mm] | "
+            "pump flow mean [L/min] | velocity ripple rms j2 / j4 / j5 [deg/s] | peak valve | "
+            "smallest s2 |", "|" + "---|" * 8]
+    for f in figures:
+        r = " / ".join(f"{v:.2f}" for v in f.ripple_rms_deg_s)
+        rows.append(f"| {f.name} | {'on' if f.schedule else 'off'} | {f.tracking_mean_mm:.2f} / "
+                    f"{f.tracking_p99_mm:.2f} | {f.target_mean_mm:.1f} | {f.pump_mean_lpm:.2f} | "
+                    f"{r} | {f.peak_valve:.3f} | {f.min_gain:.2f} |")
+    return "\n".join(rows)
+
+
 # ---- report ---------------------------------------------------------------------------------
 
 
@@ -334,8 +405,23 @@ def main(argv: list[str] | None = None) -> int:
                     help="largest acceptable endpoint peak-to-peak [mm] (exit 1 above it)")
     ap.add_argument("--markdown", type=Path, help="also write the table to this file")
     ap.add_argument("--progress", action="store_true", help="one line per case on stderr")
+    ap.add_argument("--circle", action="store_true",
+                    help="instead: the Section 4 circle runs with the schedule on and off")
     args = ap.parse_args(argv)
     config = load_config()
+    if args.circle:
+        figures = []
+        for name, method, q_max, q_f in CIRCLE_RUNS:
+            for on in (False, True):
+                figures.append(circle_figures(config, name, method, q_max, q_f, on))
+                if args.progress:
+                    print(f"  {name} schedule {'on' if on else 'off'}", file=sys.stderr,
+                          flush=True)
+        text = circle_table(figures)
+        print(text)
+        if args.markdown is not None:
+            args.markdown.write_text(text + "\n")
+        return 0
     cases = quick_cases(config) if args.quick else all_cases(config)
     if args.only:
         known = {c.name for c in all_cases(config)}
