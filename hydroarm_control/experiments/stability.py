@@ -14,17 +14,18 @@ config, 10 ms steps, no DDS), driven by teleop twists only (no target generator)
   the issue's teleop user did) for a few seconds with the given resolution method, into joint
   limits and the edge of the reach;
 - `joint` cases start at rest at a pose in joint space (each joint at each limit, stretched, top
-  of the reach, random) and get a teleop nudge (0.2 m/s up for 0.15 s), so the hold starts from
-  the stop of a moving arm as it does after teleop.
+  of the reach, random) and get a teleop nudge (0.2 m/s up for 0.15 s, eq 14: no null-space
+  motion), so the hold starts from the stop of a moving arm as it does after teleop.
 
 Then the command is zero (the planner idles, the optimizer holds its setpoint). After settling
 (`settle_s`) the residual endpoint motion is measured over `hold_s`: the peak-to-peak of each
 coordinate, reported as the norm of the three (>= the largest distance between any two endpoint
 positions of the window), and the dominant frequency of the coordinate that moves most
 ("drift" below 1 Hz: the window resolves 0.33 Hz). Then a tracking check at that pose: a slow
-move (5 cm/s for 1 s) back the way the arm came; its speed along the command over the second
-half of the move (a ringing loop shows up as a speed ripple), and the peak-to-peak over 1 s after
-it stopped and settled.
+move (5 cm/s for 1 s) back the way the arm came: over the second half of the move, the largest
+error of the speed along the command and the peak-to-peak of the endpoint about a straight line
+in time (the "ripple": a ringing loop shows up in both), and the peak-to-peak over 1 s after it
+stopped and settled. The sweep's figure is the largest of the three peak-to-peaks.
 
 docs/stability.md has the cause of the hold oscillation this sweep was built for, the fix
 (`hydroarm_control.valve_control.schedule`) and the sweep's results.
@@ -55,6 +56,9 @@ TELEOP_SPEED = 0.5  # [m/s] the issue's teleop command
 NUDGE = (0.0, 0.0, 0.2)  # [m/s] joint cases: the teleop nudge before the hold
 NUDGE_S = 0.15  # [s]
 REST_S = 0.3  # [s] joint cases: at rest before the nudge
+# joint cases nudge with eq 14 (no null-space motion: a joint at a limit that the nudge does not
+# need stays there; eq 34's limit avoidance would pull it 5-10 deg away first)
+NUDGE_METHOD = "pseudo_inverse"
 TRACK_SPEED = 0.05  # [m/s] tracking check: slow move back the way the arm came
 TRACK_S = 1.0  # [s]
 LIMIT_MARGIN_DEG = 0.5  # the flow optimizer's default limit_margin_deg
@@ -95,10 +99,11 @@ class HoldResult:
     joint_ptp_deg: tuple[float, ...]
     gain_factor: tuple[float, ...]  # the PID gain schedule at the held pose
     track_speed_error_mm_s: float  # largest |speed along the command - 50 mm/s|, 2nd half
+    track_ripple_mm: float  # p-p of the endpoint about a straight line in time, 2nd half
     track_ptp_mm: float  # endpoint peak-to-peak after the slow move has stopped and settled
 
     def worst_ptp_mm(self) -> float:
-        return max(self.ee_ptp_mm, self.track_ptp_mm)
+        return max(self.ee_ptp_mm, self.track_ptp_mm, self.track_ripple_mm)
 
 
 @dataclass(frozen=True)
@@ -187,6 +192,10 @@ def run_case(config: HydroarmConfig, case: HoldCase, settings: SweepSettings) ->
     track = window((0.5 * (line.track[0] + line.track[1]), line.track[1]))
     u = line.back / TRACK_SPEED
     speed = np.diff(res.endpoint[track] @ u) / period
+    t_track = res.t[track] - res.t[track][0]
+    fit = np.polynomial.polynomial.polyfit(t_track, res.endpoint[track], 1)
+    about_line = res.endpoint[track] - np.polynomial.polynomial.polyval(t_track, fit).T
+    ripple, _ = _ptp_and_frequency(about_line, period)
     track_ptp, _ = _ptp_and_frequency(res.endpoint[window(line.after)], period)
     margin = np.degrees(np.minimum(q_hold - model.lower, model.upper - q_hold))
     pid = JointPid.from_config(config if settings.schedule else unscheduled(config), model)
@@ -200,6 +209,7 @@ def run_case(config: HydroarmConfig, case: HoldCase, settings: SweepSettings) ->
         joint_ptp_deg=tuple(float(v) for v in np.degrees(np.ptp(res.q[hold], axis=0))),
         gain_factor=tuple(float(v) for v in pid.schedule.factor(q_hold)),
         track_speed_error_mm_s=float(np.max(np.abs(speed - TRACK_SPEED))) * 1e3,
+        track_ripple_mm=ripple * 1e3,
         track_ptp_mm=track_ptp * 1e3,
     )
 
@@ -213,13 +223,13 @@ def joint_cases(config: HydroarmConfig, n_random: int = 10, seed: int = 7) -> li
     lo, hi = np.degrees(model.lower), np.degrees(model.upper)
     start = np.degrees(np.array(config.planner.start_joints))
     m = LIMIT_MARGIN_DEG
-    cases = [HoldCase("start", "joint", tuple(start))]
+    cases = [HoldCase("start", "joint", tuple(start), method=NUDGE_METHOD)]
 
     def pose(name: str, **joints: float) -> HoldCase:
         q = start.copy()
         for key, value in joints.items():
             q[int(key[1:]) - 1] = value
-        return HoldCase(name, "joint", tuple(float(v) for v in q))
+        return HoldCase(name, "joint", tuple(float(v) for v in q), method=NUDGE_METHOD)
 
     for j in range(model.n):
         cases.append(pose(f"j{j + 1}_lower", **{f"q{j + 1}": lo[j] + m}))
@@ -240,7 +250,8 @@ def joint_cases(config: HydroarmConfig, n_random: int = 10, seed: int = 7) -> li
     rng = np.random.default_rng(seed)
     for k in range(n_random):
         cases.append(HoldCase(f"random_{k}", "joint",
-                              tuple(float(v) for v in rng.uniform(lo + 1.0, hi - 1.0))))
+                              tuple(float(v) for v in rng.uniform(lo + 1.0, hi - 1.0)),
+                              method=NUDGE_METHOD))
     return cases
 
 
@@ -372,7 +383,7 @@ def table(results: Sequence[HoldResult]) -> str:
     """Markdown table of the sweep, one row per case."""
     head = ("| case | reached by | held pose q1..q7 [deg] | at limit | endpoint p-p [mm] | "
             "freq [Hz] | joint 2 p-p [deg] | gain s2 | slow move: speed error [mm/s] / "
-            "p-p after [mm] |")
+            "ripple [mm] / p-p after [mm] |")
     rows = [head, "|" + "---|" * 9]
     for r in results:
         how = "start here, nudge" if r.case.kind == "joint" else f"teleop, {r.case.method}"
@@ -381,7 +392,8 @@ def table(results: Sequence[HoldResult]) -> str:
         freq = "-" if r.freq_hz == 0 else "drift" if r.freq_hz < DRIFT_HZ else f"{r.freq_hz:.1f}"
         rows.append(f"| {r.case.name} | {how} | {pose} | {lim} | {r.ee_ptp_mm:.3f} | {freq} | "
                     f"{r.joint_ptp_deg[1]:.4f} | {r.gain_factor[1]:.2f} | "
-                    f"{r.track_speed_error_mm_s:.1f} / {r.track_ptp_mm:.3f} |")
+                    f"{r.track_speed_error_mm_s:.1f} / {r.track_ripple_mm:.3f} / "
+                    f"{r.track_ptp_mm:.3f} |")
     return "\n".join(rows)
 
 

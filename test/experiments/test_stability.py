@@ -16,7 +16,6 @@ from hydroarm_control.experiments import stability as st
 from hydroarm_control.model import load_config
 
 HOLD_LIMIT_MM = 2.0  # issue 11: <= 2 mm peak-to-peak at every pose of the sweep
-TRACK_SPEED_ERROR_MM_S = 20.0  # the slow move's speed along its command: 50 +- 20 mm/s
 
 
 @pytest.fixture(scope="module")
@@ -41,10 +40,11 @@ def test_hold_is_still_at_limit_and_stretched_poses(quick_results, name) -> None
 @pytest.mark.parametrize("name", st.QUICK)
 def test_a_slow_move_at_that_pose_tracks_and_stops_still(quick_results, name) -> None:
     r = quick_results[name]
-    # 5 cm/s back the way the arm came: the speed along the command stays within 2 cm/s of it
-    # over the second half of the move (a ringing joint 2 makes it swing by ~1 m/s), and the
-    # hold after it is still
-    assert r.track_speed_error_mm_s <= TRACK_SPEED_ERROR_MM_S
+    # 5 cm/s back the way the arm came: over the second half of the move the endpoint stays
+    # within 2 mm (p-p) of a straight line in time and never stops or doubles its speed (a
+    # ringing joint 2 swings it by 0.6-1 m/s), and the hold after the move is still
+    assert r.track_ripple_mm <= HOLD_LIMIT_MM
+    assert r.track_speed_error_mm_s < 1e3 * st.TRACK_SPEED
     assert r.track_ptp_mm <= HOLD_LIMIT_MM
 
 
