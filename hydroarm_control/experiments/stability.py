@@ -23,9 +23,10 @@ coordinate, reported as the norm of the three (>= the largest distance between a
 positions of the window), and the dominant frequency of the coordinate that moves most
 ("drift" below 1 Hz: the window resolves 0.33 Hz). Then a tracking check at that pose: a slow
 move (5 cm/s for 1 s) back the way the arm came: over the second half of the move, the largest
-error of the speed along the command and the peak-to-peak of the endpoint about a straight line
-in time (the "ripple": a ringing loop shows up in both), and the peak-to-peak over 1 s after it
-stopped and settled. The sweep's figure is the largest of the three peak-to-peaks.
+error of the speed along the command and the peak-to-peak of the endpoint about its 0.1 s moving
+mean (the "ripple": what oscillates at a few Hz and above; a ringing loop shows up in both), and
+the peak-to-peak over 1 s after it stopped and settled. The sweep's figure is the largest of the
+three peak-to-peaks.
 
 docs/stability.md has the cause of the hold oscillation this sweep was built for, the fix
 (`hydroarm_control.valve_control.schedule`) and the sweep's results.
@@ -66,6 +67,7 @@ NEAR_LIMIT_DEG = 1.0  # a held joint this close to a limit is reported "at limit
 STILL_MM = 0.05  # below this peak-to-peak no frequency is reported
 DRIFT_HZ = 1.0  # a dominant frequency below this (a 3 s window resolves 0.33 Hz) is a drift
 STEP_JOINTS = (1, 3, 4)  # joints 2, 4, 5: Table 3's
+RING_WINDOW_S = 0.1  # the slow move's ripple: endpoint minus its moving mean over this
 
 
 @dataclass(frozen=True)
@@ -166,6 +168,15 @@ def _ptp_and_frequency(x: FloatArray, period: float) -> tuple[float, float]:
     return norm, float(freqs[1 + int(np.argmax(spectrum[1:]))])
 
 
+def _ring(x: FloatArray, period: float) -> FloatArray:
+    """x minus its moving mean over RING_WINDOW_S (valid part only): what oscillates at a few Hz
+    and above, without the path's own slow curvature and speed changes."""
+    w = max(2, round(RING_WINDOW_S / period))
+    kernel = np.ones(w) / w
+    mean = np.column_stack([np.convolve(x[:, k], kernel, mode="valid") for k in range(3)])
+    return x[w // 2: w // 2 + len(mean)] - mean
+
+
 def simulate(config: HydroarmConfig, case: HoldCase, settings: SweepSettings
              ) -> tuple[InProcessResult, _Timeline]:
     """The case's lock-step run (module docstring) and its timeline."""
@@ -192,10 +203,7 @@ def run_case(config: HydroarmConfig, case: HoldCase, settings: SweepSettings) ->
     track = window((0.5 * (line.track[0] + line.track[1]), line.track[1]))
     u = line.back / TRACK_SPEED
     speed = np.diff(res.endpoint[track] @ u) / period
-    t_track = res.t[track] - res.t[track][0]
-    fit = np.polynomial.polynomial.polyfit(t_track, res.endpoint[track], 1)
-    about_line = res.endpoint[track] - np.polynomial.polynomial.polyval(t_track, fit).T
-    ripple, _ = _ptp_and_frequency(about_line, period)
+    ripple, _ = _ptp_and_frequency(_ring(res.endpoint[track], period), period)
     track_ptp, _ = _ptp_and_frequency(res.endpoint[window(line.after)], period)
     margin = np.degrees(np.minimum(q_hold - model.lower, model.upper - q_hold))
     pid = JointPid.from_config(config if settings.schedule else unscheduled(config), model)

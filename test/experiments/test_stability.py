@@ -40,8 +40,8 @@ def test_hold_is_still_at_limit_and_stretched_poses(quick_results, name) -> None
 @pytest.mark.parametrize("name", st.QUICK)
 def test_a_slow_move_at_that_pose_tracks_and_stops_still(quick_results, name) -> None:
     r = quick_results[name]
-    # 5 cm/s back the way the arm came: over the second half of the move the endpoint stays
-    # within 2 mm (p-p) of a straight line in time and never stops or doubles its speed (a
+    # 5 cm/s back the way the arm came: over the second half of the move the endpoint's ripple
+    # about its 0.1 s moving mean is <= 2 mm p-p and it never stops or doubles its speed (a
     # ringing joint 2 swings it by 0.6-1 m/s), and the hold after the move is still
     assert r.track_ripple_mm <= HOLD_LIMIT_MM
     assert r.track_speed_error_mm_s < 1e3 * st.TRACK_SPEED
