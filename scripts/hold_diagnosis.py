@@ -15,6 +15,8 @@ schedule was designed for), except where a line says "schedule on".
    +-0.1 deg (small signal) and +-2 deg kicks (large signal), at the start pose, at poses
    towards the top of the reach and at seeded random poses; compared with the index of
    hydroarm_control.valve_control.schedule (V_B / M_22) and with f^2 / sqrt(M_22).
+3. The other joints: at twice their gains (joint 2 scheduled), do +-1 deg kicks still settle at
+   the start pose, the top of the reach, stretched and folded poses?
 """
 
 from __future__ import annotations
@@ -136,6 +138,17 @@ def isolation(plant: HydraulicArmPlant) -> None:
         print(f"   kick {k:+.1f} deg: {ee_ptp_mm(r):6.2f} mm")
     r = hold(plant, make_pid(plant, schedule=True), TOP, [0.0, -2.0, 0, 0, 0, 0, 0])
     print(f"   schedule on, kick -2 deg: {ee_ptp_mm(r):6.2f} mm")
+    sched = make_pid(plant, schedule=True).schedule
+    for qd in (START, TOP):
+        q = np.radians(qd)
+        print(f"   at {qd}: rod-side volume V_B {sched.rod_volumes(q)[1] * 1e3:.3f} L, "
+              f"M_22 {plant.dynamics.mass_matrix(q)[1, 1]:.1f} kg m^2")
+    mid = [0.0, 30.0, 0.0, 7.07, -39.63, 0.0, 0.0]
+    for k in (0.1, -0.1, 0.5, -0.5, -1.0):  # between the small- and large-signal limits
+        r = hold(plant, make_pid(plant, 0.45), mid, [0.0, k, 0, 0, 0, 0, 0])
+        print(f"   at {mid}, joint 2 gain x0.45, kick {k:+.1f} deg: {ee_ptp_mm(r):6.2f} mm, "
+              f"joint 2 {np.degrees(np.ptp(late(r, 'q')[:, 1])):.2f} deg p-p at "
+              f"{frequency(r):.1f} Hz")
 
 
 def critical_gains(plant: HydraulicArmPlant, n_random: int) -> None:
@@ -152,7 +165,7 @@ def critical_gains(plant: HydraulicArmPlant, n_random: int) -> None:
     poses += [list(rng.uniform(lo, hi)) for _ in range(n_random)]
     print("\n2. critical P scale of joint 2 (1 = Table 3), schedule off")
     print("   pose [deg] | small-signal | large-signal | V_B/M_22 rel. start | "
-          "f^2/sqrt(M_22) rel. start")
+          "f^2/sqrt(M_22) rel. start | M_22 [kg m^2]")
     rows = []
     for qd in poses:
         q = np.radians(qd)
@@ -163,7 +176,8 @@ def critical_gains(plant: HydraulicArmPlant, n_random: int) -> None:
         alt = (f / g0) ** 2 / math.sqrt(plant.dynamics.mass_matrix(q)[1, 1] / m0)
         rows.append((small, large, rho, alt))
         pose = ", ".join(f"{v:.0f}" for v in qd)
-        print(f"   {pose:32s} | {small:5.2f} | {large:5.2f} | {rho:5.2f} | {alt:5.2f}", flush=True)
+        print(f"   {pose:32s} | {small:5.2f} | {large:5.2f} | {rho:5.2f} | {alt:5.2f} | "
+              f"{plant.dynamics.mass_matrix(q)[1, 1]:5.1f}", flush=True)
     a = np.array(rows)
     ok = (a[:, 1] < 3.9) & (a[:, 1] > 0.06)  # bracketed by the bisection
     for label, col, idx in (("large-signal vs V_B/M_22", 1, 2),
@@ -173,6 +187,36 @@ def critical_gains(plant: HydraulicArmPlant, n_random: int) -> None:
         rel = ratio / ratio[0] if ok[0] else ratio / np.median(ratio)
         print(f"   {label}: log std {np.std(np.log(ratio)):.3f}; ratio to the start pose's "
               f"{rel.min():.2f}..{rel.max():.2f}")
+    margin = a[ok, 1] / np.minimum(1.0, a[ok, 2])  # large-signal margin of the scheduled gain
+    print(f"   with the schedule (s = min(1, V_B/M_22 rel. start)): large-signal margin "
+          f"{margin.min():.2f}..{margin.max():.2f} over {int(ok.sum())} poses")
+
+
+def other_joints(plant: HydraulicArmPlant) -> None:
+    """Joints 1, 3-7 at twice their gains (joint 2 scheduled): do +-1 deg kicks still settle?"""
+    print("\n3. joints 1, 3-7 at 2x their gains (joint 2 with the schedule): still ringing "
+          "3-5 s after +-1 deg kicks?")
+    poses = [START, TOP, [0, 20, 0, 0.5, 0, 0, 0], [0, 39.5, 0, 119.5, 0, 0, 0],
+             [40, 0, 40, 0.5, 35, 35, 130]]
+    for j in (0, 2, 3, 4, 5, 6):
+        bad = []
+        for qd in poses:
+            for kick in (1.0, -1.0):
+                pid = make_pid(plant, schedule=True)
+                sc = np.ones(7)
+                sc[j] = 2.0
+                pid.params = replace(pid.params, kp=pid.params.kp * sc, ki=pid.params.ki * sc,
+                                     kd=pid.params.kd * sc)
+                k = np.zeros(7)
+                k[j] = kick
+                r = hold(plant, pid, qd, list(k))
+                qj = r["q"][:, j]
+                w = 20
+                hp = qj[w:] - np.convolve(qj, np.ones(w) / w, mode="valid")[:-1]
+                if np.ptp(hp[280:]) > math.radians(0.01):
+                    bad.append((qd, kick))
+        print(f"   joint {j + 1}: {'rings at ' + str(bad) if bad else 'settles'} "
+              f"({len(poses)} poses x 2 kicks)", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -182,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     plant = HydraulicArmPlant.from_config()
     isolation(plant)
     critical_gains(plant, args.poses)
+    other_joints(plant)
     return 0
 
 
