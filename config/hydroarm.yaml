@@ -56,11 +56,12 @@ cylinders:
 # Pose gain schedule (hydroarm_control.valve_control.schedule, docs/stability.md): joint 2's P, I
 # and D are scaled by min(1, rho(q) / (schedule_floor * rho(q_start))), rho = V_B / M_22 (rod-side
 # chamber volume over the joint inertia), so every pose keeps the start pose's hold margin; at the
-# start pose the gains are Table 3's. Without it, joint 2 near its upper limit with the arm
-# stretched holds in a sustained 8-11 Hz limit cycle (24-46 mm at the endpoint). The floor 1.0 was
-# chosen from the critical gains measured at 32 poses (not from the sweep it is checked on);
+# start pose the gains are Table 3's. Without it, joint 2 near its upper limit or with the arm
+# stretched holds in a sustained 8-13 Hz limit cycle (up to 58 mm at the endpoint:
+# `hydroarm-stability --no-schedule`). The floor 1.0 was chosen from the critical gains measured
+# at 32 poses (scripts/hold_diagnosis.py), not from the sweep it is checked on;
 # schedule_dead_volume_cm3 is the rod-side dead volume the controller assumes (config/sim.yaml
-# cylinders.dead_volume_cm3). Joints 1, 3-7 keep >= 2.5x gain margin everywhere measured: off.
+# cylinders.dead_volume_cm3). Joints 1, 3-7: off (none of their holds rings in the sweep).
 pid:
   units: percent_per_degree
   feedforward_gain: 1.0

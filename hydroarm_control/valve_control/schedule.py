@@ -3,17 +3,18 @@
 Why (docs/stability.md has the measurements): holding still, joint 2's loop (Table 3: P = 42 %
 per degree) is a valve-controlled cylinder with a lightly damped hydraulic resonance. How much P
 gain it takes before a disturbance of a degree or two (the end of a teleop segment) ends in a
-sustained 8-11 Hz limit cycle depends on the pose. Measured over 32 poses (the largest P scale
+sustained 8-13 Hz limit cycle depends on the pose. Measured over 32 poses (the largest P scale
 from which +-2 deg kicks still decay), that critical gain follows
 
     rho_i(q) = V_B,i(q) / M_ii(q)        [m^3 / (kg m^2)]
 
-within 9 % (log std; the worst pose 22 % below the fit): V_B the rod-side chamber volume (the
-dead volume plus A_i2 times the stroke left to full extension: it shrinks as the cylinder
-extends, so its pressure swings hardest and it cavitates first), M_ii the joint's inertia (the
-arm stretched out, joint 4 near 0, nearly doubles it). Between the start pose (q2 = -30 deg,
-q4 = 60 deg) and joint 2 near its upper limit with the arm stretched, rho_2 falls to a fifth, and
-the Table 3 gain, which has a margin of ~1.5 at the start pose, is three times the critical one.
+within 9 % (log std; at worst 22 % below its ratio at the start pose): V_B the rod-side chamber
+volume (the dead volume plus A_i2 times the stroke left to full extension: it shrinks as the
+cylinder extends, so its pressure swings hardest and it cavitates first), M_ii the joint's
+inertia (the arm stretched out, joint 4 near 0, raises it by a quarter to a third). Between the
+start pose (q2 = -30 deg, q4 = 60 deg) and joint 2 near its upper limit with the arm stretched,
+rho_2 falls to a fifth, and the Table 3 gain, which has a margin of 1.46 at the start pose, is
+three times the critical one.
 
 The schedule scales P, I and D of joint i by
 
