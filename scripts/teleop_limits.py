@@ -9,7 +9,8 @@ Per segment: the largest distance of the endpoint from the commanded line, the p
 speed over the command (sim: while commanded), the smallest distance of any joint to a limit,
 the travel along the line; kinematic: steps whose joint acceleration exceeded the limits; sim:
 the largest demand of the method's own velocity (before limit handling) and the optimizer core's
-last-resort guard count. The segments are those of test/experiments/test_teleop_limits_inprocess.py.
+last-resort guard count. The segments are those of
+test/experiments/test_teleop_limits_inprocess.py.
 """
 
 from __future__ import annotations

@@ -46,7 +46,6 @@ from hydroarm_msgs_py.convert import (
 )
 from hydroarm_msgs_py.status import Status
 
-
 GUARD_TOL = 1e-9  # [rad/s] round-off the last-resort limit guard tolerates
 
 

@@ -32,8 +32,10 @@ from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.resolution.base import FloatArray
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds, joint_velocity_bounds
-from hydroarm_control.resolution.limits import JointLimits
-from hydroarm_control.resolution.limits import braking_speed  # noqa: F401  (re-exported)
+from hydroarm_control.resolution.limits import (
+    JointLimits,
+    braking_speed,  # noqa: F401  (re-exported)
+)
 
 
 def directional_rates(rates: FlowRates) -> tuple[FloatArray, FloatArray]:

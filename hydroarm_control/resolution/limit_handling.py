@@ -70,7 +70,8 @@ def smallest_box_factor(qdot: FloatArray, bounds: VelocityBounds) -> float:
     """The least k in [0, 1] with k q_dot within `bounds` (q_dot is within them; the box is
     convex, so every k in [k_min, 1] is too). 0 when the box contains q_dot = 0."""
     k = 0.0
-    for v, lo, hi in zip(qdot.tolist(), bounds.lower.tolist(), bounds.upper.tolist()):
+    for v, lo, hi in zip(qdot.tolist(), bounds.lower.tolist(), bounds.upper.tolist(),
+                         strict=True):
         if v > 0.0 and lo > 0.0:
             k = max(k, lo / v)
         elif v < 0.0 and hi < 0.0:

@@ -13,8 +13,9 @@ with Q_v,i the flow of joint i's valve at full command (pid.gains[].ff_flow_lpm,
 feed-forward assumes), c = resolution.valve_flow_fraction and G+-_i the flow consumption rates of
 eq 16 in each direction (eq 19: Q_i = G_i |q_dot_i|): a joint is not asked to move faster than
 its valve can feed it (beyond that it lags its setpoint, and a lagging joint turns the endpoint
-off its line); and q_min' = q_min + margin, q_max' = q_max - margin and v_b(d) the largest speed from which a
-joint stops within d braking at its acceleration limit a (`braking_speed`, about sqrt(2 a d)):
+off its line); and q_min' = q_min + margin, q_max' = q_max - margin and v_b(d) the largest
+speed from which a joint stops within d braking at its acceleration limit a (`braking_speed`,
+about sqrt(2 a d)):
 a joint approaching a limit slows down by at most a dt per step instead of stopping dead. A joint
 already outside [q_min', q_max'] may move back (at up to v_max) but never further out.
 
@@ -33,8 +34,8 @@ import numpy as np
 
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.cylinders import CylinderGeometry
-from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.base import FloatArray
+from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds
 
 

@@ -41,13 +41,12 @@ from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionParams
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.flow_lp import FlowProblem, QPMatrices, build_flow_problem
-from hydroarm_control.resolution.joint_limits import near_limit
-from hydroarm_control.resolution.joint_limits import VelocityBounds
+from hydroarm_control.resolution.joint_limits import VelocityBounds, near_limit
 from hydroarm_control.resolution.limit_handling import joint_limits, smallest_box_factor
-from hydroarm_control.resolution.sns import closest_in_box
 from hydroarm_control.resolution.paper import task_jacobian
 from hydroarm_control.resolution.pinv import damped_pseudo_inverse
 from hydroarm_control.resolution.registry import get_method, register
+from hydroarm_control.resolution.sns import closest_in_box
 
 try:  # the pinned backend (requirements.txt); without it every step falls back, loudly.
     import daqp as _daqp

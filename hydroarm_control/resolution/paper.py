@@ -39,9 +39,9 @@ from hydroarm_control.resolution.flow_cap import cap_flow
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import limit_gradient, near_limit
 from hydroarm_control.resolution.limit_handling import enforce_limits, hard_bounds, limit_bounds
-from hydroarm_control.resolution.sns import within
 from hydroarm_control.resolution.pinv import damped_pseudo_inverse, project_null
 from hydroarm_control.resolution.registry import register
+from hydroarm_control.resolution.sns import within
 
 
 def task_jacobian(model: ArmModel, q: FloatArray) -> FloatArray:

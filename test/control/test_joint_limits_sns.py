@@ -150,7 +150,7 @@ def largest_scale(jac, xdot, lo, hi) -> float:
     c = np.zeros(8)
     c[-1] = -1.0
     res = linprog(c, A_eq=np.hstack([jac, -xdot[:, None]]), b_eq=np.zeros(3),
-                  bounds=[*zip(lo, hi), (0.0, 1.0)], method="highs")
+                  bounds=[*zip(lo, hi, strict=True), (0.0, 1.0)], method="highs")
     assert res.status == 0
     return float(res.x[-1])
 
