@@ -12,6 +12,8 @@ paper reports 3 ms per step (Intel Core i7, 2.6 GHz, Simulink). Goal: median <= 
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 import time
 from collections.abc import Callable
@@ -19,7 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from hydroarm_control.model import ArmModel
-from hydroarm_control.resolution import ResolutionParams, Resolver
+from hydroarm_control.resolution import ResolutionParams, Resolver, get_method
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import limit_gradient, near_limit
 from hydroarm_control.resolution.paper import PAPER_METHODS, task_jacobian
@@ -93,8 +95,10 @@ def stats(us: np.ndarray) -> tuple[float, float]:
 
 def check_against_reference(model: ArmModel, ref: NumpyDhReference, qs: np.ndarray,
                             xs: np.ndarray) -> float:
-    """Largest |q_dot| difference between `pseudo_inverse` and the numpy reference [rad/s]."""
-    resolver = Resolver(model, "pseudo_inverse")
+    """Largest |q_dot| difference between `pseudo_inverse` (pure eq 14, no limit handling) and
+    the numpy reference [rad/s]."""
+    pure = dataclasses.replace(ResolutionParams.from_config(model.config), limit_handling=False)
+    resolver = Resolver(model, "pseudo_inverse", pure)
     worst = 0.0
     for i in range(0, len(qs), 10):
         a = resolver.step(qs[i], xs[i]).qdot
@@ -139,10 +143,24 @@ def main() -> int:
 
     rows: list[tuple[str, float, float]] = []
     ref_med, ref_p99 = stats(time_calls(ref.step, qs, xs))
+    shipped = ResolutionParams.from_config(model.config)
+    pure = dataclasses.replace(shipped, limit_handling=False)
     for name in PAPER_METHODS:
-        resolver = Resolver(model, name)
+        resolver = Resolver(model, name, pure)
         med, p99 = stats(time_calls(resolver.step, qs, xs))
         rows.append((name, med, p99))
+    # With the joint-limit handling of issue 11 (the shipped default): the bounds every step,
+    # saturation in the null space where the method's q_dot breaks one. Independent random
+    # states, so no previous velocity (an acceleration limit between unrelated states would make
+    # every step an SNS step); `limited` says how many steps the limits changed.
+    for name in PAPER_METHODS:
+        method = get_method(name)
+        med, p99 = stats(time_calls(
+            lambda q, x, m=method: m.solve(model, q, x, shipped, None), qs, xs))
+        limited = sum(method.solve(model, q, x, shipped, None).limit_active
+                      for q, x in zip(qs[::10], xs[::10], strict=True))
+        rows.append((f"{name} + limits ({100 * limited / len(qs[::10]):.0f} % limited)", med,
+                     p99))
     rows.append(("numpy DH reference (pinv step)", ref_med, ref_p99))
 
     width = max(len(r[0]) for r in rows)
