@@ -13,7 +13,6 @@ paper reports 3 ms per step (Intel Core i7, 2.6 GHz, Simulink). Goal: median <= 
 from __future__ import annotations
 
 import dataclasses
-
 import math
 import time
 from collections.abc import Callable
