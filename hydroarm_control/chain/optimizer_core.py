@@ -84,6 +84,7 @@ class OptimizerCore:
         self.params = params
         self.settings = settings
         self.resolver = Resolver(model, method, params)
+        self._reseed = True  # the next step starts from the measured joint velocity
         self.counters = Counters("steps", "rejected", "resyncs", "unpaired_commands",
                                  "stale_joint_states", "limit_active", "limit_guard")
         self.events: list[str] = []
@@ -110,6 +111,7 @@ class OptimizerCore:
         """Switch the resolution method (UnknownMethodError lists the available ones)."""
         self.resolver.method = name
         self.resolver.reset()  # no warm start across methods; the setpoint integrates on
+        self._reseed = True
         self.events.append(f"method set to {name}")
 
     def set_supply(self, *, q_f: float | None = None, q_max: float | None = None) -> None:
@@ -128,6 +130,7 @@ class OptimizerCore:
         self._paused = paused
         self._q_set = None  # resume from the measured position
         self.resolver.reset()
+        self._reseed = True
         self.events.append("paused: holding the arm still" if paused else "resumed")
         return "paused" if paused else "resumed"
 
@@ -197,12 +200,21 @@ class OptimizerCore:
             self._rejected_since_step = False
         if self._paused:
             out = self._hold_output(t, q, Status.PAUSED, codes)
+            self._reseed = True
             return self._remember(out)
         if now_ns is not None and now_ns - t > self.settings.joint_state_timeout_ns:
             self.counters.inc("stale_joint_states")
             codes.add(Status.STALE_JOINT_STATE)
+            self._reseed = True
             return self._remember(self._still_output(t, q, codes))
+        gap = self._t_set is not None and (t - self._t_set) * 1e-9 > 5.0 * self.settings.period
         q_set = self._reference(q)
+        if self._reseed or gap:  # (gap: the command stream stopped, e.g. a planner restart)
+            # A (re)start, resume, hold, resync or method change: the step's "previous joint
+            # velocity" (the warm start, the smoothing and any acceleration limit relative to
+            # it) is the arm's measured velocity, never a stale command (issue 12, item 6).
+            self.resolver.previous = np.array(sample.velocity, dtype=float)
+            self._reseed = False
         result = self.resolver.step(q, command.linear, q_set)
         qdot = np.array(result.qdot, dtype=float)
         if result.saturated or result.k_n < 1.0:
@@ -265,6 +277,7 @@ class OptimizerCore:
                     f"{math.degrees(self.settings.resync_threshold):.1f} deg)")
             self._q_set = np.array(q, dtype=float)
             self._t_set = None
+            self._reseed = True
         return self._q_set
 
     def _estimate(self, t: int, result: Resolution, flows: np.ndarray, after: float

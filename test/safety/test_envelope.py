@@ -261,3 +261,55 @@ def test_the_plant_input_applies_a_valve_step_no_faster_than_the_configured_rate
         expected.append(prev)
     np.testing.assert_allclose(np.array(applied), np.array(expected))
     assert stepper.counters["valve_rate_limited"] == 1 and len(stepper.events) == 1
+
+
+def test_every_restart_and_resume_starts_from_the_measured_joint_velocity(arm: ArmModel) -> None:
+    """Item 6: the resolver's `previous` (warm start, smoothing, the acceleration limit relative
+    to it) after a start, a resume, a hold, a method change or a gap is the measured velocity."""
+    from hydroarm_control.chain.optimizer_core import OptimizerCore, OptimizerSettings
+    from hydroarm_control.resolution import ResolutionParams
+    from hydroarm_control.resolution import registry as reg
+    from hydroarm_msgs_py.convert import EndpointVelocity
+
+    seen: list[np.ndarray | None] = []
+    base = reg.get_method("pseudo_inverse")
+
+    class Spy:
+        name = "spy_previous"
+
+        def solve(self, model, q, xdot, params, previous=None):
+            seen.append(None if previous is None else np.array(previous))
+            return base.solve(model, q, xdot, params, previous)
+
+    if "spy_previous" not in reg.methods():
+        reg.register(Spy())
+    core = OptimizerCore(arm, "spy_previous", ResolutionParams.from_config(arm.config),
+                         OptimizerSettings(period=0.01, resync_threshold=np.radians(10.0),
+                                           limit_margin=np.radians(1.0), halt_manipulability=0.0,
+                                           joint_state_timeout_ns=50 * MS,
+                                           command_timeout_ns=200 * MS,
+                                           stamps=StampPolicy(500 * MS, 1000 * MS)))
+    q0 = np.array(CFG.planner.start_joints)
+    rng = np.random.default_rng(4)
+    measured: dict[int, np.ndarray] = {}
+
+    def step(k: int) -> None:
+        t = k * T
+        measured[t] = rng.normal(0.0, 0.2, 7)
+        core.on_joint_state(JointSample(t, arm.joint_names, q0, measured[t]), t)
+        core.on_command(EndpointVelocity(t, np.array([0.0, 0.05, 0.0])), t)
+
+    step(1)  # start
+    np.testing.assert_array_equal(seen[-1], measured[T])
+    step(2)  # running: the previous command
+    assert not np.array_equal(seen[-1], measured[2 * T])
+    core.pause(True)
+    step(3)  # paused: no solve
+    core.pause(False)
+    step(4)
+    np.testing.assert_array_equal(seen[-1], measured[4 * T])
+    core.set_method("spy_previous")
+    step(5)
+    np.testing.assert_array_equal(seen[-1], measured[5 * T])
+    step(20)  # a 150 ms gap in the command stream (the planner restarted)
+    np.testing.assert_array_equal(seen[-1], measured[20 * T])
