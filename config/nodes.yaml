@@ -30,6 +30,7 @@
     target_timeout_s: 0.0             # without a schedule: target freshness (0: 3 periods)
     stamp_max_future_s: 0.5
     stamp_max_age_s: 1.0
+    stamp_max_lead_s: 0.05      # use_sim_time: inputs further ahead of the clock are rejected
 
 /**/flow_optimizer:
   ros__parameters:
@@ -41,6 +42,7 @@
     command_timeout_s: 0.2            # STALE_COMMAND status after this
     stamp_max_future_s: 0.5
     stamp_max_age_s: 1.0
+    stamp_max_lead_s: 0.05      # use_sim_time: inputs further ahead of the clock are rejected
 
 /**/valve_controller:
   ros__parameters:
@@ -50,6 +52,7 @@
     check_rate_hz: 50.0
     stamp_max_future_s: 0.5
     stamp_max_age_s: 1.0
+    stamp_max_lead_s: 0.05      # use_sim_time: inputs further ahead of the clock are rejected
 
 /**/sim_plant:
   ros__parameters:
