@@ -131,7 +131,14 @@ def test_anti_saturation_caps_the_demand_at_q_f_plus_leakage_and_reports_saturat
     core = _core(arm, "anti_saturation")
     core.set_supply(q_f=5.0 * LPM, q_max=6.0 * LPM)
     q = np.array(arm.config.planner.start_joints)
-    out = _step(core, arm, T, q, [0.0, 0.6, 0.6])
+    v = np.zeros(arm.n)
+    # From rest the joint acceleration limit ramps q_dot (every start begins from the measured
+    # velocity, issue 12): an arm that tracks its setpoint reaches the saturated demand.
+    for k in range(1, 41):
+        t = k * T
+        assert core.on_joint_state(JointSample(t, arm.joint_names, q, v), t) is None
+        out = core.on_command(EndpointVelocity(t, [0.0, 0.6, 0.6]), t)
+        q, v = np.array(out.setpoint.position), np.array(out.setpoint.velocity)
     e = out.estimate
     assert e.saturated and e.k_n < 1.0
     assert e.demand_flow_after == pytest.approx(5.0 * LPM + e.q_leak, rel=1e-9)  # eq 23

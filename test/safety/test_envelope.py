@@ -277,9 +277,9 @@ def test_every_restart_and_resume_starts_from_the_measured_joint_velocity(arm: A
     class Spy:
         name = "spy_previous"
 
-        def solve(self, model, q, xdot, params, previous=None):
+        def solve(self, model, q, xdot, params, previous=None, *rest):
             seen.append(None if previous is None else np.array(previous))
-            return base.solve(model, q, xdot, params, previous)
+            return base.solve(model, q, xdot, params, previous, *rest)
 
     if "spy_previous" not in reg.methods():
         reg.register(Spy())
