@@ -51,7 +51,15 @@ def test_first_step_is_eq37_then_eq13_then_one_step_setpoint_then_the_pid(arm: A
     xdot = eq37(cfg.planner.k_v, cfg.planner.max_speed, target, dh_tool_position(cfg, q))
     np.testing.assert_allclose(step.ee_velocity_cmd.linear, xdot, atol=1e-9)
     qdot = step.joint_setpoint.velocity
-    np.testing.assert_allclose(fd_jacobian(cfg, q) @ qdot, xdot, atol=1e-7)  # eq 13
+    # eq 13 scaled by the joint acceleration limit: the arm is at rest (measured velocity 0)
+    # and every start ramps from the measured velocity (issue 12), so J q_dot = s xdot with
+    # the largest s <= 1 that keeps |q_dot_i| <= a_i T (SNS scales the task, keeps its direction)
+    achieved = fd_jacobian(cfg, q) @ qdot
+    s = float(achieved @ xdot / (xdot @ xdot))
+    np.testing.assert_allclose(achieved, s * xdot, atol=1e-7)
+    ratio = np.abs(qdot) / (arm.acceleration_limits * 0.01)
+    assert 0.0 < s <= 1.0 and np.max(ratio) <= 1.0 + 1e-9
+    assert s == pytest.approx(1.0) or np.max(ratio) == pytest.approx(1.0)
     np.testing.assert_allclose(step.joint_setpoint.position, q + qdot * 0.01, atol=1e-12)
     pid = JointPid.from_config(cfg, arm)
     u = pid.update(q + qdot * 0.01, qdot, q, np.zeros(arm.n), 0.01)
