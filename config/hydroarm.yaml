@@ -57,7 +57,7 @@ cylinders:
 # and D are scaled by min(1, rho(q) / (schedule_floor * rho(q_start))), rho = V_B / M_22 (rod-side
 # chamber volume over the joint inertia), so every pose keeps the start pose's hold margin; at the
 # start pose the gains are Table 3's. Without it, joint 2 near its upper limit or with the arm
-# stretched holds in a sustained 8-13 Hz limit cycle (up to 58 mm at the endpoint:
+# stretched holds in a sustained 7-14 Hz limit cycle (up to 65 mm at the endpoint:
 # `hydroarm-stability --no-schedule`). The floor 1.0 was chosen from the critical gains measured
 # at 32 poses (scripts/hold_diagnosis.py), not from the sweep it is checked on;
 # schedule_dead_volume_cm3 is the rod-side dead volume the controller assumes (config/sim.yaml

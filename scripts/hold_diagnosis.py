@@ -8,9 +8,9 @@ balancing gravity), the PID holds a setpoint that is the pose plus a kick, 10 ms
 shipped config. The schedule is switched off in every run here (this measures the plant the
 schedule was designed for), except where a line says "schedule on".
 
-1. Isolation at the pose teleop +z ends in (joint 2 0.9 deg from its upper limit, the arm
-   stretched): all loops; only joint 2's; only joint 4's / 5's; end stops moved 10 deg out;
-   the I term; chamber pressures; small vs large kicks.
+1. Isolation at the pose teleop +z ended in before the null-space limit handling (joint 2
+   0.9 deg from its upper limit, the arm stretched): all loops; only joint 2's; only joint 4's
+   / 5's; end stops moved 10 deg out; the I term; chamber pressures; small vs large kicks.
 2. Critical P scale of joint 2 (bisection over a factor on P, I and D of joint 2 alone) from
    +-0.1 deg (small signal) and +-2 deg kicks (large signal), at the start pose, at poses
    towards the top of the reach and at seeded random poses; compared with the index of
@@ -34,7 +34,7 @@ from hydroarm_sim import kernel as K
 from hydroarm_sim.plant import HydraulicArmPlant
 
 DT = 0.01
-TOP = [0.0, 39.14, 0.0, 7.07, -39.63, 0.0, 0.0]  # where teleop +z 0.5 m/s for 3 s holds [deg]
+TOP = [0.0, 39.14, 0.0, 7.07, -39.63, 0.0, 0.0]  # teleop +z 0.5 m/s, 3 s, before SNS [deg]
 START = [0.0, -30.0, 0.0, 60.0, 0.0, 0.0, 0.0]
 
 

@@ -19,7 +19,7 @@ kp = P / 100 * 180 / pi [1/rad] (the same for I and D). `per_radian` takes them 
 Gain schedule (`hydroarm_control.valve_control.schedule`): P, I and D of joint i are scaled by
 s_i(q) in (0, 1] at the measured pose, so that every pose keeps the hold margin the loop has at
 the start pose; where the rod-side chamber is small and the inertia large (joint 2 near its upper
-limit with the arm stretched) the Table 3 gains would drive a sustained 8-13 Hz limit cycle.
+limit with the arm stretched) the Table 3 gains would drive a sustained 7-14 Hz limit cycle.
 s_i = 1 at the start pose and wherever the margin index is at least as large: there the gains
 are exactly the configured (Table 3) ones. The integral accumulates s_i e dt, so a changing s_i
 never makes the I term jump:

@@ -3,7 +3,7 @@
 Why (docs/stability.md has the measurements): holding still, joint 2's loop (Table 3: P = 42 %
 per degree) is a valve-controlled cylinder with a lightly damped hydraulic resonance. How much P
 gain it takes before a disturbance of a degree or two (the end of a teleop segment) ends in a
-sustained 8-13 Hz limit cycle depends on the pose. Measured over 32 poses (the largest P scale
+sustained 7-14 Hz limit cycle depends on the pose. Measured over 32 poses (the largest P scale
 from which +-2 deg kicks still decay), that critical gain follows
 
     rho_i(q) = V_B,i(q) / M_ii(q)        [m^3 / (kg m^2)]
