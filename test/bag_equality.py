@@ -87,6 +87,13 @@ def assert_same_bags(a: Path, b: Path, *, topics: tuple[str, ...] | None = None)
     compared = 0
     for topic in names:
         ma, mb = sa.get(topic, {}), sb.get(topic, {})
+        if topic.endswith("/status"):
+            # One status per step goes with its flow_estimate; flow_optimizer's 10 Hz wall-clock
+            # timer may add STALE_COMMAND / PAUSED after the run (not lock-step content, like
+            # /diagnostics): only the per-step ones are compared.
+            steps = len(sa.get(topic.rsplit("/", 1)[0] + "/flow_estimate", {}))
+            ma = {k: v for k, v in ma.items() if k < steps}
+            mb = {k: v for k, v in mb.items() if k < steps}
         assert sorted(ma) == sorted(mb), (
             f"{topic}: stamps differ; only in {a}: {sorted(set(ma) - set(mb))[:5]}, only in {b}:"
             f" {sorted(set(mb) - set(ma))[:5]} ({len(ma)} vs {len(mb)} messages)")

@@ -76,8 +76,9 @@ def test_state_datagrams_get_the_chains_valve_datagrams_and_silence_gets_nulls(
                 k += 1
             answered = [v for v in commands if any(v)]
             assert len(answered) > 0.3 * k, (len(answered), k)
-            probe.wait_until(lambda: len(probe.get(valve_topic)) >= len(answered) // 2, 5.0,
-                             "the valve_command topic")
+            steps = chain.controller_node.core.counters["steps_timed"]
+            probe.wait_until(lambda: len(probe.get(valve_topic)) >= steps, 10.0,
+                             "every valve command on the valve_command topic")
             published = {tuple(ValveCommand.from_msg(m, arm.joint_names).opening.tolist())
                          for m in probe.get(valve_topic)}
             # every non-null datagram carries the openings the chain computed and published,
@@ -87,7 +88,6 @@ def test_state_datagrams_get_the_chains_valve_datagrams_and_silence_gets_nulls(
             assert len(foreign) <= limited, (len(foreign), limited)
             assert len(answered) - len(foreign) > 0.2 * k
             assert all(np.all(np.abs(v) <= 1.0) for v in answered)
-            steps = chain.controller_node.core.counters["steps_timed"]
             assert steps >= len(answered)
             # silence: the bridge's state goes stale; it sends null valves, the chain is idle
             nulls = 0
