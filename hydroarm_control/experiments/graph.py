@@ -31,8 +31,21 @@ COMPOSED_NODES = ("planner", "flow_optimizer", "valve_controller")
 SEPARATE_RUN = ("section_4_2", "pseudo_inverse")
 
 
+COMPOSED_BY_DEFAULT = False
+
+
 def chain_form(protocol: Protocol, run: RunSpec) -> str:
-    """"separate" for the cross-check run (also in the quick variant), else "composed"."""
+    """The chain form of a run: "separate" for every run for now.
+
+    The composed chain makes a lock-step run about 3x faster than real time, and then the
+    recorder's subscriptions are matched to control_chain's publishers too late: on a quiet
+    machine a 9.2 s quick run recorded only the last 104 of 921 valve commands (the plant only
+    waits for its own joint_states subscribers). Until the plant (or the chain) waits for the
+    recorder to be matched to every publisher, the experiments use the separate nodes, whose
+    start-up is slow enough. `launch_plan(..., form="composed")` still runs the composed form.
+    """
+    if not COMPOSED_BY_DEFAULT:
+        return "separate"
     return "separate" if (protocol.base_name, run.name) == SEPARATE_RUN else "composed"
 
 

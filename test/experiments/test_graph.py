@@ -92,5 +92,21 @@ def test_the_chain_is_composed_but_for_one_cross_check_run(tmp_path: Path) -> No
                 node, name = key.split(":")
                 assert name in _declared(node), key
                 assert separate[node][name] == value
-    assert sorted(k for k, f in forms.items() if f == "separate") == [
-        ("section_4_2", "pseudo_inverse"), ("section_4_2_quick", "pseudo_inverse")]
+    from hydroarm_control.experiments import graph
+
+    if graph.COMPOSED_BY_DEFAULT:
+        assert sorted(k for k, f in forms.items() if f == "separate") == [
+            ("section_4_2", "pseudo_inverse"), ("section_4_2_quick", "pseudo_inverse")]
+    else:  # the recorder-matching race of the composed form (graph.chain_form)
+        assert set(forms.values()) == {"separate"}
+
+
+def test_the_composed_form_is_still_planned_when_asked_for(tmp_path: Path) -> None:
+    from hydroarm_control.experiments.graph import COMPOSED
+
+    protocol = load_protocols(quick=True)[0]
+    plan = launch_plan(protocol, protocol.runs[0], tmp_path / "bag", tmp_path / "log",
+                       form="composed")
+    assert [n.executable for n in plan.nodes] == [RECORDER, "target_generator", COMPOSED,
+                                                  "sim_plant"]
+    assert dict(plan.nodes[-1].parameters)["wait_for_subscribers"] == 2
