@@ -29,7 +29,7 @@ from typing import Protocol
 import numpy as np
 
 from hydroarm_control.chain.counters import Counters
-from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
+from hydroarm_control.chain.stamps import StampPairer, StampPolicy
 from hydroarm_control.safety import (
     EnvelopeLimits,
     EnvelopeViolation,
@@ -82,11 +82,9 @@ class ControllerCore:
         self.counters = Counters("steps", "rejected", "null_commands", "stale_joint_states",
                                  "stale_setpoints", "unpaired_setpoints", "non_finite_outputs")
         self.events: list[str] = []
-        self._states: StampBuffer[JointSample] = StampBuffer(256)
-        self._js_guard = StampGuard(settings.stamps)
-        self._sp_guard = StampGuard(settings.stamps)
-        self._pending: StampBuffer[JointSetpoint] = StampBuffer(256)  # waiting for their state
-        self._last: ControllerOutput | None = None
+        # Setpoints paired with the joint state of their stamp.
+        self._pairs: StampPairer[JointSample, JointSetpoint, ControllerOutput] = \
+            StampPairer(settings.stamps, self.counters, "unpaired_setpoints")
         self._last_step_ns: int | None = None
         self._last_js_ns: int | None = None  # node clock at the newest joint state
         self._last_sp_ns: int | None = None  # node clock at the newest setpoint
@@ -119,18 +117,14 @@ class ControllerCore:
                        ) -> ControllerOutput | None:
         try:
             self._state_check.check(sample.stamp_ns, sample.position, sample.velocity)
-            if self._js_guard.check(sample.stamp_ns, now_ns):
+            if self._pairs.state_seen(sample.stamp_ns, now_ns):
                 return None
         except ConversionError as err:
             self.reject("joint_states", err)
             return None
         self._state_check.commit(sample.stamp_ns, sample.position)
-        self._states.put(sample.stamp_ns, sample)
         self._last_js_ns = now_ns
-        if not len(self._pending):
-            return None
-        self.counters.inc("unpaired_setpoints", self._pending.drop_older_than(sample.stamp_ns))
-        setpoint = self._pending.pop(sample.stamp_ns)
+        setpoint = self._pairs.add_state(sample.stamp_ns, sample)
         return None if setpoint is None else self._step(setpoint, sample, now_ns)
 
     def on_setpoint(self, setpoint: JointSetpoint, now_ns: int | None
@@ -138,12 +132,12 @@ class ControllerCore:
         try:
             if not setpoint.hold:
                 assert setpoint.position is not None
-                measured = self._states.latest_at_or_before(setpoint.stamp_ns)
+                measured = self._pairs.latest_state_at_or_before(setpoint.stamp_ns)
                 self._setpoint_check.check(
                     setpoint.stamp_ns, setpoint.position, setpoint.velocity,
                     None if measured is None else (measured[0], measured[1].position),
                     self.settings.period)
-            repeat = self._sp_guard.check(setpoint.stamp_ns, now_ns)
+            repeat = self._pairs.input_seen(setpoint.stamp_ns, now_ns)
         except ConversionError as err:
             self.reject("joint_setpoint", err)
             return None
@@ -154,18 +148,9 @@ class ControllerCore:
             self._setpoint_check.commit(setpoint.stamp_ns, setpoint.position)
         self._last_sp_ns = now_ns
         if repeat:
-            last = self._last
-            return last if last is not None and last.command.stamp_ns == setpoint.stamp_ns \
-                else None
-        sample = self._states.get(setpoint.stamp_ns)
-        if sample is not None:
-            return self._step(setpoint, sample, now_ns)
-        latest = self._states.latest()
-        if latest is not None and latest[0] > setpoint.stamp_ns:
-            self.counters.inc("unpaired_setpoints")
-            return None
-        self._pending.put(setpoint.stamp_ns, setpoint)
-        return None
+            return self._pairs.answer_for(setpoint.stamp_ns)
+        sample = self._pairs.add_input(setpoint.stamp_ns, setpoint)
+        return None if sample is None else self._step(setpoint, sample, now_ns)
 
     def check_stale(self, now_ns: int | None) -> ControllerOutput | None:
         """Timer: null valves (stamped now) while joint states or setpoints have stopped."""
@@ -250,5 +235,5 @@ class ControllerCore:
         return ControllerOutput(ValveCommand.null(stamp_ns, self.names), reason)
 
     def _remember(self, out: ControllerOutput) -> ControllerOutput:
-        self._last = out
+        self._pairs.remember(out.command.stamp_ns, out)
         return out

@@ -32,7 +32,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hydroarm_control.chain.counters import Counters
-from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
+from hydroarm_control.chain.stamps import StampPairer, StampPolicy
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.resolution import Resolution, ResolutionParams, Resolver
 from hydroarm_control.resolution.joint_limits import joint_velocity_bounds
@@ -88,15 +88,13 @@ class OptimizerCore:
         self.counters = Counters("steps", "rejected", "resyncs", "unpaired_commands",
                                  "stale_joint_states", "limit_active", "limit_guard")
         self.events: list[str] = []
-        self._states: StampBuffer[JointSample] = StampBuffer(256)
-        self._js_guard = StampGuard(settings.stamps)
-        self._cmd_guard = StampGuard(settings.stamps)
-        # Commands whose joint state has not arrived yet (one in lock-step; a few under load).
-        self._pending: StampBuffer[EndpointVelocity] = StampBuffer(256)
+        # Commands paired with the joint state of their stamp (one waits in lock-step; a few
+        # under load).
+        self._pairs: StampPairer[JointSample, EndpointVelocity, OptimizerOutput] = \
+            StampPairer(settings.stamps, self.counters, "unpaired_commands")
         self._q_set: np.ndarray | None = None
         self._t_set: int | None = None  # stamp [ns] of the step that produced _q_set
         self._paused = False
-        self._last: OptimizerOutput | None = None
         self._last_command_ns: int | None = None  # node clock at the last command received
         self._rejected_since_step = False
         self.last_status = Status.OK
@@ -142,41 +140,26 @@ class OptimizerCore:
 
     def on_joint_state(self, sample: JointSample, now_ns: int | None) -> OptimizerOutput | None:
         try:
-            if self._js_guard.check(sample.stamp_ns, now_ns):
+            if self._pairs.state_seen(sample.stamp_ns, now_ns):
                 return None  # a re-sent step: the command for it answers from the cache
         except ConversionError as err:
             self.reject("joint_states", err)
             return None
-        self._states.put(sample.stamp_ns, sample)
-        if not len(self._pending):
-            return None
-        # Joint states arrive in stamp order: a pending command older than this one never
-        # gets its state.
-        self.counters.inc("unpaired_commands", self._pending.drop_older_than(sample.stamp_ns))
-        command = self._pending.pop(sample.stamp_ns)
+        command = self._pairs.add_state(sample.stamp_ns, sample)
         return None if command is None else self._step(command, sample, now_ns)
 
     def on_command(self, command: EndpointVelocity, now_ns: int | None
                    ) -> OptimizerOutput | None:
         try:
-            repeat = self._cmd_guard.check(command.stamp_ns, now_ns)
+            repeat = self._pairs.input_seen(command.stamp_ns, now_ns)
         except ConversionError as err:
             self.reject("ee_velocity_cmd", err)
             return None
         self._last_command_ns = now_ns
         if repeat:
-            last = self._last
-            return last if last is not None and last.setpoint.stamp_ns == command.stamp_ns \
-                else None
-        sample = self._states.get(command.stamp_ns)
-        if sample is not None:
-            return self._step(command, sample, now_ns)
-        latest = self._states.latest()
-        if latest is not None and latest[0] > command.stamp_ns:
-            self.counters.inc("unpaired_commands")
-            return None
-        self._pending.put(command.stamp_ns, command)  # its joint state is still on the way
-        return None
+            return self._pairs.answer_for(command.stamp_ns)
+        sample = self._pairs.add_input(command.stamp_ns, command)
+        return None if sample is None else self._step(command, sample, now_ns)
 
     def idle_status(self, now_ns: int | None) -> Status | None:
         """Status for the node's timer when no step happens: PAUSED or STALE_COMMAND, or None."""
@@ -309,7 +292,7 @@ class OptimizerCore:
             self._zero_estimate(t, time.perf_counter() - start), max(codes), None)
 
     def _remember(self, out: OptimizerOutput) -> OptimizerOutput:
-        self._last = out
+        self._pairs.remember(out.setpoint.stamp_ns, out)
         self.last_status = out.status
         if out.status is not Status.OK:
             self.counters.inc(f"status/{out.status.name.lower()}")

@@ -18,17 +18,28 @@ the joint state of stamp t is stamped t, and so on down the chain. Two small pie
   `reject_ahead` (sim time: the clock is the plant's step, so nothing real is further ahead than
   a period or two) a message more than `max_lead` ahead is itself rejected as "stamp_future".
 - `StampBuffer` keeps the most recent items by stamp for exact pairing.
+- `StampPairer` is the pairing state machine of the optimizer and controller cores: an input
+  stamped t (a command, a setpoint) is answered with the joint state stamped t, whichever of the
+  two arrives first. It holds a guard per stream, the joint states by stamp, the inputs still
+  waiting for their joint state (dropped, counted as unpaired, once a newer joint state shows
+  theirs will never come) and the last answer (a repeat of its stamp gets it again).
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import TYPE_CHECKING, Generic, TypeVar
 
 from hydroarm_msgs_py.convert import ConversionError, ns_to_seconds
 
+if TYPE_CHECKING:
+    from hydroarm_control.chain.counters import Counters
+
 T = TypeVar("T")
+S = TypeVar("S")  # the joint state (the stream every input is paired with)
+D = TypeVar("D")  # the input that drives a step (a command, a setpoint)
+R = TypeVar("R")  # the step's answer
 
 # A clock step backwards larger than this [ns] means the time source restarted.
 CLOCK_REWIND_NS = 1_000_000
@@ -144,3 +155,67 @@ class StampBuffer(Generic[T]):
 
     def __len__(self) -> int:
         return len(self._items)
+
+
+class StampPairer(Generic[S, D, R]):
+    """Pairs each input stamped t with the joint state stamped t (module docstring).
+
+    A core calls, for a joint state, `state_seen` (raises ConversionError for a stamp its guard
+    rejects; True for a repeat, which needs nothing) and then `add_state`, which returns the
+    input waiting for that state, if any; for an input, `input_seen` and then, unless it is a
+    repeat (answer it with `answer_for`), `add_input`, which returns its joint state if that is
+    already here. Each step's answer goes to `remember`. Inputs that can no longer be paired are
+    counted on `counters` as `unpaired`.
+    """
+
+    def __init__(self, policy: StampPolicy, counters: Counters, unpaired: str,
+                 capacity: int = 256) -> None:
+        self.counters = counters
+        self.unpaired = unpaired
+        self.states: StampBuffer[S] = StampBuffer(capacity)
+        self.pending: StampBuffer[D] = StampBuffer(capacity)  # inputs waiting for their state
+        self.state_guard = StampGuard(policy)
+        self.input_guard = StampGuard(policy)
+        self._answer: tuple[int, R] | None = None  # (stamp, answer) of the last step
+
+    def state_seen(self, stamp_ns: int, now_ns: int | None) -> bool:
+        """The joint-state stream's stamp check (`StampGuard.check`): True for a repeat."""
+        return self.state_guard.check(stamp_ns, now_ns)
+
+    def add_state(self, stamp_ns: int, state: S) -> D | None:
+        """Keep an accepted joint state; the input of its stamp waiting for it, if any."""
+        self.states.put(stamp_ns, state)
+        if not len(self.pending):
+            return None
+        # Joint states arrive in stamp order: an input waiting for an older one never gets it.
+        self.counters.inc(self.unpaired, self.pending.drop_older_than(stamp_ns))
+        return self.pending.pop(stamp_ns)
+
+    def input_seen(self, stamp_ns: int, now_ns: int | None) -> bool:
+        """The input stream's stamp check (`StampGuard.check`): True for a repeat."""
+        return self.input_guard.check(stamp_ns, now_ns)
+
+    def add_input(self, stamp_ns: int, item: D) -> S | None:
+        """The joint state of a new input's stamp if it is here; otherwise the input waits for
+        it, or, when a newer joint state is already here (its own never comes), it is dropped
+        and counted."""
+        state = self.states.get(stamp_ns)
+        if state is not None:
+            return state
+        latest = self.states.latest()
+        if latest is not None and latest[0] > stamp_ns:
+            self.counters.inc(self.unpaired)
+            return None
+        self.pending.put(stamp_ns, item)  # its joint state is still on the way
+        return None
+
+    def answer_for(self, stamp_ns: int) -> R | None:
+        """The answer to a repeated input: the last step's, if it was for this stamp."""
+        answer = self._answer
+        return answer[1] if answer is not None and answer[0] == stamp_ns else None
+
+    def remember(self, stamp_ns: int, answer: R) -> None:
+        self._answer = (stamp_ns, answer)
+
+    def latest_state_at_or_before(self, stamp_ns: int) -> tuple[int, S] | None:
+        return self.states.latest_at_or_before(stamp_ns)
