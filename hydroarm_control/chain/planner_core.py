@@ -39,7 +39,7 @@ from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
 from hydroarm_control.chain.teleop import TeleopHold, TeleopWindow, limit_acceleration
 from hydroarm_control.model.arm import ArmModel
-from hydroarm_control.planning.planner import PotentialFieldPlanner
+from hydroarm_control.planning.planner import PotentialFieldPlanner, clip_speed
 from hydroarm_msgs_py.convert import (
     ConversionError,
     EndpointVelocity,
@@ -264,10 +264,7 @@ class PlannerCore:
         return None
 
     def _clip(self, v: np.ndarray) -> np.ndarray:
-        speed = float(np.linalg.norm(v))
-        if speed > self.settings.max_speed:
-            return v * (self.settings.max_speed / speed)
-        return np.array(v, dtype=float)
+        return clip_speed(v, self.settings.max_speed)
 
     def _velocity(self, sample: JointSample, target: TargetPoint) -> np.ndarray:
         """Eq 37 at the measured joints: k_v (x_t - x_c), clipped to max_speed [m/s]."""

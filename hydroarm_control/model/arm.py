@@ -91,16 +91,21 @@ class ArmModel:
 
     def position_jacobian(self, q: object) -> FloatArray:
         """J(q) of eq 13, the first three rows (Section 4.1): 3x7, base frame [m/rad]."""
-        return self.kinematics(q).jacobian
+        return self.task_jacobian(self.check_q(q)).copy()
+
+    def task_jacobian(self, q: FloatArray) -> FloatArray:
+        """`position_jacobian` for a `q` the caller has validated (`check_q`): the control
+        step's hot path, without re-checking. Also updates the tool placement in `pin_data`."""
+        jac = pin.computeFrameJacobian(
+            self.pin_model, self.pin_data, q, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        return jac[:3]
 
     def kinematics(self, q: object) -> Kinematics:
         """Tool position and position Jacobian from one forward pass (what a control step needs)."""
-        qv = self.check_q(q)
-        jac = pin.computeFrameJacobian(
-            self.pin_model, self.pin_data, qv, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
-        )
+        jac = self.task_jacobian(self.check_q(q))
         pos = self.pin_data.oMf[self.tool_frame_id].translation.copy()
-        return Kinematics(position=pos, jacobian=jac[:3].copy())
+        return Kinematics(position=pos, jacobian=jac.copy())
 
     # ---- cylinders and flows (eqs 4-19) -----------------------------------------------------
 

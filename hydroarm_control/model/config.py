@@ -19,6 +19,7 @@ from typing import Any, Literal
 
 import yaml
 
+from hydroarm_control.model.circle import CircleTarget
 from hydroarm_control.model.errors import ConfigError
 
 N_JOINTS = 7
@@ -270,11 +271,7 @@ class ResolutionConfig:
     valve_flow_fraction: float = 0.0  # joint flow <= this x its valve's full-command flow
 
 
-@dataclass(frozen=True)
-class CircleConfig:
-    center: tuple[float, float, float]  # [m]
-    radius: float  # [m]
-    omega: float  # [rad/s]
+CircleConfig = CircleTarget  # the eq 36 circle has one record (hydroarm_control.model.circle)
 
 
 @dataclass(frozen=True)
@@ -282,7 +279,7 @@ class PlannerConfig:
     control_period: float  # [s]
     k_v: float  # [1/s]
     max_speed: float  # [m/s]
-    circle: CircleConfig
+    circle: CircleTarget  # eq 36
     start_joints: tuple[float, ...]  # [rad]
     max_acceleration: float  # endpoint limit of teleop ramps and the blend back [m/s^2]
 
@@ -483,12 +480,23 @@ def _parse_pid(sec: Section, names: list[str]) -> PidConfig:
                      integral_limit=sec.number("integral_limit", 0.5, lo=0.0, hi=1.0))
 
 
+def flow_threshold_problem(q_f_lpm: float, q_leak_lpm: float, q_max_lpm: float) -> str | None:
+    """What eq 20's threshold must satisfy, or None when it does: Q_f + Q_l <= Q_max [L/min].
+
+    The one check of the supply flows, for hydroarm.yaml and flow_optimizer's parameters alike
+    (the flow cap cannot promise a demand the pump cannot deliver)."""
+    if q_f_lpm + q_leak_lpm > q_max_lpm:
+        return f"q_f_lpm + q_leak_lpm <= q_max_lpm ({q_max_lpm})"
+    return None
+
+
 def _parse_hydraulics(sec: Section) -> HydraulicsConfig:
     q_max = sec.number("q_max_lpm", lo=0.0, lo_open=True)
     q_f = sec.number("q_f_lpm", lo=0.0, lo_open=True)
     q_l = sec.number("q_leak_lpm", lo=0.0)
-    if q_f + q_l > q_max:
-        raise sec.error("q_f_lpm", q_f, f"q_f_lpm + q_leak_lpm <= q_max_lpm ({q_max})")
+    problem = flow_threshold_problem(q_f, q_l, q_max)
+    if problem is not None:
+        raise sec.error("q_f_lpm", q_f, problem)
     return HydraulicsConfig(
         supply_pressure=sec.number("supply_pressure_mpa", lo=0.0, lo_open=True, hi=35.0) * MPA,
         q_max=q_max * LPM,
@@ -520,7 +528,7 @@ def _parse_planner(sec: Section) -> PlannerConfig:
         control_period=sec.number("control_period_s", lo=1e-4, hi=1.0),
         k_v=sec.number("k_v", lo=0.0, lo_open=True),
         max_speed=sec.number("max_speed_m_s", lo=0.0, lo_open=True),
-        circle=CircleConfig(
+        circle=CircleTarget(
             center=(center[0], center[1], center[2]),
             radius=circle.number("radius_m", lo=0.0),
             omega=circle.number("omega_rad_s"),

@@ -90,15 +90,48 @@ class CylinderGeometry:
         """Eq 10: v_i = f_i(q_i) q_dot_i [m/s linear, rad/s swing]."""
         return self.velocity_ratios(q) * qdot
 
+    def rates(self, q: FloatArray) -> FlowRates:
+        """f_i(q_i) and both flow consumption rates of eq 16 at `q`, for any number of q_dot."""
+        f = self.velocity_ratios(q)
+        af = np.abs(f)
+        return FlowRates(ratio=f, extend=af * self.area_extend, retract=af * self.area_retract)
+
     def flow_consumption_rates(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
         """Eq 16 with the direction-dependent area of eq 19: G_i = f_i(q_i) A_i [m^3/rad].
 
         A_i = A_i1 when the cylinder extends (q_dot_i >= 0 within the limits), A_i2 otherwise.
         """
-        f = self.velocity_ratios(q)
-        extend = f * qdot >= 0.0
-        return np.abs(f) * np.where(extend, self.area_extend, self.area_retract)
+        return self.rates(q).gradient(qdot)
 
     def joint_flows(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
         """Eq 19 (eq 15 by direction): Q_i = G_i |q_dot_i| >= 0 [m^3/s]."""
-        return self.flow_consumption_rates(q, qdot) * np.abs(qdot)
+        return self.rates(q).joint_flows(qdot)
+
+
+@dataclass(frozen=True)
+class FlowRates:
+    """f_i(q_i) and both FCRs G_i = |f_i| A_i of eq 16 at one joint position (SI).
+
+    The one home of eq 19: `CylinderGeometry.joint_flows`, the resolution methods (through
+    `hydroarm_control.resolution.flow_gradient`) and the analysis all evaluate flows here.
+    Arrays broadcast, so `q` may also be a (steps, n) batch.
+    """
+
+    ratio: FloatArray  # f_i(q_i) of eq 11 [m/rad linear, 1 swing]
+    extend: FloatArray  # |f_i| A_i1 [m^3/rad]
+    retract: FloatArray  # |f_i| A_i2 [m^3/rad]
+
+    @classmethod
+    def at(cls, cylinders: CylinderGeometry, q: FloatArray) -> FlowRates:
+        return cylinders.rates(q)
+
+    def gradient(self, qdot: FloatArray) -> FloatArray:
+        """Eq 29 (and eq 16 with eq 19's area): G_i for the direction of `qdot` [m^3/rad].
+
+        A_i1 (rodless) when the cylinder extends, f_i q_dot_i >= 0; A_i2 (rod side) otherwise.
+        """
+        return np.where(self.ratio * qdot >= 0.0, self.extend, self.retract)
+
+    def joint_flows(self, qdot: FloatArray) -> FloatArray:
+        """Eq 19: Q_i = G_i |q_dot_i| >= 0 [m^3/s]."""
+        return self.gradient(qdot) * np.abs(qdot)

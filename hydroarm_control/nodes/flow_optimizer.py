@@ -32,6 +32,7 @@ from hydroarm_control.chain.optimizer_core import (
     OptimizerSettings,
 )
 from hydroarm_control.model import LPM, ArmModel, load_config
+from hydroarm_control.model.config import flow_threshold_problem
 from hydroarm_control.nodes.common import (
     PREFIX_SPEC,
     STAMP_SPECS,
@@ -115,9 +116,9 @@ class FlowOptimizerNode(Node):
         model = ArmModel(cfg)
         self.names = model.joint_names
         q_f, q_max, q_leak = p["q_f_lpm"] * LPM, p["q_max_lpm"] * LPM, p["q_leak_lpm"] * LPM
-        if q_f + q_leak > q_max:
-            raise ParameterError(self.get_name(), "q_f_lpm", p["q_f_lpm"],
-                                 f"q_f_lpm + q_leak_lpm <= q_max_lpm ({p['q_max_lpm']})")
+        problem = flow_threshold_problem(p["q_f_lpm"], p["q_leak_lpm"], p["q_max_lpm"])
+        if problem is not None:
+            raise ParameterError(self.get_name(), "q_f_lpm", p["q_f_lpm"], problem)
         base = ResolutionParams.from_config(cfg)
         optimal = replace(cfg.optimal, time_budget=p["optimal_time_budget_ms"] * 1e-3)
         params = replace(base, k=p["k"], k_m=p["k_m"], q_f=q_f, q_max=q_max, q_leak=q_leak,

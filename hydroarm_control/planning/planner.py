@@ -1,35 +1,30 @@
-"""Eq 36 (circle target in the x = x0 plane) and eq 37 (artificial potential field)."""
+"""Eq 36 (circle target in the x = x0 plane) and eq 37 (artificial potential field).
+
+`CircleTarget` lives with the config that reads it (`hydroarm_control.model.circle`) and is
+re-exported here; `clip_speed` is the one endpoint speed limit (eq 37 and teleop alike).
+"""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_control.model.circle import CircleTarget
 from hydroarm_control.model.config import PlannerConfig
 
 FloatArray = NDArray[np.float64]
 
+__all__ = ["CircleTarget", "PotentialFieldPlanner", "clip_speed"]
 
-@dataclass(frozen=True)
-class CircleTarget:
-    """Eq 36: x = x0, y = y0 + R cos(w t), z = z0 + R sin(w t); t is the algorithm time [s]."""
 
-    center: tuple[float, float, float]  # [m]
-    radius: float  # [m]
-    omega: float  # [rad/s]
-
-    @classmethod
-    def from_config(cls, config: PlannerConfig) -> CircleTarget:
-        c = config.circle
-        return cls(center=c.center, radius=c.radius, omega=c.omega)
-
-    def point(self, t: float) -> FloatArray:
-        x0, y0, z0 = self.center
-        return np.array([x0, y0 + self.radius * math.cos(self.omega * t),
-                         z0 + self.radius * math.sin(self.omega * t)])
+def clip_speed(v: FloatArray, max_speed: float) -> FloatArray:
+    """`v` [m/s] with its norm clipped to `max_speed` [m/s] (a new array, direction kept)."""
+    speed = float(np.linalg.norm(v))
+    if speed > max_speed:
+        return v * (max_speed / speed)
+    return np.array(v, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -45,7 +40,4 @@ class PotentialFieldPlanner:
 
     def velocity(self, target: FloatArray, current: FloatArray) -> FloatArray:
         v = self.k_v * (np.asarray(target, dtype=float) - np.asarray(current, dtype=float))
-        speed = float(np.linalg.norm(v))
-        if speed > self.max_speed:
-            v *= self.max_speed / speed
-        return v
+        return clip_speed(v, self.max_speed)

@@ -43,7 +43,6 @@ from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.flow_lp import FlowProblem, QPMatrices, build_flow_problem
 from hydroarm_control.resolution.joint_limits import VelocityBounds, near_limit
 from hydroarm_control.resolution.limit_handling import joint_limits, smallest_box_factor
-from hydroarm_control.resolution.paper import task_jacobian
 from hydroarm_control.resolution.pinv import damped_pseudo_inverse
 from hydroarm_control.resolution.registry import get_method, register
 from hydroarm_control.resolution.sns import closest_in_box
@@ -163,7 +162,7 @@ def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: Resol
     if params.limit_handling:
         margin = max(margin, params.limit_margin)
         limits = joint_limits(model, params)
-    jac = task_jacobian(model, q) if jacobian is None else jacobian
+    jac = model.task_jacobian(q) if jacobian is None else jacobian
     rho = turn_scaled_smoothness(cfg.smoothness_weight, xdot, jac, previous, params.dt,
                                  cfg.smoothness_turn_rate)
     return build_flow_problem(
@@ -196,7 +195,7 @@ class OptimalMethod:
               ) -> Resolution:
         start = time.perf_counter()
         cfg = _settings(model, params)
-        jac = task_jacobian(model, q)
+        jac = model.task_jacobian(q)
         rates = FlowRates.at(model.cylinders, q)
         inv = damped_pseudo_inverse(jac, params.manipulability_threshold, params.max_damping)
         # demand_flow_before: the pseudo-inverse's (eq 14) demand Q_d, for reference.
@@ -333,7 +332,7 @@ def flow_lower_bound_solution(model: ArmModel, q: object, xdot: object,
     qv, xv = as_vector(q, model.n, "q"), as_vector(xdot, 3, "xdot")
     p = params if params is not None else ResolutionParams.from_config(model.config)
     problem = build_flow_problem(
-        model, qv, xv, jacobian=task_jacobian(model, qv), rates=FlowRates.at(model.cylinders, qv),
+        model, qv, xv, jacobian=model.task_jacobian(qv), rates=FlowRates.at(model.cylinders, qv),
         dt=p.dt, margin=0.0, deceleration=math.inf, flow_budget=math.inf, flow_reference=1.0,
         scale_weight=0.0, smoothness_weight=0.0, previous=None)
     n = problem.n

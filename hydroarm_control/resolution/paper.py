@@ -30,7 +30,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.errors import InputError
@@ -45,13 +44,9 @@ from hydroarm_control.resolution.sns import within
 
 
 def task_jacobian(model: ArmModel, q: FloatArray) -> FloatArray:
-    """The first three rows of eq 13's Jacobian (Section 4.1), base frame [m/rad].
-
-    Same as `ArmModel.position_jacobian` without re-validating `q` (hot path).
-    """
-    jac = pin.computeFrameJacobian(model.pin_model, model.pin_data, q, model.tool_frame_id,
-                                   pin.LOCAL_WORLD_ALIGNED)
-    return jac[:3]
+    """The first three rows of eq 13's Jacobian (Section 4.1), base frame [m/rad]: an alias of
+    `ArmModel.task_jacobian` (validated `q`, no re-checking), kept for existing callers."""
+    return model.task_jacobian(q)
 
 
 def flow_optimized_velocity(jacobian: FloatArray, inverse: FloatArray, qs: FloatArray,
@@ -89,7 +84,7 @@ class PaperMethod:
         """One step; `limit_q` is the position the joint limits refer to (default q: the
         optimizer node passes its setpoint, which the limits must keep inside)."""
         start = time.perf_counter()
-        jac = task_jacobian(model, q)
+        jac = model.task_jacobian(q)
         inv = damped_pseudo_inverse(jac, params.manipulability_threshold, params.max_damping)
         rates = FlowRates.at(model.cylinders, q)
         x0, x1, x2 = xdot.tolist()
