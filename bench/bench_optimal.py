@@ -27,7 +27,7 @@ from hydroarm_control.kinematic_loop import CircleRun, run_circle
 from hydroarm_control.model import LPM, ArmModel
 from hydroarm_control.resolution import ResolutionParams, get_method
 from hydroarm_control.resolution.flow_lp import FlowProblem, QPMatrices
-from hydroarm_control.resolution.optimal import SOLVERS, flow_lower_bound, step_problem
+from hydroarm_control.resolution.optimal import flow_lower_bound, solve_qp, step_problem
 
 DURATION = 30.0  # s of circle, as Section 4.2 (10 s to 40 s)
 GOAL_MEDIAN_US = 200.0
@@ -54,7 +54,6 @@ def _problems(model: ArmModel, run: CircleRun, params: ResolutionParams) -> list
 def time_steps(model: ArmModel, run: CircleRun, params: ResolutionParams) -> dict[str, float]:
     """Median and p99 [us] of the solve and of whole steps, interleaved per state."""
     problems = _problems(model, run, params)
-    backend = SOLVERS[params.optimal.solver]
     cfg = params.optimal
     methods = {name: get_method(name) for name in
                ("optimal", "flow_optimization", "anti_saturation_flow_optimization")}
@@ -64,7 +63,7 @@ def time_steps(model: ArmModel, run: CircleRun, params: ResolutionParams) -> dic
         m = problem.matrices()
         warm = problem.split(problem.previous, 1.0)
         t0 = time.perf_counter()
-        backend.solve(m, primal_start=warm, max_iterations=cfg.max_iterations)
+        solve_qp(m, cfg.solver, primal_start=warm, max_iterations=cfg.max_iterations)
         t_solve.append(time.perf_counter() - t0)
         prev = run.qdot[k - 1] if k else None
         for name, method in methods.items():
@@ -189,15 +188,14 @@ def compare_candidates(model: ArmModel, run: CircleRun, params: ResolutionParams
     problems = _problems(model, run, params)
     stride = max(1, len(problems) // CANDIDATE_STATES)
     problems = problems[::stride][:CANDIDATE_STATES]
-    backend = SOLVERS["daqp"]
     reference = []
     t_daqp = []
     for p in problems:
         m = p.matrices()
         t0 = time.perf_counter()
-        sol = backend.solve(m, primal_start=None, max_iterations=1000)
+        x = solve_qp(m, "daqp", primal_start=None, max_iterations=1000)
         t_daqp.append(time.perf_counter() - t0)
-        reference.append(p.objective(sol.x[:p.n] - sol.x[p.n:2 * p.n], float(sol.x[-1])))
+        reference.append(p.objective(x[:p.n] - x[p.n:2 * p.n], float(x[-1])))
     med, p99 = _us(t_daqp)
     lines = [f"  {'daqp (cold)':14s} median {med:8.1f} us  p99 {p99:8.1f} us  fails    0  "
              f"(reference)"]

@@ -15,6 +15,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Literal
 
 import yaml
@@ -307,7 +308,22 @@ class SafetyConfig:
     valve_rate: float  # [1/s] largest |du|/dt of a valve command
 
 
-OPTIMAL_SOLVERS = ("daqp",)  # QP backends of hydroarm_control.resolution.optimal.SOLVERS
+@dataclass(frozen=True)
+class QPSolverChoice:
+    """A qpsolvers backend the `optimal` method accepts, with the settings it was checked with."""
+
+    iteration_limit: str  # the backend's keyword for the iteration cap (optimal.max_iterations)
+    options: Mapping[str, float]  # further keywords passed to qpsolvers.solve_problem
+
+
+# The QP backends `optimal.solver` may name (docs/optimal.md, "Solver choice": only DAQP solved
+# every QP of the circle tasks). The split Hessian is only semi-definite (rank n), so DAQP's
+# automatic proximal regularisation is on (eps_prox < 0); primal_tol is tight so the flow row
+# and the boxes hold to ~1e-10 and the equality rows (always active) to round-off.
+OPTIMAL_SOLVERS: Mapping[str, QPSolverChoice] = MappingProxyType({
+    "daqp": QPSolverChoice("iter_limit", MappingProxyType({"eps_prox": -1.0,
+                                                           "primal_tol": 1e-10})),
+})
 
 
 @dataclass(frozen=True)
@@ -320,7 +336,7 @@ class OptimalConfig:
     joint_limit_margin: float  # joint position limits shrunk by this on each side [rad]
     limit_deceleration: float  # joints brake before a limit at this deceleration [rad/s^2]
     time_budget: float  # a solve using more CPU falls back to the paper's method [s]; 0: off
-    solver: str  # QP backend name (see hydroarm_control.resolution.optimal.SOLVERS)
+    solver: str  # qpsolvers backend name, one of OPTIMAL_SOLVERS
     max_iterations: int  # solver iteration cap (a cap hit counts as a failure -> fallback)
     # rho holds at this turning rate of the endpoint velocity and falls as 1/rate^2 above it
     # (resolution.optimal.turn_scaled_smoothness) [rad/s]; 0: rho is constant
@@ -547,7 +563,7 @@ def _parse_optimal(sec: Section) -> OptimalConfig:
         limit_deceleration=math.radians(
             sec.number("limit_deceleration_deg_s2", lo=0.0, lo_open=True)),
         time_budget=sec.number("time_budget_ms", lo=0.0, hi=1000.0) * 1e-3,
-        solver=sec.string("solver", choices=OPTIMAL_SOLVERS),
+        solver=sec.string("solver", choices=tuple(OPTIMAL_SOLVERS)),
         max_iterations=sec.integer("max_iterations", lo=1),
         smoothness_turn_rate=sec.number("smoothness_turn_rate_rad_s", 0.0, lo=0.0),
     )

@@ -14,7 +14,8 @@ a gradient step (eq 34). The smoothness term keeps valve commands from jumping b
 vertices a pure linear program would pick.
 
 The QP is solved by DAQP (a dual active-set solver, chosen by benchmark on this problem, see
-docs/optimal.md and bench/bench_optimal.py), warm-started from the previous step's q_dot. If the
+docs/optimal.md and bench/bench_optimal.py) through qpsolvers (`solve_qp`, the QP boundary),
+warm-started from the previous step's q_dot. If the
 solver fails, hits its iteration cap, returns a point that violates the constraints or takes longer
 than the time budget, the step falls back to `anti_saturation_flow_optimization` and the result
 says `fallback=True` (`Resolver.fallback_count` counts them).
@@ -28,15 +29,15 @@ from __future__ import annotations
 import gc
 import math
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
-from typing import Protocol
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
+import qpsolvers
 from scipy.optimize import linprog
 
 from hydroarm_control.model.arm import ArmModel, as_vector
-from hydroarm_control.model.config import OptimalConfig
+from hydroarm_control.model.config import OPTIMAL_SOLVERS, OptimalConfig
 from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionParams
 from hydroarm_control.resolution.flow_gradient import FlowRates
@@ -47,72 +48,41 @@ from hydroarm_control.resolution.pinv import damped_pseudo_inverse
 from hydroarm_control.resolution.registry import get_method, register
 from hydroarm_control.resolution.sns import closest_in_box
 
-try:  # the pinned backend (requirements.txt); without it every step falls back, loudly.
-    import daqp as _daqp
-except ImportError:  # pragma: no cover - exercised only on a broken install
-    _daqp = None
-
 FALLBACK_METHOD = "anti_saturation_flow_optimization"
 ACCEPT_VIOLATION = 1e-7  # a solver answer violating a constraint by more is rejected [SI / 1]
+
+# The QP boundary is qpsolvers' `solve_problem` (the interface pink and mink use). Against the
+# direct `daqp.solve` call it costs ~5 us per solve (23 -> 27 us median, identical solutions;
+# `python -m bench qp_boundary`, docs/optimal.md), under 4 % of a 133 us `optimal` step.
+QPSolveFn = Callable[..., qpsolvers.Solution]
 
 
 class SolverError(HydroarmError):
     """The QP backend did not return an optimal point (wrapped at the boundary, with its cause)."""
 
 
-@dataclass(frozen=True)
-class QPSolution:
-    x: FloatArray  # [u+ (n), u- (n), s]
-    iterations: int
+def solve_qp(m: QPMatrices, solver: str, *, primal_start: FloatArray | None,
+             max_iterations: int, solve: QPSolveFn = qpsolvers.solve_problem) -> FloatArray:
+    """min 1/2 x'Hx + g'x s.t. A x = b, C x <= c_max, lb <= x <= ub through qpsolvers.
 
-
-class QPBackend(Protocol):
-    """A QP solver adapter: min 1/2 x'Hx + g'x s.t. A x = b, C x <= c_max, lb <= x <= ub."""
-
-    name: str
-
-    def solve(self, m: QPMatrices, *, primal_start: FloatArray | None,
-              max_iterations: int) -> QPSolution: ...
-
-
-@dataclass(frozen=True)
-class DaqpBackend:
-    """DAQP (Arnstroem, Bemporad, Axehill 2022): dual active set, simple bounds handled natively.
-
-    The Hessian of the split form is only semi-definite (rank n), so DAQP's automatic proximal
-    regularisation is on (eps_prox < 0); `primal_tol` is tight so the flow row and the boxes hold
-    to ~1e-10 and the equality rows (always in the active set) to round-off.
-    """
-
-    name: str = "daqp"
-    primal_tol: float = 1e-10
-
-    def solve(self, m: QPMatrices, *, primal_start: FloatArray | None,
-              max_iterations: int) -> QPSolution:
-        if _daqp is None:
-            raise SolverError("daqp is not installed (pip install -r requirements.txt)")
-        nx = m.gradient.shape[0]
-        n_eq = m.a_eq.shape[0]
-        a = np.vstack([m.a_eq, m.c_ineq])
-        upper = np.concatenate([m.ub, m.b_eq, m.c_max])
-        lower = np.concatenate([m.lb, m.b_eq, np.full(m.c_max.shape[0], -1e30)])
-        sense = np.zeros(upper.shape[0], dtype=np.int32)
-        sense[nx:nx + n_eq] = 5  # equality rows
-        kwargs: dict[str, object] = {"eps_prox": -1.0, "primal_tol": self.primal_tol,
-                                     "iter_limit": max_iterations}
-        if primal_start is not None:
-            kwargs["primal_start"] = primal_start
-        try:
-            x, _, flag, info = _daqp.solve(m.hessian, m.gradient, a, upper, lower, sense, **kwargs)
-        except Exception as err:  # foreign errors stop here ("no abstraction leakage")
-            raise SolverError(f"daqp raised {type(err).__name__}: {err}") from err
-        if flag != 1:
-            raise SolverError(f"daqp exit flag {flag} (1 = optimal) after "
-                              f"{info.get('iterations')} iterations")
-        return QPSolution(x=np.asarray(x, dtype=np.float64), iterations=int(info["iterations"]))
-
-
-SOLVERS: Mapping[str, QPBackend] = {"daqp": DaqpBackend()}
+    `solver` is one of `OPTIMAL_SOLVERS` (config), whose settings are passed on; `solve` is
+    injectable so tests can force a failure. Every foreign error and a point that was not found
+    become SolverError ("no abstraction leakage")."""
+    choice = OPTIMAL_SOLVERS.get(solver)
+    if choice is None:
+        raise SolverError(f"unknown QP solver {solver!r} (optimal.solver); available: "
+                          f"{', '.join(sorted(OPTIMAL_SOLVERS))}")
+    problem = qpsolvers.Problem(m.hessian, m.gradient, m.c_ineq, m.c_max, m.a_eq, m.b_eq, m.lb,
+                                m.ub)
+    try:
+        sol = solve(problem, solver=solver, initvals=primal_start,
+                    **{choice.iteration_limit: max_iterations}, **choice.options)
+    except Exception as err:  # foreign errors stop here
+        raise SolverError(f"{solver} raised {type(err).__name__}: {err}") from err
+    if not sol.found or sol.x is None:
+        raise SolverError(f"{solver} found no optimal point (iteration cap "
+                          f"{max_iterations}, infeasible or cycling)")
+    return np.asarray(sol.x, dtype=np.float64)
 
 
 def _settings(model: ArmModel, params: ResolutionParams) -> OptimalConfig:
@@ -177,18 +147,11 @@ def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: Resol
 
 @dataclass(frozen=True)
 class OptimalMethod:
-    """The registered `optimal` method; `backends` is injectable so tests can force a failure."""
+    """The registered `optimal` method; `qp_solve` is injectable so tests can force a failure."""
 
     name: str = "optimal"
     fallback_method: str = FALLBACK_METHOD
-    backends: Mapping[str, QPBackend] = field(default_factory=lambda: SOLVERS)
-
-    def backend(self, cfg: OptimalConfig) -> QPBackend:
-        try:
-            return self.backends[cfg.solver]
-        except KeyError:
-            raise SolverError(f"unknown QP solver {cfg.solver!r} (optimal.solver); available: "
-                              f"{', '.join(sorted(self.backends))}") from None
+    qp_solve: QPSolveFn = qpsolvers.solve_problem
 
     def solve(self, model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
               previous: FloatArray | None = None, limit_q: FloatArray | None = None
@@ -246,7 +209,6 @@ class OptimalMethod:
 
     def _optimum(self, problem: FlowProblem, cfg: OptimalConfig) -> tuple[FloatArray, float]:
         """Solve, check and tidy one step's QP; SolverError when the answer cannot be used."""
-        backend = self.backend(cfg)
         matrices = problem.matrices()
         warm = problem.split(problem.previous, 1.0)
         # CPU time of this thread: a solve that is slow counts, a thread the OS merely
@@ -257,7 +219,8 @@ class OptimalMethod:
         gc.disable()
         try:
             t0 = time.thread_time()
-            sol = backend.solve(matrices, primal_start=warm, max_iterations=cfg.max_iterations)
+            x = solve_qp(matrices, cfg.solver, primal_start=warm,
+                         max_iterations=cfg.max_iterations, solve=self.qp_solve)
             elapsed = time.thread_time() - t0
         finally:
             if gc_was_on:
@@ -266,16 +229,15 @@ class OptimalMethod:
         # stands still while the chain computes, and a load-dependent fallback would make the
         # run depend on how busy the CPU is.
         if cfg.time_budget > 0.0 and elapsed > cfg.time_budget:
-            raise SolverError(f"{backend.name} took {elapsed * 1e3:.3f} ms of CPU > time budget "
+            raise SolverError(f"{cfg.solver} took {elapsed * 1e3:.3f} ms of CPU > time budget "
                               f"{cfg.time_budget * 1e3:.3f} ms")
         n = problem.n
-        x = sol.x
         if x.shape != (problem.n_variables,) or not np.all(np.isfinite(x)):
-            raise SolverError(f"{backend.name} returned a non-finite or misshapen point")
+            raise SolverError(f"{cfg.solver} returned a non-finite or misshapen point")
         qdot = x[:n] - x[n:2 * n]
         scale = float(min(1.0, max(0.0, x[2 * n])))
         if problem.violation(qdot, scale) > ACCEPT_VIOLATION:
-            raise SolverError(f"{backend.name} answer violates the constraints by "
+            raise SolverError(f"{cfg.solver} answer violates the constraints by "
                               f"{problem.violation(qdot, scale):.3g}")
         # Round-off outside the boxes (<= ACCEPT_VIOLATION) is clipped so limits hold exactly.
         return np.minimum(np.maximum(qdot, problem.lower), problem.upper), scale

@@ -10,8 +10,10 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import daqp
 import numpy as np
 import pytest
+import qpsolvers
 from scipy.optimize import linprog, lsq_linear
 
 from hydroarm_control.kinematic_loop import run_circle
@@ -21,10 +23,10 @@ from hydroarm_control.resolution import ResolutionParams, Resolver, get_method, 
 from hydroarm_control.resolution.flow_lp import braking_speed
 from hydroarm_control.resolution.optimal import (
     OptimalMethod,
-    QPSolution,
     SolverError,
     flow_lower_bound,
     flow_lower_bound_solution,
+    solve_qp,
     step_problem,
 )
 
@@ -260,25 +262,23 @@ def test_demand_before_is_the_pseudo_inverse_demand(arm, params) -> None:
 # ---- fallback and determinism ------------------------------------------------------------------
 
 
-@dataclasses.dataclass(frozen=True)
-class BrokenBackend:
-    name: str = "daqp"
-
-    def solve(self, m, *, primal_start, max_iterations) -> QPSolution:
-        raise SolverError("forced failure")
+def broken_solver(problem: qpsolvers.Problem, **kwargs: object) -> qpsolvers.Solution:
+    raise RuntimeError("forced failure")  # a foreign error: the boundary must wrap it
 
 
-@dataclasses.dataclass(frozen=True)
-class NaNBackend:
-    name: str = "daqp"
-
-    def solve(self, m, *, primal_start, max_iterations) -> QPSolution:
-        return QPSolution(x=np.full(m.gradient.shape[0], np.nan), iterations=1)
+def nan_solver(problem: qpsolvers.Problem, **kwargs: object) -> qpsolvers.Solution:
+    sol = qpsolvers.Solution(problem)
+    sol.found, sol.x = True, np.full(problem.q.shape[0], np.nan)
+    return sol
 
 
-@pytest.mark.parametrize("backend", [BrokenBackend(), NaNBackend()])
-def test_solver_failure_falls_back_to_the_paper_method(arm, params, backend) -> None:
-    method = OptimalMethod(backends={"daqp": backend})
+def not_found_solver(problem: qpsolvers.Problem, **kwargs: object) -> qpsolvers.Solution:
+    return qpsolvers.Solution(problem)  # found = None: no point
+
+
+@pytest.mark.parametrize("solver", [broken_solver, nan_solver, not_found_solver])
+def test_solver_failure_falls_back_to_the_paper_method(arm, params, solver) -> None:
+    method = OptimalMethod(qp_solve=solver)
     paper = get_method("anti_saturation_flow_optimization")
     for q, xdot, prev in random_states(arm, 20, seed=9):
         res = method.solve(arm, q, xdot, params, prev)
@@ -286,6 +286,46 @@ def test_solver_failure_falls_back_to_the_paper_method(arm, params, backend) -> 
         assert res.fallback and res.method == "optimal"
         np.testing.assert_array_equal(res.qdot, ref.qdot)
         assert np.all(np.isfinite(res.qdot))
+
+
+def test_an_unknown_solver_name_is_a_solver_error_not_a_crash(arm, params) -> None:
+    problem = step_problem(arm, np.radians([0, -30, 0, 60, 0, 0, 0]), np.array([0, 0.2, 0]),
+                           params)
+    with pytest.raises(SolverError, match="unknown QP solver 'osqp'.*available: daqp"):
+        solve_qp(problem.matrices(), "osqp", primal_start=None, max_iterations=10)
+
+
+def test_the_qp_boundary_passes_the_configured_settings_and_the_warm_start(arm, params) -> None:
+    """qpsolvers gets the problem of `step_problem`, the config's solver and its settings."""
+    seen: list[dict[str, object]] = []
+
+    def spy(problem: qpsolvers.Problem, **kwargs: object) -> qpsolvers.Solution:
+        seen.append({"problem": problem, **kwargs})
+        return qpsolvers.solve_problem(problem, **kwargs)
+
+    q, xdot, prev = next(iter(random_states(arm, 1, seed=4)))
+    res = OptimalMethod(qp_solve=spy).solve(arm, q, xdot, params, prev)
+    assert not res.fallback and len(seen) == 1
+    call = seen[0]
+    assert call["solver"] == "daqp" and call["iter_limit"] == params.optimal.max_iterations
+    assert call["eps_prox"] == -1.0 and call["primal_tol"] == 1e-10
+    problem = step_problem(arm, q, xdot, params, prev)
+    m = problem.matrices()
+    np.testing.assert_array_equal(call["problem"].A, m.a_eq)
+    np.testing.assert_array_equal(call["problem"].G, m.c_ineq)
+    np.testing.assert_array_equal(call["initvals"], problem.split(prev, 1.0))
+    # the answer is the same as DAQP's own, called directly on the stacked problem
+    nx, n_eq = m.gradient.shape[0], m.a_eq.shape[0]
+    a = np.vstack([m.a_eq, m.c_ineq])
+    upper = np.concatenate([m.ub, m.b_eq, m.c_max])
+    lower = np.concatenate([m.lb, m.b_eq, np.full(m.c_max.shape[0], -1e30)])
+    sense = np.zeros(upper.shape[0], dtype=np.int32)
+    sense[nx:nx + n_eq] = 5
+    x, _, flag, _ = daqp.solve(m.hessian, m.gradient, a, upper, lower, sense, eps_prox=-1.0,
+                               primal_tol=1e-10, primal_start=problem.split(prev, 1.0))
+    assert flag == 1
+    np.testing.assert_allclose(res.qdot, np.clip(x[:7] - x[7:14], problem.lower, problem.upper),
+                               rtol=0, atol=1e-12)
 
 
 def test_iteration_cap_and_time_budget_fall_back_and_are_counted(arm, params) -> None:
