@@ -108,3 +108,41 @@ def test_a_missing_or_broken_file_is_a_config_error(tmp_path) -> None:
     bad.write_text("arm: [unclosed\n", encoding="utf-8")
     with pytest.raises(ConfigError, match="valid YAML"):
         load_config(bad)
+
+
+@pytest.mark.parametrize(("q_f", "q_leak", "q_max", "ok"), [
+    (25.0, 0.5, 26.5, True), (26.0, 0.5, 26.5, True), (26.0, 0.6, 26.5, False),
+    (15.0, 0.5, 17.0, True), (16.6, 0.5, 17.0, False),
+])
+def test_the_flow_threshold_check_is_q_f_plus_q_leak_at_most_q_max(
+        tmp_path, q_f, q_leak, q_max, ok) -> None:
+    """Eq 20's Q_f cannot promise more than the pump gives: Q_f + Q_l <= Q_max (one check for
+    the YAML and flow_optimizer's parameters, `flow_threshold_problem`)."""
+    from hydroarm_control.model.config import flow_threshold_problem
+
+    problem = flow_threshold_problem(q_f, q_leak, q_max)
+    assert (problem is None) == ok
+    data = copy.deepcopy(SHIPPED)
+    data["hydraulics"].update(q_f_lpm=q_f, q_leak_lpm=q_leak, q_max_lpm=q_max)
+    if ok:
+        cfg = load_config(write(tmp_path, data))
+        assert cfg.hydraulics.q_f + cfg.hydraulics.q_leak <= cfg.hydraulics.q_max * (1 + 1e-15)
+        return
+    assert f"<= q_max_lpm ({q_max})" in problem
+    with pytest.raises(ConfigError) as err:
+        load_config(write(tmp_path, data))
+    assert err.value.key == "hydraulics.q_f_lpm" and err.value.expected == problem
+
+
+def test_the_config_circle_is_the_eq_36_target_path(tmp_path) -> None:
+    """planner.circle is read into the one circle record, whose point(t) is eq 36 written out."""
+    from hydroarm_control.planning.planner import CircleTarget
+
+    data = copy.deepcopy(SHIPPED)
+    data["planner"]["circle"].update(center_m=[0.1, 1.2, 1.3], radius_m=0.3, omega_rad_s=0.9)
+    cfg = load_config(write(tmp_path, data))
+    circle = CircleTarget.from_config(cfg.planner)
+    assert isinstance(cfg.planner.circle, CircleTarget) and circle == cfg.planner.circle
+    for t in (0.0, 0.7, 3.1, 12.0):
+        want = [0.1, 1.2 + 0.3 * math.cos(0.9 * t), 1.3 + 0.3 * math.sin(0.9 * t)]
+        assert circle.point(t).tolist() == pytest.approx(want, rel=1e-15, abs=1e-15)

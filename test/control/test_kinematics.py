@@ -103,3 +103,18 @@ def test_kinematics_returns_position_and_jacobian_of_the_same_q(arm) -> None:
         kin = arm.kinematics(q)
         np.testing.assert_allclose(kin.position, dh_forward(q)[:3, 3], atol=1e-12)
         np.testing.assert_allclose(kin.jacobian, arm.position_jacobian(q), atol=1e-15)
+
+
+def test_the_hot_path_jacobian_is_the_position_jacobian_and_fk_moves_with_it(arm) -> None:
+    """`task_jacobian` (validated q, what the methods use) is the one Jacobian: equal to the
+    checked `position_jacobian` and to central differences of the DH product."""
+    h = 1e-6
+    for q in random_poses(30, seed=14):
+        jac = arm.task_jacobian(np.asarray(q, dtype=float))
+        np.testing.assert_array_equal(jac, arm.position_jacobian(q))
+        fd = np.column_stack([(dh_forward(q + h * e)[:3, 3] - dh_forward(q - h * e)[:3, 3])
+                              / (2 * h) for e in np.eye(7)])
+        np.testing.assert_allclose(jac, fd, atol=1e-8)
+        # the tool placement it leaves in pin_data is the one of q (kinematics reads it)
+        np.testing.assert_allclose(arm.pin_data.oMf[arm.tool_frame_id].translation,
+                                   dh_forward(q)[:3, 3], atol=1e-12)
