@@ -63,5 +63,6 @@ setup(
     maintainer_email="hydroarm@example.com",
     description="Anti-saturation flow optimisation for a redundant hydraulic manipulator (ROS 2).",
     license="Apache-2.0",
-    entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
+    entry_points={"console_scripts": [f"{name} = {target}"
+                                      for name, target in EXECUTABLES.items()]},
 )

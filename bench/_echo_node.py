@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import sys
 
-import rclpy  # noqa: TID251  (a benchmark helper node)
+import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node  # noqa: TID251
+from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydroarm_msgs_py import qos

@@ -71,7 +71,7 @@ def _joint_rows(t_ns: np.ndarray, names: Sequence[str], arrays: Sequence[np.ndar
     template = encode.joint_state(0, names, *fill)
     layout = _joint_layout(template)
     patches = [(4, _stamp_block(t_ns))]
-    for (off, count), a in zip(layout.arrays, arrays):
+    for (off, count), a in zip(layout.arrays, arrays, strict=True):
         if a is not None and count:
             patches.append((off, np.ascontiguousarray(a, "<f8").view(np.uint8)))
     return _rows(template, patches)
@@ -115,7 +115,8 @@ def generate(path: Path, minutes: float) -> int:
     p = contract.DEFAULT_PREFIX
     chamber_names = [f"{j}/{s}" for j in JOINTS for s in ("a", "b")]
     per_topic: dict[str, tuple[str, list[bytes]]] = {
-        tp.joint_states: ("sensor_msgs/msg/JointState", _joint_rows(t_ns, JOINTS, [q, qdot, qdot])),
+        tp.joint_states: ("sensor_msgs/msg/JointState",
+                          _joint_rows(t_ns, JOINTS, [q, qdot, qdot])),
         tp.joint_setpoint: ("sensor_msgs/msg/JointState",
                             _joint_rows(t_ns, JOINTS, [q, qdot, None])),
         contract.VALVE_COMMAND.resolve(p): ("sensor_msgs/msg/JointState",
@@ -199,7 +200,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         def stats(xs: list[float]) -> str:
             med = statistics.median(xs)
             p99 = float(np.percentile(xs, 99))
-            return f"median {med * 1e3:8.1f} ms ({n_short / med:9.0f} msg/s), p99 {p99 * 1e3:8.1f} ms"
+            return (f"median {med * 1e3:8.1f} ms ({n_short / med:9.0f} msg/s), "
+                    f"p99 {p99 * 1e3:8.1f} ms")
 
         print(f"short bag: {SHORT_MINUTES:g} min at {RATE_HZ} Hz, {n_short} analysed messages, "
               f"{args.reps} repetitions")

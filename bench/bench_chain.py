@@ -40,7 +40,7 @@ def _pcts(values: list[float]) -> str:
 
 class _Driver:
     def __init__(self, gc_outside_step: bool, method: str = "flow_optimization") -> None:
-        import rclpy  # noqa: TID251
+        import rclpy
         from rclpy.context import Context
         from rclpy.parameter import Parameter
 

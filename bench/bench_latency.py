@@ -55,9 +55,9 @@ def _env(domain: int) -> dict[str, str]:
 
 def _quiet_domain() -> int:
     """A ROS_DOMAIN_ID in 1..100 where nobody else on this machine talks (loopback only)."""
-    import rclpy  # noqa: TID251
+    import rclpy
     from rclpy.context import Context
-    from rclpy.node import Node  # noqa: TID251
+    from rclpy.node import Node
 
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     start = os.getpid() * 11
@@ -120,11 +120,11 @@ class _Client:
     """Publishes stamped inputs, times the replies by stamp (rclpy on its own thread)."""
 
     def __init__(self, domain: int) -> None:
-        import rclpy  # noqa: TID251
+        import rclpy
         from geometry_msgs.msg import PointStamped
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node  # noqa: TID251
+        from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
         from hydroarm_control.model import ArmModel

@@ -201,7 +201,7 @@ def compare_candidates(model: ArmModel, run: CircleRun, params: ResolutionParams
              f"(reference)"]
     for name, solve in _candidates().items():
         times, fails, gap = [], 0, 0.0
-        for p, ref in zip(problems, reference):
+        for p, ref in zip(problems, reference, strict=True):
             m = p.matrices()
             t0 = time.perf_counter()
             try:
@@ -235,9 +235,9 @@ def goals(model: ArmModel) -> list[str]:
     pinv = run_circle(model, "pseudo_inverse", params=params, config=cfg, duration=DURATION)
     opt = run_circle(model, "optimal", params=params, config=cfg, duration=DURATION)
     bound_pinv = float(np.mean([flow_lower_bound(model, q, x, params)
-                                for q, x in zip(pinv.q[:-1], pinv.xdot_command)]))
+                                for q, x in zip(pinv.q[:-1], pinv.xdot_command, strict=True)]))
     bound_opt = float(np.mean([flow_lower_bound(model, q, x, params)
-                               for q, x in zip(opt.q[:-1], opt.xdot_command)]))
+                               for q, x in zip(opt.q[:-1], opt.xdot_command, strict=True)]))
     q_pi, q_op = pinv.average_demand_flow, opt.average_demand_flow
     red = 1.0 - q_op / q_pi
     cap_pinv = (q_pi - q_op) / (q_pi - bound_pinv)

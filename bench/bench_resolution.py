@@ -46,7 +46,7 @@ class NumpyDhReference:
         t = np.eye(4)
         origins = [t[:3, 3].copy()]
         axes = [t[:3, 2].copy()]
-        for th, d, a, al in zip(q + self.offset, self.d, self.a, self.alpha):
+        for th, d, a, al in zip(q + self.offset, self.d, self.a, self.alpha, strict=True):
             ct, st, ca, sa = math.cos(th), math.sin(th), math.cos(al), math.sin(al)
             t = t @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
                               [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]])

@@ -701,7 +701,7 @@ class FlowEstimate(_Record):
     def to_msg(self, name: str = "flow_estimate") -> DiagnosticArray:
         items: list[tuple[str, object]] = [(k, getattr(self, k)) for k in FLOW_ESTIMATE_KEYS]
         items += [(JOINT_FLOW_PREFIX + n, float(q)) for n, q in
-                  zip(self.joint_names, self.joint_flows)]
+                  zip(self.joint_names, self.joint_flows, strict=True)]
         level = DiagnosticStatus.WARN if self.saturated else DiagnosticStatus.OK
         lpm = 60_000.0
         message = (f"{self.method}: demand {self.demand_flow_before * lpm:.2f} -> "

@@ -20,7 +20,7 @@ effort, which matches.
 
 from __future__ import annotations
 
-from rclpy.qos import (  # noqa: TID251  (QoS profiles are this module's job)
+from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
     QoSProfile,

@@ -14,7 +14,8 @@ os.environ.update(ros_environment())
 
 @pytest.fixture(scope="session")
 def arm():
-    """The arm built from the shipped config (one per test session; do not share across threads)."""
+    """The arm built from the shipped config (one per test session; do not share across
+    threads)."""
     from hydroarm_control.model import ArmModel
 
     return ArmModel.from_config()

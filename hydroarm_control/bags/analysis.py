@@ -115,7 +115,8 @@ class Window:
             start = float(a) if a.strip() else None
             end = float(b) if b.strip() else None
         except ValueError:
-            raise BagError(f"window {text!r} must look like START:END in seconds, e.g. 10:40") from None
+            raise BagError(f"window {text!r} must look like START:END in seconds, "
+                           "e.g. 10:40") from None
         return cls._checked(start, end)
 
     @classmethod
@@ -250,7 +251,8 @@ def _load(bag: Bag, model: ArmModel | None, prefix: str | None,
     hps = values(tp.hps_values) or diag(tp.hps_state)
     fe_diag = diag(tp.flow_estimate)
     fe = values(tp.flow_values) or fe_diag
-    cmd = decode_stamped_doubles(*raw[tp.ee_velocity_cmd], 6) if tp.ee_velocity_cmd in raw else None
+    cmd = (decode_stamped_doubles(*raw[tp.ee_velocity_cmd], 6) if tp.ee_velocity_cmd in raw
+           else None)
     tgt = decode_stamped_doubles(*raw[tp.target_point], 3) if tp.target_point in raw else None
 
     firsts = [int(s[0]) for s in (js.time_ns, sp.time_ns if sp else None,
@@ -373,7 +375,8 @@ def format_value(value: float | None, digits: int = 2) -> str:
     return f"{value:.{digits}f}"
 
 
-def _avg_peak(t: FloatArray, y: FloatArray, mask: NDArray[np.bool_]) -> tuple[float | None, float | None]:
+def _avg_peak(t: FloatArray, y: FloatArray, mask: NDArray[np.bool_]
+              ) -> tuple[float | None, float | None]:
     tt, yy = t[mask], y[mask]
     ok = np.isfinite(yy)
     if ok.sum() == 0:
@@ -463,7 +466,7 @@ def lower_bound_average(run: RunData, model: ArmModel, window: Window, *, sample
         idx = idx[np.linspace(0, len(idx) - 1, samples).round().astype(int)]
     state_idx = np.searchsorted(run.t_state, run.t_cmd[idx], side="right") - 1
     values, times, failures = [], [], 0
-    for n, (i, j) in enumerate(zip(idx, state_idx)):
+    for n, (i, j) in enumerate(zip(idx, state_idx, strict=True)):
         if j < 0:
             continue
         q, xdot = run.q[j], run.xdot_cmd[i]
@@ -595,7 +598,8 @@ def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[
         for k in ("saturated_time_s", "compute_time_mean_ms", "compute_time_p99_ms",
                   "fallback_steps"):
             v[k] = None
-        notes.append("no flow_estimate in the window: demand flow, saturation and timing unavailable")
+        notes.append("no flow_estimate in the window: demand flow, saturation and timing "
+                     "unavailable")
 
     v["avg_flow_lower_bound_lpm"] = v["possible_reduction_share_pct"] = None
     if lower_bound:

@@ -84,7 +84,7 @@ class ComparisonTable:
 
     def headers(self) -> list[str]:
         cols = ["metric"]
-        for i, (run, method) in enumerate(zip(self.runs, self.methods)):
+        for i, (run, method) in enumerate(zip(self.runs, self.methods, strict=True)):
             cols.append(f"{method} ({run})" if method != run else run)
             if i != self.baseline:
                 cols.append(f"vs {self.methods[self.baseline]}")
@@ -109,8 +109,9 @@ class ComparisonTable:
         rows = [self.headers()] + self.cells()
         widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
         fmt = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w)  # noqa: E731
-                                   for i, (c, w) in enumerate(zip(r, widths)))
-        lines = [f"window {self.window}; % vs {self.methods[self.baseline]} ({self.runs[self.baseline]})",
+                                   for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+        base = self.baseline
+        lines = [f"window {self.window}; % vs {self.methods[base]} ({self.runs[base]})",
                  fmt(rows[0]), "  ".join("-" * w for w in widths)]
         lines += [fmt(r) for r in rows[1:]]
         return "\n".join(lines)

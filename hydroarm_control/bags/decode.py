@@ -130,7 +130,7 @@ class JointStateBatch:
             block = block.reshape(len(fast_idx), size)
             idx = np.asarray(fast_idx)
             same = np.ones(len(fast_idx), bool)
-            for co, (_, count) in zip(layout.count_offsets, layout.arrays):
+            for co, (_, count) in zip(layout.count_offsets, layout.arrays, strict=True):
                 same &= block[:, co:co + 4].copy().view("<u4")[:, 0] == count
             if not same.all():  # same size and names but other array lengths: decode those alone
                 slow_idx.extend(idx[~same].tolist())

@@ -429,7 +429,7 @@ class DiagnosticSeries:
             if row_keys is None or not rows:
                 return
             seen: set[bytes] = set()
-            for j, values in enumerate(zip(*rows)):
+            for j, values in enumerate(zip(*rows, strict=True)):
                 key = row_keys[j]
                 if key in seen:
                     continue  # the first status holding a key wins
@@ -475,7 +475,8 @@ class DiagnosticSeries:
         if col is None:
             return np.full(len(self), np.nan)
         try:
-            return np.array([b"nan" if v is None else v for v in col], dtype="S").astype(np.float64)
+            return np.array([b"nan" if v is None else v for v in col],
+                            dtype="S").astype(np.float64)
         except ValueError:
             out = np.full(len(col), np.nan)
             for i, v in enumerate(col):

@@ -221,8 +221,9 @@ class BagWriter:
         t = int(log_time_ns)
         count = self._counts[channel]
         try:
+            publish = t if publish_time_ns is None else int(publish_time_ns)
             self._mcap.add_message(channel_id=channel, log_time=t, data=bytes(data),
-                                   publish_time=t if publish_time_ns is None else int(publish_time_ns),
+                                   publish_time=publish,
                                    sequence=count)
         except OSError as err:
             raise self._fail("cannot write", err) from err

@@ -47,7 +47,8 @@ class Check:
 
     @property
     def line(self) -> str:
-        return f"{'PASS' if self.passed else 'FAIL'}  [{self.protocol}] {self.claim}: {self.detail}"
+        verdict = "PASS" if self.passed else "FAIL"
+        return f"{verdict}  [{self.protocol}] {self.claim}: {self.detail}"
 
 
 def _lpm(x: float) -> str:
@@ -217,7 +218,8 @@ def _common_optimal_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> lis
            f"largest excursion past a limit {math.degrees(opt.limit_violation):.3f} deg, "
            f"smallest margin {math.degrees(opt.min_limit_margin):.2f} deg", "issue 7", "optimal")
     if pi is not None:
-        _check(out, protocol, "optimal: largest joint velocity step no larger than pseudo_inverse's",
+        _check(out, protocol,
+               "optimal: largest joint velocity step no larger than pseudo_inverse's",
                opt.max_velocity_step <= pi.max_velocity_step,
                f"{math.degrees(opt.max_velocity_step):.3f} vs "
                f"{math.degrees(pi.max_velocity_step):.3f} deg/s per step", "issue 7", "optimal")

@@ -13,8 +13,8 @@ then per protocol the `hydroarm-bag compare` table with the paper's figures besi
 PASS/FAIL line of every expected direction, and writes report.md with the plot command's
 figures next to it. Then (not with --quick or --no-suites) the held-out task suite and the
 assumption sensitivity study, in process on all cores (`suite.py`, `study.py`), whose
-sections go into the same report. Exit code: 0 when every run completed and the report was written (1 when a
-run failed, 2 on a bad protocol file, 3 with --strict when a check FAILs).
+sections go into the same report. Exit code: 0 when every run completed and the report was
+written (1 when a run failed, 2 on a bad protocol file, 3 with --strict when a check FAILs).
 """
 
 from __future__ import annotations
@@ -229,7 +229,8 @@ def command(argv: Sequence[str] | None = None) -> int:
         run_counters=counters,
         assumptions=tuple(assumptions()), pid_assumed=tuple(pid_assumptions()),
         commit=_git_commit(),
-        machine=f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+        machine=(f"{platform.machine()}, {os.cpu_count()} cores, "
+                 f"Python {platform.python_version()}"))
     path = write_report(job, args.out)
     checks_all = [c for r in reports for c in r.checks]
     failed = [c for c in checks_all if not c.passed]

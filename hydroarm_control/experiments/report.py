@@ -77,7 +77,8 @@ DISPLAY: Mapping[str, Display] = {
 # separately; these are the known modelling differences behind the sizes.
 CAUSES: Mapping[str, str] = {
     "flow": (
-        "Absolute flows and energy scale with how fast the endpoint actually moves (the eq 37 gain "
+        "Absolute flows and energy scale with how fast the endpoint actually moves "
+        "(the eq 37 gain "
         "k_v and its speed cap are not in the paper), with the joint distribution the PID loops "
         "realise, and with Q_l and valve leakage (assumed). How much flow optimisation saves "
         "depends on the eq 30 gain k and the eq 34 gain k_m, which the paper does not give "
@@ -305,7 +306,8 @@ def _optimal_section(job: JobReport) -> str:
                          "n/a" if not math.isfinite(won) else f"{100 * won:.1f} %"])
         out += ["### Speed won back under saturation", "",
                 f"(v_method - v_anti_saturation) / (v_unsaturated - v_anti_saturation) with "
-                f"v_anti_saturation = {fmt(aso.mean_endpoint_speed, 'mean_endpoint_speed')} mm/s and "
+                f"v_anti_saturation = {fmt(aso.mean_endpoint_speed, 'mean_endpoint_speed')} "
+                f"mm/s and "
                 f"v_unsaturated = {fmt(unl.mean_endpoint_speed, 'mean_endpoint_speed')} mm/s "
                 f"(run `{unl.run}`, Q_max {unl.q_max / LPM:.1f} L/min).", "",
                 _table(["protocol", "run", "avg endpoint speed [mm/s]", "speed won back"], rows),
@@ -367,9 +369,11 @@ def _protocol_section(pr: ProtocolReport, job: JobReport) -> str:
     out = [f"## {p.title}" + (" (quick)" if p.is_quick else ""), "",
            f"Q_max {p.q_max / LPM:.1f} L/min, Q_f {p.q_f / LPM:.1f} L/min, "
            f"{p.supply_pressure / 1e6:.0f} MPa; circle eq 36 centre {tuple(p.center)} m, "
-           f"R {p.radius} m, w {p.omega} rad/s; start {tuple(round(math.degrees(v)) for v in p.start_joints)} deg; "
+           f"R {p.radius} m, w {p.omega} rad/s; "
+           f"start {tuple(round(math.degrees(v)) for v in p.start_joints)} deg; "
            f"algorithm {p.algorithm_start:g}-{p.algorithm_end:g} s, metrics over "
-           f"{p.analysis_window[0]:g}-{p.analysis_window[1]:g} s; paths compared with `{ref}` over "
+           f"{p.analysis_window[0]:g}-{p.analysis_window[1]:g} s; "
+           f"paths compared with `{ref}` over "
            f"the stable period {p.path_window[0]:g}-{p.path_window[1]:g} s; "
            f"endpoint speeds and directions after a {p.motion_filter:g} s mean filter "
            "(`motion_filter_s`). "

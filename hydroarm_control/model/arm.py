@@ -65,7 +65,8 @@ class ArmModel:
         # Pinocchio orders joints as the URDF tree; ours is a chain in config order.
         pin_names = [self.pin_model.names[i] for i in range(1, self.pin_model.njoints)]
         if pin_names != list(self.joint_names):
-            raise InputError(f"URDF joint order {pin_names} differs from config {self.joint_names}")
+            raise InputError(f"URDF joint order {pin_names} differs from config "
+                             f"{self.joint_names}")
 
     @classmethod
     def from_config(cls, path: str | os.PathLike[str] | None = None) -> ArmModel:
@@ -102,7 +103,8 @@ class ArmModel:
         return jac[:3]
 
     def kinematics(self, q: object) -> Kinematics:
-        """Tool position and position Jacobian from one forward pass (what a control step needs)."""
+        """Tool position and position Jacobian from one forward pass (what a control step
+        needs)."""
         jac = self.task_jacobian(self.check_q(q))
         pos = self.pin_data.oMf[self.tool_frame_id].translation.copy()
         return Kinematics(position=pos, jacobian=jac.copy())

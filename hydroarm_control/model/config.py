@@ -1,8 +1,9 @@
 """Load and validate `config/hydroarm.yaml` once into frozen, typed, SI objects.
 
 The YAML keeps the paper's units (mm, degrees, cm, cm^2, cm^3/deg, L/min, MPa) with the unit in
-every key name; everything here is SI (m, rad, m^2, m^3/rad, m^3/s, Pa). A missing key, a wrong type
-or an out-of-range value raises `ConfigError` naming the dotted key, the value and what was expected.
+every key name; everything here is SI (m, rad, m^2, m^3/rad, m^3/s, Pa). A missing key, a wrong
+type or an out-of-range value raises `ConfigError` naming the dotted key, the value and what was
+expected.
 
 `Section` is the small reader every other config file of hydroarm (simulator, nodes, bridge,
 experiments) uses too, so all of them fail the same clear way.
@@ -86,7 +87,8 @@ class Section:
         hi_open: bool = False,
     ) -> float:
         value = self.raw(name, default)
-        return _check_number(value, lo, hi, lo_open, hi_open, lambda exp: self.error(name, value, exp))
+        return _check_number(value, lo, hi, lo_open, hi_open,
+                             lambda exp: self.error(name, value, exp))
 
     def numbers(
         self,
@@ -101,7 +103,8 @@ class Section:
         out = []
         for v in values:
             out.append(
-                _check_number(v, lo, hi, lo_open, False, lambda exp, v=v: self.error(name, values, exp))
+                _check_number(v, lo, hi, lo_open, False,
+                              lambda exp, v=v: self.error(name, values, exp))
             )
         return tuple(out)
 
@@ -138,9 +141,11 @@ def _check_number(value: object, lo: float | None, hi: float | None, lo_open: bo
     if not math.isfinite(x):
         raise err("a finite number")
     if lo is not None and (x < lo or (lo_open and x == lo)):
-        raise err(f"a number {'>' if lo_open else '>='} {lo}" + (f" and <= {hi}" if hi is not None else ""))
+        raise err(f"a number {'>' if lo_open else '>='} {lo}"
+                  + (f" and <= {hi}" if hi is not None else ""))
     if hi is not None and (x > hi or (hi_open and x == hi)):
-        raise err(f"a number {'<' if hi_open else '<='} {hi}" + (f" and >= {lo}" if lo is not None else ""))
+        raise err(f"a number {'<' if hi_open else '<='} {hi}"
+                  + (f" and >= {lo}" if lo is not None else ""))
     return x
 
 
@@ -423,7 +428,7 @@ def _parse_joints(arm: Section) -> tuple[JointConfig, ...]:
     if not all(math.isfinite(a) for a in alims):
         raise arm.error("acceleration_limits_deg_s2", list(alims), "finite numbers > 0")
     joints = []
-    for row, vlim, alim in zip(rows, vlims, alims):
+    for row, vlim, alim in zip(rows, vlims, alims, strict=True):
         lo, hi = row.numbers("limits_deg", 2, lo=-360.0, hi=360.0)
         if not lo < hi:
             raise row.error("limits_deg", [lo, hi], "[lower, upper] with lower < upper")
@@ -450,7 +455,7 @@ def _parse_joints(arm: Section) -> tuple[JointConfig, ...]:
 def _parse_cylinders(root: Section, names: list[str]) -> tuple[CylinderConfig, ...]:
     rows = root.sections("cylinders", N_JOINTS)
     out = []
-    for name, row in zip(names, rows):
+    for name, row in zip(names, rows, strict=True):
         joint = row.string("joint")
         if joint != name:
             raise row.error("joint", joint, f"{name} (cylinders are listed in joint order)")
@@ -474,7 +479,7 @@ def _parse_pid(sec: Section, names: list[str]) -> PidConfig:
     units = sec.string("units", choices=("percent_per_degree", "per_radian"))
     rows = sec.sections("gains", N_JOINTS)
     gains = []
-    for name, row in zip(names, rows):
+    for name, row in zip(names, rows, strict=True):
         joint = row.string("joint")
         if joint != name:
             raise row.error("joint", joint, f"{name} (gains are listed in joint order)")

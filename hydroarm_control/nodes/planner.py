@@ -64,7 +64,8 @@ def parameter_specs() -> list[ParamSpec]:
     return [
         PREFIX_SPEC,
         ParamSpec("control_period_s", p.control_period,
-                  "Nominal control period [s] (the paper's 10 ms); the planner runs on joint-state "
+                  "Nominal control period [s] (the paper's 10 ms); "
+                  "the planner runs on joint-state "
                   "events, this sets the default target freshness.", lo=1e-4, hi=1.0),
         ParamSpec("k_v", p.k_v, "Eq 37 gain k_v [1/s].", lo=1e-6, hi=1000.0),
         ParamSpec("max_speed_m_s", p.max_speed, "Endpoint speed limit [m/s] on eq 37 and teleop.",

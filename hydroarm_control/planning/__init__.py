@@ -1,4 +1,5 @@
-"""Target and endpoint-velocity generation: the circle of eq 36 and the potential field of eq 37."""
+"""Target and endpoint-velocity generation: the circle of eq 36 and the potential field of
+eq 37."""
 
 from hydroarm_control.planning.planner import CircleTarget, PotentialFieldPlanner
 

@@ -300,7 +300,8 @@ def flow_lower_bound_solution(model: ArmModel, q: object, xdot: object,
     n = problem.n
     cost = np.concatenate([problem.g_plus, problem.g_minus])
     a_eq = np.hstack([problem.jacobian, -problem.jacobian])
-    bounds = list(zip(np.zeros(2 * n), np.concatenate([problem.upper, -problem.lower])))
+    bounds = list(zip(np.zeros(2 * n), np.concatenate([problem.upper, -problem.lower]),
+                      strict=True))
     scale = 1.0
     res = linprog(cost, A_eq=a_eq, b_eq=xv, bounds=bounds, method="highs")
     if res.status == 2:  # infeasible at s = 1: maximise s, then minimise the flow at s*
@@ -318,7 +319,8 @@ def _largest_scale(problem: FlowProblem) -> float:
     cost = np.zeros(2 * n + 1)
     cost[-1] = -1.0
     a_eq = np.hstack([problem.jacobian, -problem.jacobian, -problem.xdot.reshape(3, 1)])
-    bounds = list(zip(np.zeros(2 * n + 1), np.concatenate([problem.upper, -problem.lower, [1.0]])))
+    bounds = list(zip(np.zeros(2 * n + 1),
+                      np.concatenate([problem.upper, -problem.lower, [1.0]]), strict=True))
     res = linprog(cost, A_eq=a_eq, b_eq=np.zeros(3), bounds=bounds, method="highs")
     if res.status != 0:
         raise SolverError(f"largest-scale LP failed: {res.message}")

@@ -87,7 +87,8 @@ class Resolver:
     """Stateful resolver for control loops: remembers the last commanded q_dot (warm start,
     smoothing) and lets the method change at run time."""
 
-    def __init__(self, model: ArmModel, method: str, params: ResolutionParams | None = None) -> None:
+    def __init__(self, model: ArmModel, method: str, params: ResolutionParams | None = None
+                 ) -> None:
         self.model = model
         self.params = params if params is not None else ResolutionParams.from_config(model.config)
         self._method = get_method(method)

@@ -139,7 +139,8 @@ def write_run(path: Path, run: Run) -> Path:
             if run.demand_after is not None:
                 before = run.demand_before if run.demand_before is not None else run.demand_after
                 sat = run.saturated if run.saturated is not None else np.zeros(len(run.t), bool)
-                ct = run.compute_time if run.compute_time is not None else np.full(len(run.t), 1e-3)
+                ct = (run.compute_time if run.compute_time is not None
+                      else np.full(len(run.t), 1e-3))
                 fe: dict[str, object] = {
                     "method": run.method, "demand_flow_before": before[i],
                     "demand_flow_after": run.demand_after[i], "q_f": 25 * LPM,

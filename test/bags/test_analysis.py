@@ -20,7 +20,8 @@ P0 = np.array([0.0, 1.2, 1.25])  # a reachable point in the x = 0 plane (Section
 
 
 def line(start: np.ndarray, direction_deg: float, speed: float):  # type: ignore[no-untyped-def]
-    d = np.array([0.0, math.cos(math.radians(direction_deg)), math.sin(math.radians(direction_deg))])
+    rad = math.radians(direction_deg)
+    d = np.array([0.0, math.cos(rad), math.sin(rad)])
     return lambda t: start[None, :] + speed * t[:, None] * d[None, :]
 
 
@@ -164,7 +165,8 @@ def test_compare_reports_percent_against_the_baseline(tmp_path):
                                                        method="flow_optimization"))
     table = compare([slow, fast], lower_bound=False)
     assert table.methods == ("pseudo_inverse", "flow_optimization")
-    assert table.percent("avg_system_flow_lpm", "flow_optimization") == pytest.approx(-9.498, abs=1e-3)
+    assert table.percent("avg_system_flow_lpm", "flow_optimization") == pytest.approx(
+        -9.498, abs=1e-3)
     assert table.percent("energy_kj", 1) == pytest.approx(-9.498, abs=1e-3)
     text = table.to_text()
     assert "-9.50 %" in text and "average system flow [L/min]" in text

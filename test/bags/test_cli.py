@@ -23,7 +23,8 @@ def bags(tmp_path_factory):  # type: ignore[no-untyped-def]
     d = tmp_path_factory.mktemp("cli")
     t = np.arange(0, 20 + DT / 2, DT)
     runs = {}
-    for name, flow, method in (("pinv", 15.0, "pseudo_inverse"), ("fo", 13.5, "flow_optimization")):
+    for name, flow, method in (("pinv", 15.0, "pseudo_inverse"),
+                               ("fo", 13.5, "flow_optimization")):
         run = syn.still_run(t, pump_flow=np.full(len(t), flow * syn.LPM),
                             demand_after=np.full(len(t), flow * syn.LPM),
                             setpoint_qdot=np.zeros((len(t), 7)), method=method,

@@ -15,7 +15,8 @@ from test.bags import synthetic as syn
 TS = typestore()
 
 
-def _random_joint_state(rng: np.random.Generator, names: list[str], frame: str) -> tuple[object, bytes]:
+def _random_joint_state(rng: np.random.Generator, names: list[str], frame: str
+                        ) -> tuple[object, bytes]:
     n = len(names)
     counts = [n if rng.random() < 0.8 else 0 for _ in range(3)]
     t_ns = int(rng.integers(0, 2**40))
@@ -36,7 +37,7 @@ def test_joint_state_batch_matches_rosbags_on_mixed_layouts():
         raws.append(raw)
     batch = JointStateBatch.decode(raws)
     assert batch.names == tuple(names)
-    for i, msg in enumerate(msgs):
+    for i in range(len(msgs)):
         ref = TS.deserialize_cdr(raws[i], "sensor_msgs/msg/JointState")
         assert batch.stamp[i] == ref.header.stamp.sec * 10**9 + ref.header.stamp.nanosec
         for field, got in (("position", batch.position), ("velocity", batch.velocity),
@@ -73,7 +74,7 @@ def test_diagnostic_decoder_matches_rosbags_with_several_statuses():
         got = decode_diagnostic_array(raw)
         assert got.stamp == t_ns
         want = [(kv.key.encode(), kv.value.encode()) for st in statuses for kv in st.values]
-        assert list(zip(got.keys, got.values)) == want
+        assert list(zip(got.keys, got.values, strict=True)) == want
 
 
 def test_diagnostic_series_columns_follow_keys_that_change_between_messages():
@@ -93,17 +94,20 @@ def test_encoders_round_trip_through_rosbags():
     pos, vel = rng.normal(size=7), rng.normal(size=7)
     m = TS.deserialize_cdr(encode.joint_state(1_234_567_890_123, syn.JOINTS, pos, vel, (), "base"),
                            "sensor_msgs/msg/JointState")
-    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (1234, 567_890_123, "base")
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (
+        1234, 567_890_123, "base")
     np.testing.assert_array_equal(m.position, pos)
     np.testing.assert_array_equal(m.velocity, vel)
     assert len(m.effort) == 0 and list(m.name) == list(syn.JOINTS)
-    d = TS.deserialize_cdr(encode.diagnostic_array(5, [(2, "hps", "ok", "hw", [("pump_flow", "0.5")])]),
+    d = TS.deserialize_cdr(
+        encode.diagnostic_array(5, [(2, "hps", "ok", "hw", [("pump_flow", "0.5")])]),
                            "diagnostic_msgs/msg/DiagnosticArray")
     assert d.status[0].level == 2 and d.status[0].values[0].value == "0.5"
     tw = TS.deserialize_cdr(encode.twist_stamped(7, [1, 2, 3], [4, 5, 6]),
                             "geometry_msgs/msg/TwistStamped")
     assert (tw.twist.linear.z, tw.twist.angular.x) == (3.0, 4.0)
-    pt = TS.deserialize_cdr(encode.point_stamped(7, [1, 2, 3], "f"), "geometry_msgs/msg/PointStamped")
+    pt = TS.deserialize_cdr(encode.point_stamped(7, [1, 2, 3], "f"),
+                            "geometry_msgs/msg/PointStamped")
     assert (pt.point.x, pt.point.z, pt.header.frame_id) == (1.0, 3.0, "f")
     assert TS.deserialize_cdr(encode.int8(-5), "std_msgs/msg/Int8").data == -5
     c = TS.deserialize_cdr(encode.clock(3_000_000_001), "rosgraph_msgs/msg/Clock")

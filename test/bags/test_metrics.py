@@ -90,7 +90,8 @@ def test_percentages_shares_and_speed_won_back_as_the_paper_and_issue_7_define_t
     # are the -9.85 % the abstract quotes.
     assert m.percent_change(14.197, 15.687) == pytest.approx(-9.498, abs=1e-3)
     assert m.percent_change(85.182, 94.490) == pytest.approx(-9.851, abs=1e-3)
-    assert m.percent_change(287.60, 267.48) == pytest.approx(7.522, abs=1e-3)  # the paper's +7.52 %
+    # the paper's +7.52 %
+    assert m.percent_change(287.60, 267.48) == pytest.approx(7.522, abs=1e-3)
     assert m.percent_change(1.0, 0.0) is None and m.percent_change(None, 1.0) is None
     assert m.share_of_reduction(12.0, 10.0, 8.0) == pytest.approx(50.0)
     assert m.share_of_reduction(12.0, 10.0, 12.0) is None

@@ -22,7 +22,8 @@ def _crashed_bag(path, n: int, flush_every: int):  # type: ignore[no-untyped-def
     c = w.add_topic("/hydroarm/joint_states", "sensor_msgs/msg/JointState")
     flushed = 0
     for i in range(n):
-        w.write(c, i * 10_000_000, syn.joint_state(i * 10_000_000, np.full(7, float(i)), np.zeros(7)))
+        w.write(c, i * 10_000_000,
+                syn.joint_state(i * 10_000_000, np.full(7, float(i)), np.zeros(7)))
         if (i + 1) % flush_every == 0:
             clock[0] += 1.0
             w.tick()

@@ -20,7 +20,8 @@ def test_reference_bag_is_small_and_complete(name):
     assert sum(f.stat().st_size for f in path.iterdir()) < 2e6
     with Bag(path) as bag:
         assert bag.run_info["method"] in name
-        assert bag.topics["/hydroarm/joint_states"].count == bag.topics["/hydroarm/hps_state"].count
+        topics = bag.topics
+        assert topics["/hydroarm/joint_states"].count == topics["/hydroarm/hps_state"].count
         assert bag.topics["/hydroarm/joint_states"].count > 1000
 
 

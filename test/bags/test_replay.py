@@ -41,7 +41,8 @@ def test_replay_republishes_every_message_on_time(tmp_path):
     node.create_subscription(JointState, "/hydroarm/joint_states",
                              lambda m: got.append((time.monotonic(), m.position[0])),
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000)
+    node.create_subscription(
+        Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000)
     executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     proc = subprocess.Popen(

@@ -20,8 +20,9 @@ plant interface (bridge, network, target) adds. Bounds, over the window SETTLE..
 Most of the margin was the radius: the flow optimizer used to integrate its position setpoint
 by the nominal period T per joint state, so every joint state lost or late in real time slowed
 the arm like a smaller k_v (about 1.5 mm of radius per percent of states missing); it now
-advances over the missed time, and the margin is kept for the loop's delay and scheduling. Each failure message gives the joint-state rate
-the run achieved: well under 100 Hz means the machine could not run the real-time loop.
+advances over the missed time, and the margin is kept for the loop's delay and scheduling. Each
+failure message gives the joint-state rate the run achieved: well under 100 Hz means the machine
+could not run the real-time loop.
 
 These are real-time runs (the bridge, the target and the chain on wall time, with the 50 ms
 stale-input timeouts of the spec): the margins absorb the link delays and the scheduling of a

@@ -38,7 +38,7 @@ def dh_matrix(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
 def dh_forward(q: np.ndarray) -> np.ndarray:
     """Eq 3: T_0^7 = A_0^1 ... A_6^7 with Table 1 in SI."""
     t = np.eye(4)
-    for qi, (off, d, a, alpha, _) in zip(q, TABLE1):
+    for qi, (off, d, a, alpha, _) in zip(q, TABLE1, strict=True):
         t = t @ dh_matrix(qi + math.radians(off), d * 1e-3, a * 1e-3, math.radians(alpha))
     return t
 

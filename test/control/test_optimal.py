@@ -379,7 +379,7 @@ def epigraph_bound(arm, q, xdot, dt) -> float | None:
     cost = np.concatenate([np.zeros(n), np.ones(n)])
     a_ub = np.vstack([np.hstack([np.diag(gp), -np.eye(n)]), np.hstack([-np.diag(gm), -np.eye(n)])])
     a_eq = np.hstack([arm.position_jacobian(q), np.zeros((3, n))])
-    bounds = list(zip(lo, hi)) + [(0.0, None)] * n
+    bounds = list(zip(lo, hi, strict=True)) + [(0.0, None)] * n
     res = linprog(cost, A_ub=a_ub, b_ub=np.zeros(2 * n), A_eq=a_eq, b_eq=xdot, bounds=bounds,
                   method="highs-ipm")
     return None if res.status == 2 else float(res.fun)

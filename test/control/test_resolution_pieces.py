@@ -87,7 +87,7 @@ def test_damping_switches_on_continuously_at_the_threshold() -> None:
     for s in np.linspace(0.018, 0.022, 41):
         jac = jacobian_with_singular_values([1.0, 0.5, s], seed=3)  # w = 0.5 s
         values.append(damped_pseudo_inverse(jac, 0.01, 0.05).matrix)
-    steps = [np.max(np.abs(b - a)) for a, b in zip(values, values[1:])]
+    steps = [np.max(np.abs(b - a)) for a, b in zip(values, values[1:], strict=False)]
     assert max(steps) < 3.0 * np.median(steps)  # no jump at w = w0 (s = 0.02)
 
 

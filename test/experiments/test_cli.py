@@ -17,7 +17,8 @@ def test_a_bad_protocol_file_is_exit_code_2_naming_key_and_file(tmp_path: Path,
     assert main(["--protocol", str(bad), "--bags-dir", str(tmp_path / "b"),
                  "--out", str(tmp_path / "r.md")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("ERROR: ") and str(bad) in err and "protocol.q_max_lpm" in err and "required" in err
+    assert err.startswith("ERROR: ") and str(bad) in err
+    assert "protocol.q_max_lpm" in err and "required" in err
 
 
 def test_a_missing_protocol_name_is_exit_code_2(tmp_path: Path,

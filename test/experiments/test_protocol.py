@@ -20,7 +20,8 @@ def test_section_4_2_holds_the_papers_settings() -> None:
     assert p.supply_pressure == pytest.approx(12e6)
     assert p.center == (0.0, 1.4, 1.4) and p.radius == 0.4 and p.omega == 1.27
     assert p.control_period == 0.01
-    assert p.start_joints == pytest.approx(tuple(math.radians(d) for d in (0, -30, 0, 60, 0, 0, 0)))
+    assert p.start_joints == pytest.approx(
+        tuple(math.radians(d) for d in (0, -30, 0, 60, 0, 0, 0)))
     assert (p.algorithm_start, p.algorithm_end) == (10.0, 40.0)
     assert p.analysis_window == (10.0, 40.0)
     # the stable period of Figures 11/14 starts after the approach and ends before the stop

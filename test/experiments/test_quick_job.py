@@ -214,5 +214,5 @@ def test_a_run_made_again_alone_gives_the_same_bag(job: dict, tmp_path: Path) ->
     for a, b in ((unique(first.t_state, first.q, first.qdot), unique(again.t_state, again.q,
                                                                      again.qdot)),
                  (unique(first.t_hps, first.pump_flow), unique(again.t_hps, again.pump_flow))):
-        for x, y in zip(a, b):
+        for x, y in zip(a, b, strict=True):
             assert np.array_equal(x, y)

@@ -12,7 +12,7 @@ from hydroarm_control.model.config import HydroarmConfig
 def dh_tool_position(cfg: HydroarmConfig, q: np.ndarray) -> np.ndarray:
     """Eqs 1-3 written out: the product of standard DH transforms, theta_i = q_i + offset_i."""
     t = np.eye(4)
-    for j, qi in zip(cfg.joints, q):
+    for j, qi in zip(cfg.joints, q, strict=True):
         th = qi + j.theta_offset
         ct, st = math.cos(th), math.sin(th)
         ca, sa = math.cos(j.alpha), math.sin(j.alpha)

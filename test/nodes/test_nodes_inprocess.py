@@ -33,8 +33,8 @@ from hydroarm_msgs_py.convert import (
     ValveCommand,
     health_values,
     named_values,
-    values_stamp_ns,
     stamp_to_ns,
+    values_stamp_ns,
 )
 from hydroarm_msgs_py.status import Status
 from test.nodes.harness import Probe, RosSession, ros_session

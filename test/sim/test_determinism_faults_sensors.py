@@ -27,7 +27,7 @@ def test_two_runs_with_the_same_inputs_are_bit_identical(sim_config) -> None:
         plant = make_plant(sim_config, sensors={"noise_position": noisy.noise_position,
                                                 "noise_pressure": noisy.noise_pressure})
         runs.append(run(plant, _commands(5, 150)))
-    for a, b in zip(*runs):
+    for a, b in zip(*runs, strict=True):
         assert a.t == b.t and a.energy == b.energy and a.supply_pressure == b.supply_pressure
         for f in ("q", "qdot", "chamber_pressures", "spool_positions", "valve_flows"):
             assert np.array_equal(getattr(a, f), getattr(b, f))

@@ -1,4 +1,5 @@
-"""JointPid: Table 3 unit conversion, I term, anti-windup, feed-forward (eq 19), clamp, bad input."""
+"""JointPid: Table 3 unit conversion, I term, anti-windup, feed-forward (eq 19), clamp, bad
+input."""
 
 from __future__ import annotations
 
@@ -60,7 +61,7 @@ def test_per_radian_units_take_the_gains_as_si(config, arm) -> None:
 def test_integral_grows_linearly_with_a_constant_error(config, arm) -> None:
     pid = no_ff(config, arm, integral_limit=1.0)
     e = math.radians(0.1)
-    for k in range(1, 51):
+    for _ in range(1, 51):
         pid.update(np.full(7, e), np.zeros(7), np.zeros(7), np.zeros(7), DT)
     ki = pid.params.ki
     np.testing.assert_allclose(pid.last.i, ki * e * 50 * DT, rtol=1e-9)
