@@ -10,6 +10,12 @@ run: setup
 circle: setup
 	@.venv/bin/hydroarm-circle
 
+# ruff (the project's rules, the rclpy ban included) and mypy over the ROS-free packages
+# (pyproject.toml says which); .ci/run runs it before the tests.
+lint: setup
+	@.venv/bin/ruff check .
+	@.venv/bin/mypy
+
 test: setup
 	@ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python -m pytest -q test
 

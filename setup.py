@@ -38,12 +38,15 @@ EXTRAS_REQUIRE = {
     "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
     # Tests and the colcon overlay of `make setup`.
     "test": ["pytest", "pytest-rerunfailures", "colcon-common-extensions", "wheel"],
+    # `make lint`: ruff and mypy (with the PyYAML stubs).
+    "lint": ["ruff", "mypy", "types-PyYAML"],
 }
 
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(include=["hydroarm_control*", "hydroarm_sim*", "hydroarm_msgs_py*"]),
+    packages=find_packages(include=["hydroarm_base*", "hydroarm_control*", "hydroarm_sim*",
+                                     "hydroarm_msgs_py*"]),
     package_data={"": ["py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import LPM, HydroarmConfig
 from hydroarm_control.model.errors import HydroarmError
@@ -33,8 +34,6 @@ from hydroarm_control.resolution.paper import PAPER_METHODS
 
 if TYPE_CHECKING:
     from hydroarm_control.experiments.tasks import TargetPath
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -129,20 +128,20 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
     q = np.empty((steps + 1, n))
     pos = np.empty((steps + 1, 3))
     qdot = np.empty((steps, n))
-    target = np.empty((steps, 3))
+    points = np.empty((steps, 3))  # the target of each step
     xdot = np.empty((steps, 3))
     demand = np.empty(steps)
     before = np.empty(steps)
     k_n = np.empty(steps)
     saturated = np.empty(steps, dtype=bool)
     step_time = np.empty(steps)
-    t = np.arange(steps) * dt
+    t = np.arange(steps, dtype=np.float64) * dt
 
     q[0] = cfg.planner.start_joints if start_joints is None else start_joints
     pos[0] = model.tool_position(q[0])
     for k in range(steps):
-        target[k] = circle.point(float(t[k]))
-        xdot[k] = planner.velocity(target[k], pos[k])
+        points[k] = circle.point(float(t[k]))
+        xdot[k] = planner.velocity(points[k], pos[k])
         res = resolver.step(q[k], xdot[k])
         qdot[k] = res.qdot
         demand[k] = res.demand_flow_after
@@ -152,7 +151,7 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
         step_time[k] = res.compute_time
         q[k + 1] = q[k] + res.qdot * dt
         pos[k + 1] = model.tool_position(q[k + 1])
-    return CircleRun(method=method, dt=dt, t=t, q=q, qdot=qdot, position=pos, target=target,
+    return CircleRun(method=method, dt=dt, t=t, q=q, qdot=qdot, position=pos, target=points,
                      xdot_command=xdot, demand_flow=demand, demand_flow_before=before, k_n=k_n,
                      saturated=saturated, step_time=step_time, lower=np.array(model.lower),
                      upper=np.array(model.upper))

@@ -52,17 +52,17 @@ import array
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
-from numpy.typing import NDArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int8, MultiArrayDimension
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.errors import HydroarmError
 from hydroarm_msgs_py.status import Status
 from hydroarm_msgs_py.topics import (
@@ -73,8 +73,6 @@ from hydroarm_msgs_py.topics import (
     HPS_VALUES_LAYOUT,
     LAYOUT_SEPARATOR,
 )
-
-FloatArray = NDArray[np.float64]
 
 Reason = Literal[
     "non_finite",  # NaN or inf in a value
@@ -90,7 +88,7 @@ Reason = Literal[
     "stamp_past",  # older than the last accepted stamp, or than the receiver's age limit
     "stamp_future",  # later than the receiver's clock allows (hydroarm_control.chain.stamps)
 ]
-REASONS: tuple[str, ...] = Reason.__args__  # type: ignore[attr-defined]
+REASONS: tuple[str, ...] = get_args(Reason)
 
 NS_PER_S = 1_000_000_000
 VALVE_TOLERANCE = 1e-9  # openings within this of +-1 are accepted (and clipped to +-1)
@@ -232,6 +230,8 @@ def _arrays_equal(a: object, b: object) -> bool:
 class _Record:
     """Equality by fields, arrays compared element-wise (dataclasses would compare arrays)."""
 
+    stamp_ns: int  # every record's header stamp [ns] (a field of each dataclass)
+
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):
             return NotImplemented
@@ -243,7 +243,7 @@ class _Record:
     @property
     def stamp(self) -> float:
         """The header stamp in seconds."""
-        return ns_to_seconds(self.stamp_ns)  # type: ignore[attr-defined]
+        return ns_to_seconds(self.stamp_ns)
 
 
 def _set(obj: object, name: str, value: object) -> None:
@@ -589,9 +589,9 @@ def _array(stamp_ns: int, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
     return msg
 
 
-def _layout_value(record: object, key: str) -> float:
+def _layout_value(record: _Record, key: str) -> float:
     if key in ("stamp_sec", "stamp_nanosec"):
-        sec, nsec = divmod(record.stamp_ns, NS_PER_S)  # type: ignore[attr-defined]
+        sec, nsec = divmod(record.stamp_ns, NS_PER_S)
         return float(sec if key == "stamp_sec" else nsec)
     value = getattr(record, key)
     return 1.0 if value is True else 0.0 if value is False else float(value)
@@ -692,11 +692,14 @@ class FlowEstimate(_Record):
         missing = [k for k in FLOW_ESTIMATE_KEYS if k not in values]
         if missing:
             raise ConversionError("missing_key", f"{what} has no keys {missing}")
-        return cls(stamp, _get(values, "method", what),
-                   *(_float(values, k, what) for k in _FLOW_FLOATS[:7]),
-                   _bool(values, "saturated", what),
-                   _float(values, "compute_time", what), _float(values, "manipulability", what),
-                   _bool(values, "fallback", what), joint_names, np.array(flow_values))
+        def num(key: str) -> float:
+            return _float(values, key, what)
+
+        return cls(stamp, _get(values, "method", what), num("demand_flow_before"),
+                   num("demand_flow_after"), num("q_f"), num("q_max"), num("q_leak"), num("k_n"),
+                   num("scale"), _bool(values, "saturated", what), num("compute_time"),
+                   num("manipulability"), _bool(values, "fallback", what), joint_names,
+                   np.array(flow_values))
 
     def to_msg(self, name: str = "flow_estimate") -> DiagnosticArray:
         items: list[tuple[str, object]] = [(k, getattr(self, k)) for k in FLOW_ESTIMATE_KEYS]

@@ -261,7 +261,7 @@ class TargetState:
                      "q_max"):
             object.__setattr__(self, name, _floats((getattr(self, name),), 1, name)[0])
         try:
-            pairs = [tuple(p) for p in self.chamber_pressures]  # type: ignore[union-attr]
+            pairs = [tuple(p) for p in self.chamber_pressures]
         except TypeError as err:
             raise EncodeError(f"chamber_pressures: expected {N_JOINTS} pairs") from err
         if len(pairs) != N_JOINTS or any(len(p) != 2 for p in pairs):
@@ -360,8 +360,9 @@ def decode(data: bytes) -> Message:
         k = 2 * N_JOINTS
         m = k + _STATE_SCALARS
         cp = v[m:m + 2 * N_JOINTS]
+        supply, pump, relief, setting, q_max = v[k:m]
         return TargetState(
-            sequence, stamp_ns, v[:N_JOINTS], v[N_JOINTS:k], *v[k:m],
+            sequence, stamp_ns, v[:N_JOINTS], v[N_JOINTS:k], supply, pump, relief, setting, q_max,
             tuple((cp[2 * i], cp[2 * i + 1]) for i in range(N_JOINTS)),
             TargetStatus(v[-2]), v[-1])
     except NonFiniteField as err:

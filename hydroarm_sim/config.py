@@ -145,13 +145,13 @@ def _supply(sec: Section) -> SupplyConfig:
 
 
 def _valves(sec: Section) -> ValveConfig:
-    model = sec.string("spool_model", choices=("first_order", "second_order"))
+    model: SpoolModel = sec.choice("spool_model", ("first_order", "second_order"))
     rated = sec.numbers("rated_flow_lpm", N_JOINTS, lo=0.0, lo_open=True)
     drop = sec.number("rated_edge_drop_mpa", lo=0.0, lo_open=True) * MPA
     leak = sec.number("null_leakage_lpm", lo=0.0) * LPM
     ref = sec.number("null_leakage_reference_mpa", lo=0.0, lo_open=True) * MPA
     return ValveConfig(
-        spool_model=model,  # type: ignore[arg-type]
+        spool_model=model,
         bandwidth=sec.number("spool_bandwidth_hz", lo=0.1, hi=1000.0),
         damping=sec.number("spool_damping_ratio", lo=0.05, hi=5.0),
         flow_coefficient=tuple(q * LPM / math.sqrt(drop) for q in rated),

@@ -11,11 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
-
-FloatArray = NDArray[np.float64]
 
 
 class ArmDynamics:

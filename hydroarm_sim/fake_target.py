@@ -43,8 +43,8 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.bridge.config import (
     FakeTargetConfig,
     ImpairmentConfig,
@@ -66,8 +66,6 @@ from hydroarm_msgs_py.udp_codec import (
     encode,
     initial_sequence,
 )
-
-FloatArray = NDArray[np.float64]
 
 
 class PlantLike(Protocol):
@@ -447,12 +445,12 @@ def _revalidate(cfg: FakeTargetConfig) -> None:
 
 def _pid_factory(arm_config: Path | None) -> Callable[[], PidLike]:
     from hydroarm_control.model.config import load_config
-    from hydroarm_control.valve_control import JointPid  # type: ignore[attr-defined]
+    from hydroarm_control.valve_control import JointPid
 
     cfg = load_config(arm_config)
 
     def make() -> PidLike:
-        return JointPid.from_config(cfg)  # type: ignore[no-any-return]
+        return JointPid.from_config(cfg)
 
     return make
 

@@ -20,7 +20,7 @@ from hydroarm_control.model.errors import ConfigError
 FaultKind = Literal["pump_q_max", "stuck_valve", "dead_sensor", "raised_leakage"]
 SensorName = Literal["position", "velocity", "chamber_pressure", "supply_pressure", "pump_flow"]
 FAULT_KINDS: tuple[str, ...] = ("pump_q_max", "stuck_valve", "dead_sensor", "raised_leakage")
-SENSOR_NAMES: tuple[str, ...] = (
+SENSOR_NAMES: tuple[SensorName, ...] = (
     "position", "velocity", "chamber_pressure", "supply_pressure", "pump_flow")
 JOINT_SENSORS = ("position", "velocity", "chamber_pressure")
 
@@ -39,7 +39,7 @@ class Fault:
     @property
     def name(self) -> str:
         """Short name for `PlantState.faults`, e.g. `stuck_valve:joint4` (joints 1-based)."""
-        parts = [self.kind]
+        parts: list[str] = [self.kind]
         if self.sensor is not None:
             parts.append(self.sensor)
         if self.joint is not None:
@@ -76,15 +76,14 @@ def _parse_one(row: Section, kind: str, at: float, names: tuple[str, ...]) -> Fa
     if kind == "raised_leakage":
         return Fault("raised_leakage", at, joint=_joint(row, names, True),
                      value=row.number("factor", lo=0.0))
-    sensor = row.string("sensor", choices=SENSOR_NAMES)
+    sensor: SensorName = row.choice("sensor", SENSOR_NAMES)
     joint = _joint(row, names, False)
     if joint is not None and sensor not in JOINT_SENSORS:
         raise ConfigError(row.key("joint"), names[joint],
                           f"no joint for sensor {sensor} (only {', '.join(JOINT_SENSORS)})",
                           row.source)
-    mode = row.string("mode", "freeze", choices=("freeze", "zero"))
-    return Fault("dead_sensor", at, joint=joint, sensor=sensor,  # type: ignore[arg-type]
-                 mode=mode)  # type: ignore[arg-type]
+    mode: Literal["freeze", "zero"] = row.choice("mode", ("freeze", "zero"), "freeze")
+    return Fault("dead_sensor", at, joint=joint, sensor=sensor, mode=mode)
 
 
 @dataclass(frozen=True)

@@ -45,14 +45,24 @@ from hydroarm_msgs_py.convert import (
 
 
 class PlantStateLike(Protocol):
-    q: np.ndarray
-    qdot: np.ndarray
-    chamber_pressures: np.ndarray
-    supply_pressure: float
-    pump_flow: float
-    relief_flow: float
-    energy: float
-    faults: tuple[str, ...]
+    """What the stepper reads of `hydroarm_sim.plant.PlantState` (read-only)."""
+
+    @property
+    def q(self) -> np.ndarray: ...
+    @property
+    def qdot(self) -> np.ndarray: ...
+    @property
+    def chamber_pressures(self) -> np.ndarray: ...
+    @property
+    def supply_pressure(self) -> float: ...
+    @property
+    def pump_flow(self) -> float: ...
+    @property
+    def relief_flow(self) -> float: ...
+    @property
+    def energy(self) -> float: ...
+    @property
+    def faults(self) -> tuple[str, ...]: ...
 
 
 class PlantLike(Protocol):

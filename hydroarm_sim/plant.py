@@ -18,10 +18,12 @@ import logging
 import math
 import os
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel, as_vector
 from hydroarm_control.model.config import HydroarmConfig, default_config_path, load_config
 from hydroarm_control.model.errors import InputError
@@ -32,7 +34,6 @@ from hydroarm_sim.faults import Fault, FaultSchedule
 from hydroarm_sim.sensors import SensorModel, SensorReadings
 from hydroarm_sim.valve import spool_transition
 
-FloatArray = NDArray[np.float64]
 LOG = logging.getLogger("hydroarm_sim.plant")
 MAX_PRESSURE = 35.0e6  # [Pa] the rig's nominal pressure (Section 4.1)
 MAX_DT = 10.0  # [s] longest single step() call
@@ -252,8 +253,9 @@ class HydraulicArmPlant:
         """The command the valves will get: finite, length n, within [-1, 1] (counted)."""
         try:
             cmd = np.array(valve_cmd, dtype=np.float64).reshape(-1)
-            if cmd.shape != (self.n,) or np.ndim(valve_cmd) != 1:
-                raise ValueError(f"shape {np.shape(valve_cmd)}")
+            given = cast(ArrayLike, valve_cmd)
+            if cmd.shape != (self.n,) or np.ndim(given) != 1:
+                raise ValueError(f"shape {np.shape(given)}")
         except (TypeError, ValueError) as err:
             self.rejected_commands += 1
             self._warn(self.rejected_commands,

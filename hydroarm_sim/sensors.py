@@ -10,12 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_sim.config import SensorConfig
 from hydroarm_sim.faults import Fault
-
-FloatArray = NDArray[np.float64]
 
 
 def _frozen(a: FloatArray) -> FloatArray:

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.bags import metrics as m
 from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.reader import (
@@ -55,7 +56,6 @@ from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import LPM
 from hydroarm_msgs_py import topics as contract
 
-FloatArray = NDArray[np.float64]
 PLANE = (1, 2)  # the x = 0 plane of Figure 11: (y, z) columns
 
 
@@ -621,11 +621,11 @@ def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[
         # is one, else along the run's own path.
         on_reference = ref is not None and ref.method == "pseudo_inverse"
         best, why = whole_task if whole_task is not None and on_reference else \
-            whole_task_optimum(ref if on_reference else data, model, win)
+            whole_task_optimum(ref if ref is not None and on_reference else data, model, win)
         v["whole_task_optimum_lpm"] = best
         if why:
             notes.append(why)
-        elif on_reference:
+        elif on_reference and ref is not None:
             ref_demand, _ = _avg_peak(ref.t_flow, ref.demand_after, win.mask(ref.t_flow))
             v["whole_task_share_pct"] = m.share_of_reduction(
                 ref_demand, v["avg_demand_flow_lpm"], best)
@@ -675,7 +675,7 @@ def analyse_many(paths: list[str | os.PathLike[str]], *, reference: str | os.Pat
     out = []
     for p in paths:
         same = ref is not None and Path(p).resolve() == Path(ref.path).resolve()
-        out.append(analyse(ref if same else p, ref, window, model=model,
+        out.append(analyse(ref if same and ref is not None else p, ref, window, model=model,
                            lower_bound=lower_bound, optimum=optimum, whole_task=whole_task,
                            progress=progress))
     return out

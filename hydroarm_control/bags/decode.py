@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.bags.errors import BagError
 
-FloatArray = NDArray[np.float64]
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
 _HEADER_LE = (b"\x00\x01", b"\x00\x03")  # CDR_LE, PL_CDR_LE (rmw uses 00 01)

@@ -92,6 +92,7 @@ def export_csv(bag_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]
             msgtype = bag.topics[topic].msgtype
             logs, raws = raw[topic]
             path = out / csv_name(topic)
+            rows: Iterable[list[Any]]
             if msgtype == "sensor_msgs/msg/JointState":
                 js = JointSeries.from_raw(logs, raws)
                 header = ["log_time_ns", "stamp_ns"] + [

@@ -28,7 +28,7 @@ from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import LPM
 
 
-def _pyplot():  # type: ignore[no-untyped-def]
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -41,7 +41,7 @@ def _label(run: RunData) -> str:
     return run.method if run.method == run.name else f"{run.method} ({run.name})"
 
 
-def _joint_figure(plt, runs, attr_t, attr_y, title, unit, path):  # type: ignore[no-untyped-def]
+def _joint_figure(plt, runs, attr_t, attr_y, title, unit, path):
     names = runs[0].joint_names
     rows = (len(names) + 1) // 2
     fig, axes = plt.subplots(rows, 2, figsize=(11, 2.3 * rows), sharex=True, squeeze=False)
@@ -69,7 +69,8 @@ def _joint_figure(plt, runs, attr_t, attr_y, title, unit, path):  # type: ignore
 
 def plot_runs(bags: Sequence[str | os.PathLike[str] | RunData], out_dir: str | os.PathLike[str],
               *, reference: str | os.PathLike[str] | RunData | None = None,
-              window: str | Window | None = None, model: ArmModel | None = None,
+              window: str | Window | tuple[float, float] | None = None,
+              model: ArmModel | None = None,
               speed_filter: float = 0.2, progress: ProgressFn | None = None) -> list[Path]:
     """Write the figures for `bags` into `out_dir`; returns the files written."""
     if not bags:
@@ -87,7 +88,7 @@ def plot_runs(bags: Sequence[str | os.PathLike[str] | RunData], out_dir: str | o
     plt = _pyplot()
     written: list[Path] = []
 
-    def save(fig, name: str) -> None:  # type: ignore[no-untyped-def]
+    def save(fig, name: str) -> None:
         fig.tight_layout()
         path = out / name
         fig.savefig(path, dpi=110)

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.bags.decode import (
     JointStateBatch,
     ValuesBatch,
@@ -44,7 +45,6 @@ from hydroarm_control.bags.metadata import (
 )
 from hydroarm_control.bags.types import BagTypes, Definition
 
-FloatArray = NDArray[np.float64]
 ProgressFn = Callable[[int, int], None]  # (messages done, messages total)
 SIM_TIME_LIMIT_NS = 10**17  # stamps below ~3 years are sim time counted from 0
 

@@ -388,8 +388,8 @@ def _metadata(raw: dict[str, Any] | None, stats: list[_FileStats]) -> dict[str, 
     if raw is not None:
         data = copy.deepcopy(raw)
     else:
-        custom = record.get("custom_data") if isinstance(record.get("custom_data"), dict) \
-            else {}
+        custom_data = record.get("custom_data")
+        custom = custom_data if isinstance(custom_data, dict) else {}
         run_info = next((s.run_info for s in stats if s.run_info), None)
         if run_info and RUN_INFO_KEY not in custom:
             custom = {**custom, RUN_INFO_KEY: run_info}
@@ -434,7 +434,7 @@ def _metadata(raw: dict[str, Any] | None, stats: list[_FileStats]) -> dict[str, 
     known = set()
     for entry in entries:
         tm = entry.get("topic_metadata") or {}
-        name = tm.get("name")
+        name: Any = tm.get("name")  # JSON
         known.add(name)
         ch = seen.get(name)
         entry["message_count"] = counts.get(name, 0)

@@ -194,11 +194,20 @@ def _columns(store: Any, msgtype: str, prefix: str, get: Getter) -> Iterable[tup
                 if sub_kind == Nodetype.NAME:
                     yield from _columns(store, sub_spec, f"{col}[{i}]", item)
                 else:
-                    yield f"{col}[{i}]", lambda m, item=item: _plain(item(m))
+                    def plain_item(m: Any, item: Getter = item) -> Any:
+                        return _plain(item(m))
+
+                    yield f"{col}[{i}]", plain_item
         elif kind == Nodetype.SEQUENCE:
-            yield col, lambda m, field=field: _json(field(m))
+            def as_json(m: Any, field: Getter = field) -> Any:
+                return _json(field(m))
+
+            yield col, as_json
         else:
-            yield col, lambda m, field=field: _plain(field(m))
+            def plain(m: Any, field: Getter = field) -> Any:
+                return _plain(field(m))
+
+            yield col, plain
 
 
 def _plain(value: Any) -> Any:

@@ -76,7 +76,7 @@ def _parse_link(sec: Section, age_key: str) -> LinkConfig:
         peer_address=_address(sec, "peer_address"),
         peer_port=_port(sec, "peer_port", allow_zero=False),
         max_age=sec.number(age_key, lo=0.0, lo_open=True, hi=10.0),
-        clock=sec.string("clock", "relative", choices=("relative", "synchronized")),  # type: ignore[arg-type]
+        clock=sec.choice("clock", ("relative", "synchronized"), "relative"),
         clock_window=sec.number("clock_window_s", 2.0, lo=0.0, lo_open=True, hi=3600.0),
         resync_after=sec.number("resync_after_s", 1.0, lo=0.0, lo_open=True, hi=3600.0),
     )
@@ -101,7 +101,7 @@ class BridgeConfig:
 
 def parse_bridge_config(sec: Section) -> BridgeConfig:
     cfg = BridgeConfig(
-        mode=sec.string("mode", choices=("valve", "setpoint")),  # type: ignore[arg-type]
+        mode=sec.choice("mode", ("valve", "setpoint")),
         link=_parse_link(sec, "max_state_age_s"),
         state_timeout=sec.number("state_timeout_s", lo=0.0, lo_open=True, hi=10.0),
         command_timeout=sec.number("command_timeout_s", lo=0.0, lo_open=True, hi=10.0),
@@ -144,7 +144,7 @@ class ImpairmentConfig:
 
 def parse_impairments(sec: Section) -> ImpairmentConfig:
     return ImpairmentConfig(
-        direction=sec.string("direction", "both", choices=("both", "state", "command")),  # type: ignore[arg-type]
+        direction=sec.choice("direction", ("both", "state", "command"), "both"),
         drop=sec.number("drop", 0.0, lo=0.0, hi=1.0),
         duplicate=sec.number("duplicate", 0.0, lo=0.0, hi=1.0),
         reorder=sec.number("reorder", 0.0, lo=0.0, hi=1.0),
@@ -174,7 +174,7 @@ def parse_fake_target_config(sec: Section) -> FakeTargetConfig:
         period=sec.number("period_s", lo=1e-4, hi=1.0),
         command_timeout=sec.number("command_timeout_s", lo=0.0, lo_open=True, hi=10.0),
         impairments=parse_impairments(imp),
-        trigger=sec.string("trigger", "period", choices=("period", "command")),  # type: ignore[arg-type]
+        trigger=sec.choice("trigger", ("period", "command"), "period"),
         source=sec.source,
     )
 

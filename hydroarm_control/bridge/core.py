@@ -33,6 +33,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from hydroarm_control.bridge.commands import CommandLimits, check_setpoint, check_valves
 from hydroarm_control.bridge.config import BridgeConfig
@@ -57,6 +58,8 @@ from hydroarm_msgs_py.udp_codec import (
     encode,
     initial_sequence,
 )
+
+_T = TypeVar("_T")
 
 _RTT_MEMORY = 256  # outbound send times remembered for the ack round trip
 
@@ -412,7 +415,7 @@ class BridgeCore:
             if on_events is not None and (events.state_went_stale or events.commands_went_stale):
                 self._call(on_events, events)
 
-    def _call(self, callback: Callable[[object], object], arg: object) -> None:
+    def _call(self, callback: Callable[[_T], object], arg: _T) -> None:
         """A failing callback (e.g. publishing while ROS shuts down) must not end the loop that
         applies the timeouts: it is counted and remembered, and the loop goes on."""
         try:

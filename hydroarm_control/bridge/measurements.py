@@ -12,11 +12,9 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.cylinders import CylinderGeometry
-
-FloatArray = NDArray[np.float64]
 
 
 def hydraulic_torques(geometry: CylinderGeometry, q: FloatArray,

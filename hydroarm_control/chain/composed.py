@@ -109,7 +109,7 @@ class ChainParameters:
     def resolved(self, cfg: HydroarmConfig) -> ChainParameters:
         """Every None filled in from `cfg` (what the nodes' defaults are)."""
         h, r = cfg.hydraulics, cfg.resolution
-        defaults = {
+        defaults: dict[str, Any] = {
             "control_period_s": cfg.planner.control_period,
             "k_v": cfg.planner.k_v, "max_speed_m_s": cfg.planner.max_speed,
             "frame_id": cfg.base_frame, "method": r.method,

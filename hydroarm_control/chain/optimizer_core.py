@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -113,7 +114,8 @@ class OptimizerCore:
         self.events.append(f"method set to {name}")
 
     def set_supply(self, *, q_f: float | None = None, q_max: float | None = None) -> None:
-        changes = {k: v for k, v in (("q_f", q_f), ("q_max", q_max)) if v is not None}
+        changes: dict[str, Any] = {k: v for k, v in (("q_f", q_f), ("q_max", q_max))
+                                   if v is not None}
         self.params = replace(self.params, **changes)
         self.resolver.params = self.params
 

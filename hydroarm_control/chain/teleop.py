@@ -20,11 +20,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_msgs_py.convert import ConversionError, ns_to_seconds
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

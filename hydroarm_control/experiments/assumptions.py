@@ -174,5 +174,7 @@ def pid_assumptions(directory: Path | None = None) -> list[str]:
         data = yaml.safe_load((base / "hydroarm.yaml").read_text(encoding="utf-8"))
     except OSError:
         return []
-    gains = yaml_value(data, "pid.gains") or []
+    gains = yaml_value(data, "pid.gains")
+    if not isinstance(gains, list):
+        return []
     return [g["joint"] for g in gains if isinstance(g, dict) and g.get("source") == "assumed"]

@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.bags import encode
 from hydroarm_control.bags.writer import BagWriter
 from hydroarm_control.chain.composed import ChainParameters, ComposedChain
@@ -75,7 +76,6 @@ from hydroarm_sim.config import SimConfig, load_sim_config
 from hydroarm_sim.lockstep import LockstepSettings, PlantStepper
 from hydroarm_sim.plant import HydraulicArmPlant
 
-FloatArray = NDArray[np.float64]
 PathFn = Callable[[float], Sequence[float] | FloatArray]
 TeleopFn = Callable[[float], Sequence[float] | FloatArray | None]
 

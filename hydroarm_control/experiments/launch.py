@@ -99,8 +99,7 @@ def format_param(value: ParamValue) -> str:
         except yaml.YAMLError:
             plain = False
         return value if plain else "'" + value.replace("'", "''") + "'"
-    items = list(value)
-    return "[" + ", ".join(format_param(v) for v in items) + "]"
+    return "[" + ", ".join(format_param(v) for v in value) + "]"
 
 
 def venv_bin_dir() -> Path:

@@ -14,7 +14,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from hydroarm_control.model.config import LPM, MPA, N_JOINTS, Section, config_dir, read_yaml
 from hydroarm_control.model.errors import ConfigError
@@ -100,7 +100,7 @@ class Protocol:
     reference: RunRef
     runs: tuple[RunSpec, ...]
     claims: tuple[ClaimSpec, ...] = ()
-    quick_overrides: Mapping[str, object] = field(default_factory=dict, compare=False)
+    quick_overrides: Mapping[str, Any] = field(default_factory=dict, compare=False)
     node_parameters: Mapping[str, Mapping[str, ParamValue]] = field(default_factory=dict,
                                                                      compare=False)
     source_file: str = field(default="", compare=False)
@@ -136,11 +136,11 @@ class Protocol:
         out = replace(
             self,
             name=self.name + QUICK_SUFFIX,
-            algorithm_start=float(q.get("algorithm_start", self.algorithm_start)),  # type: ignore[arg-type]
-            algorithm_end=float(q.get("algorithm_end", self.algorithm_end)),  # type: ignore[arg-type]
-            sim_end=float(q.get("sim_end", self.sim_end)),  # type: ignore[arg-type]
-            analysis_window=window,  # type: ignore[arg-type]
-            path_window=path_window,  # type: ignore[arg-type]
+            algorithm_start=float(q.get("algorithm_start", self.algorithm_start)),
+            algorithm_end=float(q.get("algorithm_end", self.algorithm_end)),
+            sim_end=float(q.get("sim_end", self.sim_end)),
+            analysis_window=window,
+            path_window=path_window,
             reference=RunRef(self.reference.protocol + QUICK_SUFFIX, self.reference.run),
             is_quick=True,
         )
@@ -264,7 +264,7 @@ def _parse_run(row: Section) -> RunSpec:
     if not name.replace("_", "").isalnum():
         raise row.error("name", name, "letters, digits and underscores (a directory name)")
     q_max = row.number("q_max_lpm", None, lo=0.0, lo_open=True) if row.has("q_max_lpm") else None
-    role = row.string("role", "method", choices=("method", "unsaturated", "ablation"))
+    role: RunRole = row.choice("role", ("method", "unsaturated", "ablation"), "method")
     parameters: dict[str, float] = {}
     if row.has("parameters"):
         ps = row.section("parameters")
@@ -276,7 +276,7 @@ def _parse_run(row: Section) -> RunSpec:
         name=name,
         method=row.string("method"),
         q_max=None if q_max is None else q_max * LPM,
-        role=role,  # type: ignore[arg-type]
+        role=role,
         beyond_paper=row.boolean("beyond_paper", False),
         parameters=parameters,
     )
@@ -290,7 +290,7 @@ _LIMIT_UNITS = {"limit_deg": math.pi / 180.0, "limit_mm": 1e-3, "limit_lpm": LPM
 
 
 def _parse_claim(row: Section, runs: list[str]) -> ClaimSpec:
-    kind = row.string("kind", "beats", choices=("beats", "within", "equal"))
+    kind: ClaimKind = row.choice("kind", ("beats", "within", "equal"), "beats")
     run = row.string("run")
     against = row.string("against") if row.has("against") else ""
     for key, value in (("run", run), ("against", against)):
@@ -314,13 +314,13 @@ def _parse_claim(row: Section, runs: list[str]) -> ClaimSpec:
     if kind == "within" and limit is None:
         raise row.error("limit_mm", "<missing>", "a limit (limit_<unit>)")
     return ClaimSpec(
-        claim=row.string("claim"), kind=kind, run=run,  # type: ignore[arg-type]
+        claim=row.string("claim"), kind=kind, run=run,
         metric=row.string("metric"), source=row.string("source"), against=against,
-        better=row.string("better", "lower", choices=("lower", "higher")),  # type: ignore[arg-type]
+        better=row.choice("better", ("lower", "higher"), "lower"),
         margin_pct=margin_pct, margin=margin, limit=limit,
         paper=row.string("paper") if row.has("paper") else "",
         why=row.string("why") if row.has("why") else "",
-        group=row.string("group", "paper", choices=("paper", "optimal")),  # type: ignore[arg-type]
+        group=row.choice("group", ("paper", "optimal"), "paper"),
     )
 
 
@@ -331,7 +331,7 @@ def _window(sec: Section, key: str) -> tuple[float, float]:
     return (lo, hi)
 
 
-def _parse_quick(sec: Section) -> dict[str, object]:
+def _parse_quick(sec: Section) -> dict[str, Any]:
     if not sec.has("quick"):
         return {}
     q = sec.section("quick")

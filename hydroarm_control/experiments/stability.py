@@ -45,12 +45,12 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.experiments.inprocess import InProcessResult, InProcessRun, run_inprocess
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import HydroarmConfig, load_config
 from hydroarm_control.valve_control import JointPid
 
-FloatArray = NDArray[np.float64]
 Kind = Literal["teleop", "joint"]
 
 TELEOP_SPEED = 0.5  # [m/s] the teleop command

@@ -18,6 +18,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -126,7 +127,7 @@ def parse_study(root: Section) -> Study:
         if n not in FACTORS:
             raise sec.error("factors", n, f"one of {', '.join(FACTORS)}")
     seed = sec.integer("seed", 0)
-    plants = []
+    plants: list[Plant] = []
     for n in names:
         for sign, label in ((-1, "minus"), (1, "plus")):
             plants.append(Plant(f"{n}_{label}{round(100 * step)}", {n: 1.0 + sign * step},
@@ -186,7 +187,8 @@ def study_runs(study: Study, protocols: Sequence[Protocol]) -> list[PoolRun]:
 def _chain(parameters: Mapping[str, float]):  # noqa: ANN202 (ChainParameters)
     from hydroarm_control.chain.composed import ChainParameters
 
-    return ChainParameters(**{k: float(v) for k, v in parameters.items()})
+    fields: dict[str, Any] = {k: float(v) for k, v in parameters.items()}
+    return ChainParameters(**fields)
 
 
 @dataclass(frozen=True)

@@ -23,12 +23,10 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.config import LPM, Section, config_dir, read_yaml
 from hydroarm_control.model.errors import ConfigError
-
-FloatArray = NDArray[np.float64]
 
 
 class TargetPath(Protocol):

@@ -13,14 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.config import HydroarmConfig, load_config
 from hydroarm_control.model.cylinders import CylinderGeometry
 from hydroarm_control.model.errors import InputError
 from hydroarm_control.model.urdf import generate_urdf
-
-FloatArray = NDArray[np.float64]
 
 
 def as_vector(value: object, n: int, name: str) -> FloatArray:

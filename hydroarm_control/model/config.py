@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar, cast
 
 import yaml
 
@@ -32,6 +32,7 @@ CM2 = 1.0e-4
 CM3_PER_DEG = 1.0e-6 * 180.0 / math.pi  # cm^3/deg in m^3/rad
 
 _MISSING = object()
+_S = TypeVar("_S", bound=str)
 
 
 class Section:
@@ -125,6 +126,11 @@ class Section:
         if choices is not None and value not in choices:
             raise self.error(name, value, f"one of {', '.join(choices)}")
         return value
+
+    def choice(self, name: str, choices: tuple[_S, ...], default: object = _MISSING) -> _S:
+        """`string` restricted to `choices`, typed as their Literal type where the caller's
+        annotation says so (e.g. a `Literal["valve", "setpoint"]` field)."""
+        return cast(_S, self.string(name, default, choices))
 
     def boolean(self, name: str, default: object = _MISSING) -> bool:
         value = self.raw(name, default)

@@ -17,9 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.config import HydroarmConfig
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

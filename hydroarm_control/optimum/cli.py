@@ -20,8 +20,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -54,13 +55,13 @@ class MethodLap:
     own_optimum: float  # least mean flow along its own path at its own timing [m^3/s]
 
 
-def best(solve: object, kin: FlowKinematics, path: TaskPath, guesses: Sequence[np.ndarray],
-         settings: OptimumSettings, *args: float) -> Optimum:
+def best(solve: Callable[..., Optimum], kin: FlowKinematics, path: TaskPath,
+         guesses: Sequence[np.ndarray], settings: OptimumSettings, *args: float) -> Optimum:
     """The best of the solves started from each guess (the problem is not convex)."""
     results = []
     for g in guesses:
         try:
-            results.append(solve(kin, replace(path, q_guess=g), *args, settings))  # type: ignore[operator]
+            results.append(solve(kin, replace(path, q_guess=g), *args, settings))
         except HydroarmError:
             continue
     if not results:
@@ -118,24 +119,24 @@ def circle_report(arm: ArmModel, methods: Sequence[str], *, settle: float,
     return out
 
 
-def format_circle(report: dict[str, object]) -> str:
+def format_circle(report: dict[str, Any]) -> str:
     r = report
-    lines = [f"one lap: {r['lap_steps']} steps of {float(r['dt_s']) * 1e3:.0f} ms, path "  # type: ignore[arg-type]
-             f"{float(r['path_length_m']) * 1e3:.0f} mm (the pseudo-inverse's)",  # type: ignore[arg-type]
+    lines = [f"one lap: {r['lap_steps']} steps of {float(r['dt_s']) * 1e3:.0f} ms, path "
+             f"{float(r['path_length_m']) * 1e3:.0f} mm (the pseudo-inverse's)",
              f"whole-task optimum, fixed timing: mean {r['optimum_mean_flow_lpm']:.3f} L/min, "
              f"least peak {r['optimum_peak_flow_lpm']:.3f} L/min",
              "", f"{'method':36s} {'mean L/min':>10s} {'peak L/min':>10s} {'share of cut':>12s}"
              f" {'path dev mm':>11s} {'opt. own path':>13s}"]
-    for m in r["methods"]:  # type: ignore[attr-defined]
+    for m in r["methods"]:
         lines.append(f"{m['method']:36s} {m['mean_flow_lpm']:10.3f} {m['peak_flow_lpm']:10.3f} "
                      f"{m['share_of_cut'] * 100:11.1f}% {m['path_deviation_mm']:11.1f} "
                      f"{m['own_path_optimum_lpm']:13.3f}")
     if "fastest" in r:
         f = r["fastest"]
-        lines += ["", f"fastest lap under Q <= {f['q_cap_lpm']:.1f} L/min at every step (free "  # type: ignore[index]
-                  f"timing): {f['lap_time_s']:.3f} s, {f['average_speed_m_s'] * 1e3:.0f} mm/s "  # type: ignore[index]
-                  f"(the pseudo-inverse's own timing: {f['own_timing_s']:.3f} s, "  # type: ignore[index]
-                  f"{f['own_timing_speed_m_s'] * 1e3:.0f} mm/s)"]  # type: ignore[index]
+        lines += ["", f"fastest lap under Q <= {f['q_cap_lpm']:.1f} L/min at every step (free "
+                  f"timing): {f['lap_time_s']:.3f} s, {f['average_speed_m_s'] * 1e3:.0f} mm/s "
+                  f"(the pseudo-inverse's own timing: {f['own_timing_s']:.3f} s, "
+                  f"{f['own_timing_speed_m_s'] * 1e3:.0f} mm/s)"]
     return "\n".join(lines)
 
 

@@ -33,13 +33,12 @@ from typing import Literal
 
 import casadi as ca
 import numpy as np
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.config import LPM
 from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.optimum.symbolic import FlowKinematics
 
-FloatArray = NDArray[np.float64]
 Objective = Literal["mean_flow", "peak_flow", "fastest"]
 
 
@@ -191,6 +190,7 @@ def _solve(model: FlowKinematics, path: TaskPath, settings: OptimumSettings, obj
     g_lo = [np.zeros(3 * m)]
     g_hi = [np.zeros(3 * m)]
     if free_time:
+        assert q_cap is not None  # "fastest" always has its cap (fastest_under_cap)
         # Motion in displacements (u = q_dot dt) keeps the constraints linear in the variables.
         constraints.append(ca.vec(q_next - q_start - (up - um)))
         g_lo.append(np.zeros(n * steps))

@@ -19,11 +19,9 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

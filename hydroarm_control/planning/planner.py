@@ -9,12 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.circle import CircleTarget
 from hydroarm_control.model.config import PlannerConfig
-
-FloatArray = NDArray[np.float64]
 
 __all__ = ["CircleTarget", "PotentialFieldPlanner", "clip_speed"]
 

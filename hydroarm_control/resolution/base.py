@@ -11,12 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-from numpy.typing import NDArray
-
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.config import HydroarmConfig, OptimalConfig
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

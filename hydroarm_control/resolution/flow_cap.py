@@ -16,10 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-from numpy.typing import NDArray
-
-FloatArray = NDArray[np.float64]
+from hydroarm_base.typing import FloatArray
 
 
 def correction_coefficient(joint_flow_sum: float, q_f: float) -> float:

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
-from hydroarm_control.resolution.base import FloatArray
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds, joint_velocity_bounds
 from hydroarm_control.resolution.limits import (

@@ -20,11 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
-
-FloatArray = NDArray[np.float64]
 
 LIMIT_FLOOR = 1e-3  # smallest distance to a limit the gradient uses, as a fraction of the range
 

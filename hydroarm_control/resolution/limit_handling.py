@@ -28,8 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
-from hydroarm_control.resolution.base import FloatArray, ResolutionParams
+from hydroarm_control.resolution.base import ResolutionParams
 from hydroarm_control.resolution.flow_cap import correction_coefficient
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds

@@ -32,9 +32,9 @@ from typing import Protocol
 
 import numpy as np
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.cylinders import CylinderGeometry
-from hydroarm_control.resolution.base import FloatArray
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds
 
@@ -61,7 +61,9 @@ def braking_speed(distance: FloatArray, deceleration: FloatArray | float, dt: fl
 class JointLimit(Protocol):
     """One limit: per-joint bounds lower <= q_dot <= upper [rad/s] at q [rad] for one step."""
 
-    hard: bool  # hard limits always allow q_dot = 0 and win over soft ones
+    @property
+    def hard(self) -> bool:  # hard limits always allow q_dot = 0 and win over soft ones
+        ...
 
     def bounds(self, q: FloatArray, previous: FloatArray | None
                ) -> tuple[FloatArray, FloatArray] | None: ...

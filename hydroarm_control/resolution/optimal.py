@@ -36,10 +36,11 @@ import numpy as np
 import qpsolvers
 from scipy.optimize import linprog
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel, as_vector
 from hydroarm_control.model.config import OPTIMAL_SOLVERS, OptimalConfig
 from hydroarm_control.model.errors import HydroarmError
-from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionParams
+from hydroarm_control.resolution.base import Resolution, ResolutionParams
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.flow_lp import FlowProblem, QPMatrices, build_flow_problem
 from hydroarm_control.resolution.joint_limits import VelocityBounds, near_limit

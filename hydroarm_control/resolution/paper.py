@@ -31,9 +31,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.errors import InputError
-from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionParams
+from hydroarm_control.resolution.base import Resolution, ResolutionParams
 from hydroarm_control.resolution.flow_cap import cap_flow
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import limit_gradient, near_limit

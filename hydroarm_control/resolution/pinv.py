@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from hydroarm_base.typing import FloatArray
 
 # (J J^T + lambda^2 I) is treated as numerically singular when det <= _SINGULAR * trace^3, i.e.
 # roughly when its eigenvalue ratio is below 1e-12 (singular values of J below 1e-6 of the
@@ -90,7 +90,8 @@ def damped_pseudo_inverse(jacobian: FloatArray, threshold: float, max_damping: f
         inv = np.array(cof).reshape(3, 3)
         inv /= det
         matrix = jacobian.T @ inv
-    return DampedInverse(matrix=matrix, manipulability=w, damped=damped, damping=damping)
+    return DampedInverse(matrix=cast(FloatArray, matrix), manipulability=w, damped=damped,
+                         damping=damping)
 
 
 def null_space_projector(jacobian: FloatArray, inverse: FloatArray) -> FloatArray:

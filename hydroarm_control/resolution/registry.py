@@ -11,9 +11,10 @@ from typing import Protocol
 
 import numpy as np
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel, as_vector
 from hydroarm_control.model.errors import HydroarmError
-from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionParams
+from hydroarm_control.resolution.base import Resolution, ResolutionParams
 
 
 class UnknownMethodError(HydroarmError, KeyError):
@@ -37,7 +38,8 @@ class Method(Protocol):
     setpoint). Inputs are already validated when `solve` is called.
     """
 
-    name: str
+    @property
+    def name(self) -> str: ...
 
     def solve(self, model: ArmModel, q: FloatArray, xdot: FloatArray, params: ResolutionParams,
               previous: FloatArray | None = None, limit_q: FloatArray | None = None

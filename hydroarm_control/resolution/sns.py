@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from hydroarm_control.resolution.base import FloatArray
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.resolution.pinv import damped_pseudo_inverse, manipulability
 
 BOUND_TOL = 1e-12  # relative tolerance [1] (of the bound's size, at least 1e-12 rad/s)

@@ -31,11 +31,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.config import HydroarmConfig
 from hydroarm_msgs_py.convert import ConversionError
-
-FloatArray = np.ndarray
 
 # The reasons an input leaves the envelope (counted per reason by the cores).
 STATE_REASONS = ("state_position", "state_velocity", "state_jump")
@@ -103,7 +103,7 @@ class _Baseline:
             return None
         return gap * 1e-9
 
-    def set(self, stamp_ns: int, q: FloatArray) -> None:
+    def set(self, stamp_ns: int, q: ArrayLike) -> None:
         self.stamp_ns = stamp_ns
         self.q = np.array(q, dtype=float)
 
@@ -128,11 +128,11 @@ class StateCheck:
     def reset(self) -> None:
         self._base.reset()
 
-    def commit(self, stamp_ns: int, q: FloatArray) -> None:
+    def commit(self, stamp_ns: int, q: ArrayLike) -> None:
         """`q` was accepted (also by the stamp checks): the baseline of the next check."""
         self._base.set(stamp_ns, q)
 
-    def check(self, stamp_ns: int, q: FloatArray, qdot: FloatArray) -> None:
+    def check(self, stamp_ns: int, q: ArrayLike, qdot: ArrayLike) -> None:
         """Raise EnvelopeViolation if the state is implausible (the baseline is kept)."""
         q = np.asarray(q, dtype=float)
         qdot = np.asarray(qdot, dtype=float)
@@ -178,12 +178,12 @@ class SetpointCheck:
         """Forget the previous setpoint (after a hold: the next one may start anywhere)."""
         self._base.reset()
 
-    def commit(self, stamp_ns: int, q: FloatArray) -> None:
+    def commit(self, stamp_ns: int, q: ArrayLike) -> None:
         """`q` was accepted: the baseline of the next rate check."""
         self._base.set(stamp_ns, q)
 
-    def check(self, stamp_ns: int, q: FloatArray, qdot: FloatArray,
-              measured: tuple[int, FloatArray] | None = None, period: float = 0.0) -> None:
+    def check(self, stamp_ns: int, q: ArrayLike, qdot: ArrayLike,
+              measured: tuple[int, ArrayLike] | None = None, period: float = 0.0) -> None:
         """Raise EnvelopeViolation if the setpoint leaves the envelope (the baseline is kept).
 
         `measured`: (stamp, positions) of the latest accepted joint state, or None."""
@@ -238,7 +238,7 @@ class ValveRateLimiter:
     def previous(self) -> FloatArray:
         return self._prev.copy()
 
-    def limit(self, u: FloatArray, dt: float) -> FloatArray:
+    def limit(self, u: ArrayLike, dt: float) -> FloatArray:
         """The command to send for the wanted opening `u` after `dt` [s] since the last one."""
         u = np.asarray(u, dtype=float)
         if not np.any(u):

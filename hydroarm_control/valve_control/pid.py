@@ -36,20 +36,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import HydroarmConfig, PidConfig, load_config
 from hydroarm_control.model.errors import InputError
 from hydroarm_control.valve_control.schedule import HoldMarginSchedule
 
-FloatArray = NDArray[np.float64]
 PERCENT_PER_DEGREE = 180.0 / math.pi / 100.0  # (percent/deg) -> (1/rad)
 
 
-def _ro(a: FloatArray) -> FloatArray:
+_A = TypeVar("_A", bound=NDArray[Any])
+
+
+def _ro(a: _A) -> _A:
     a.setflags(write=False)
     return a
 

@@ -37,12 +37,10 @@ from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
 
+from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.errors import InputError
-
-FloatArray = NDArray[np.float64]
 
 
 def _vector(values: Sequence[float] | FloatArray, n: int, what: str) -> FloatArray:
