@@ -13,12 +13,11 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
+
+from hydroarm_base.typing import FloatArray
 
 if TYPE_CHECKING:
     from hydroarm_control.model.config import PlannerConfig
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
