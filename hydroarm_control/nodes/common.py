@@ -28,7 +28,7 @@ import sys
 import traceback
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -373,25 +373,11 @@ def log_events(node: Node, events: list[str], *, warn: bool = False) -> None:
 
 
 class ClockMismatchWarner:
-    """Warns once when input stamps are wildly off the node clock (use_sim_time mismatch).
+    """Warns once when input stamps are wildly off the node clock (use_sim_time mismatch)."""
 
-    With `plausible` (planner, flow_optimizer) every joint state also passes the safety
-    envelope's plausibility check (hydroarm_control.safety.StateCheck) before the core sees it:
-    an implausible one is counted on the core as rejected/joint_states/<reason>, logged once per
-    reason and never reaches the core, so it cannot take the stamp of the real one."""
-
-    def __init__(self, node: Node, plausible: bool = False) -> None:
+    def __init__(self, node: Node) -> None:
         self._node = node
         self._warned = False
-        self._state_check: StateCheck | None = None
-        self._logged: set[str] = set()
-        if plausible:
-            from hydroarm_control.model.config import load_config
-
-            cfg = load_config()
-            period = cfg.planner.control_period
-            self._state_check = StateCheck(EnvelopeLimits.from_config(cfg),
-                                           seconds_to_ns(5.0 * period), period)
 
     def check(self, topic: str, stamp_ns: int, now_ns: int | None) -> None:
         if self._warned or now_ns is None:
@@ -404,26 +390,70 @@ class ClockMismatchWarner:
                 f"clock (use_sim_time={'true' if sim else 'false'}): every message is rejected. "
                 "Run every node with the same use_sim_time (true with sim_plant).")
 
-    def joint_sample(self, msg: Any, names: Sequence[str], core: Any,
-                     now_ns: int | None) -> JointSample | None:
-        """A JointState for a chain core: a bad one is counted on `core` as a rejection
-        (None), a good one is checked against the node clock."""
-        try:
-            sample = JointSample.from_msg(msg, names)
-            if self._state_check is not None:
-                self._state_check.check(sample.stamp_ns, sample.position, sample.velocity)
-        except ConversionError as err:
-            core.reject("joint_states", err)
-            if isinstance(err, EnvelopeViolation) and err.reason not in self._logged:
-                self._logged.add(err.reason)
-                self._node.get_logger().warning(
-                    f"joint_states rejected by the safety envelope ({err.reason}): {err.detail}; "
-                    "not used (logged once per reason, counted)")
+
+Reject = Callable[[str, ConversionError], None]  # (topic, why): count (and log) a rejection
+T = TypeVar("T")
+
+
+def receive(reject: Reject, topic: str, convert: Callable[..., T], *args: Any) -> T | None:
+    """The receipt of one message: `convert(*args)` (a converter of hydroarm_msgs_py.convert,
+    perhaps with checks), or None once a ConversionError has gone to `reject(topic, err)`
+    (a core's `reject`: counted as rejected/<topic>/<reason>). Every subscription callback of
+    the nodes starts with it, so a bad message never goes further than its receipt."""
+    try:
+        return convert(*args)
+    except ConversionError as err:
+        reject(topic, err)
+        return None
+
+
+class JointStateReceipt:
+    """joint_states for a chain core: converted (`JointSample.from_msg`), a rejection given to
+    `reject` (the core's), and the stamp compared with the node clock (`ClockMismatchWarner`).
+
+    With `plausible` (planner, flow_optimizer) every joint state also passes the safety
+    envelope's plausibility check (hydroarm_control.safety.StateCheck) before the core sees it:
+    an implausible one is counted on the core as rejected/joint_states/<reason>, logged once per
+    reason and never reaches the core, so it cannot take the stamp of the real one."""
+
+    def __init__(self, node: Node, reject: Reject, plausible: bool = False) -> None:
+        self._node = node
+        self._reject = reject
+        self.clock = ClockMismatchWarner(node)
+        self._state_check: StateCheck | None = None
+        self._logged: set[str] = set()
+        if plausible:
+            from hydroarm_control.model.config import load_config
+
+            cfg = load_config()
+            period = cfg.planner.control_period
+            self._state_check = StateCheck(EnvelopeLimits.from_config(cfg),
+                                           seconds_to_ns(5.0 * period), period)
+
+    def receive(self, msg: Any, names: Sequence[str], now_ns: int | None
+                ) -> JointSample | None:
+        """The JointSample of `msg`, or None once rejected."""
+        sample = receive(self._rejected, "joint_states", self._convert, msg, names)
+        if sample is None:
             return None
         if self._state_check is not None:
             self._state_check.commit(sample.stamp_ns, sample.position)
-        self.check("joint_states", sample.stamp_ns, now_ns)
+        self.clock.check("joint_states", sample.stamp_ns, now_ns)
         return sample
+
+    def _convert(self, msg: Any, names: Sequence[str]) -> JointSample:
+        sample = JointSample.from_msg(msg, names)
+        if self._state_check is not None:
+            self._state_check.check(sample.stamp_ns, sample.position, sample.velocity)
+        return sample
+
+    def _rejected(self, topic: str, err: ConversionError) -> None:
+        self._reject(topic, err)
+        if isinstance(err, EnvelopeViolation) and err.reason not in self._logged:
+            self._logged.add(err.reason)
+            self._node.get_logger().warning(
+                f"{topic} rejected by the safety envelope ({err.reason}): {err.detail}; "
+                "not used (logged once per reason, counted)")
 
 
 # ------------------------------------------------------------------------------------------

@@ -47,7 +47,13 @@ from sensor_msgs.msg import JointState
 
 from hydroarm_control.chain.composed import ComposedChain
 from hydroarm_control.chain.planner_core import PlannerOutput
-from hydroarm_control.nodes.common import log_events, ros_now_ns, run_node
+from hydroarm_control.nodes.common import (
+    JointStateReceipt,
+    log_events,
+    receive,
+    ros_now_ns,
+    run_node,
+)
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
 from hydroarm_control.nodes.planner import PlannerNode
 from hydroarm_control.nodes.valve_controller import ValveControllerNode
@@ -250,6 +256,9 @@ class ControlChainNode(_Composed, PlannerNode):
         self.chain = ComposedChain(self.core, self.optimizer_node.core, self.controller_node.core)
         self._all_cores = _Rejections(self.core, self.optimizer_node.core,
                                       self.controller_node.core)
+        # The nodes' own joint-state receipt (conversion, checks, clock warning); a rejection
+        # is counted by each node, as three subscribers would count it.
+        self.receipt = JointStateReceipt(self, self._all_cores.reject, plausible=True)
         period = float(self.get_parameter("control_period_s").value)
         counters = self.controller_node.core.counters
         self.deadline = DeadlineMonitor(counters, seconds_to_ns(period))
@@ -273,9 +282,7 @@ class ControlChainNode(_Composed, PlannerNode):
         arrived = time.perf_counter_ns()
         self.gc.in_step = True
         now = self._now = ros_now_ns(self)
-        # The nodes' own joint-state receipt (conversion, checks, clock warning); a rejection
-        # is counted by each node, as three subscribers would count it.
-        sample = self.mismatch.joint_sample(msg, self.names, self._all_cores, now)
+        sample = self.receipt.receive(msg, self.names, now)
         if sample is None:
             self.log_core()  # the planner's first rejection of each reason, said once
             self.gc.after_step()
@@ -292,7 +299,7 @@ class ControlChainNode(_Composed, PlannerNode):
         with lock:
             self.gc.in_step = True
             now = self._now = ros_now_ns(self)
-            self.mismatch.check("joint_states", sample.stamp_ns, now)
+            self.receipt.clock.check("joint_states", sample.stamp_ns, now)
             self._step(sample, now, arrived)
 
     def _step(self, sample: JointSample, now: int | None, arrived: int) -> None:
@@ -375,10 +382,7 @@ def chain_bridge_node(chain: ControlChainNode, **node_kwargs: Any) -> Any:
         def forward_valves(self, cmd: ValveCommand) -> None:
             if not getattr(self, "_active", True):  # a managed bridge not yet active
                 return
-            try:
-                self._check_stamp(cmd.stamp_ns)
-            except ConversionError as err:
-                self._reject(err)
+            if receive(self._reject, "valve_command", self._checked, cmd) is None:
                 return
             self.core.submit_valves(cmd.opening.tolist())
 

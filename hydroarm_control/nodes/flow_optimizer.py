@@ -36,13 +36,14 @@ from hydroarm_control.model.config import flow_threshold_problem
 from hydroarm_control.nodes.common import (
     PREFIX_SPEC,
     STAMP_SPECS,
-    ClockMismatchWarner,
     Health,
+    JointStateReceipt,
     ParameterError,
     ParamSpec,
     declare_parameters,
     in_default_namespace,
     log_events,
+    receive,
     ros_now_ns,
     run_node,
     sim_time_of,
@@ -52,7 +53,6 @@ from hydroarm_control.nodes.common import (
 from hydroarm_control.resolution import ResolutionParams, UnknownMethodError, methods
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
-    ConversionError,
     EndpointVelocity,
     seconds_to_ns,
     status_msg,
@@ -153,7 +153,7 @@ class FlowOptimizerNode(Node):
                             self.on_pause)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.status_timer = steady_timer(self, 0.1, self.on_status_timer)
-        self.mismatch = ClockMismatchWarner(self, plausible=True)
+        self.receipt = JointStateReceipt(self, self.core.reject, plausible=True)
         self.health = Health(self, self.health_values, self.health_level)
         self.get_logger().info(
             f"flow_optimizer up: method {p['method']}, Q_f {p['q_f_lpm']} L/min, Q_max "
@@ -164,16 +164,14 @@ class FlowOptimizerNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         now = ros_now_ns(self)
-        sample = self.mismatch.joint_sample(msg, self.names, self.core, now)
+        sample = self.receipt.receive(msg, self.names, now)
         if sample is None:
             return
         self.publish(self.core.on_joint_state(sample, now))
 
     def on_command(self, msg: TwistStamped) -> None:
-        try:
-            command = EndpointVelocity.from_msg(msg)
-        except ConversionError as err:
-            self.core.reject("ee_velocity_cmd", err)
+        command = receive(self.core.reject, "ee_velocity_cmd", EndpointVelocity.from_msg, msg)
+        if command is None:
             return
         self.publish(self.core.on_command(command, ros_now_ns(self)))
 

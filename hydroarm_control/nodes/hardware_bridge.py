@@ -70,6 +70,7 @@ from hydroarm_control.nodes.common import (
     ParamSpec,
     declare_parameters,
     in_default_namespace,
+    receive,
     run_node,
     steady_timer,
 )
@@ -362,28 +363,31 @@ class HardwareBridgeNode(LifecycleNode):
         with self._guard_lock:
             self._guard.check(stamp_ns, self._now_ns())
 
-    def _reject(self, err: ConversionError) -> None:
+    def _reject(self, topic: str, err: ConversionError) -> None:
         self.core.reject(_REASON.get(err.reason, "malformed"))
+
+    def _checked(self, record: Any) -> Any:
+        """A command record whose stamp passed the check (a receipt's `convert`)."""
+        self._check_stamp(record.stamp_ns)
+        return record
+
+    def _stamped(self, convert: Any, msg: JointState) -> Any:
+        """A command message converted and its stamp checked (the receipt's `convert`)."""
+        return self._checked(convert(msg, self.names))
 
     def _on_valve_command(self, msg: JointState) -> None:
         if not self._active:  # inactive: the target keeps getting null valves
             return
-        try:
-            cmd = ValveCommand.from_msg(msg, self.names)
-            self._check_stamp(cmd.stamp_ns)
-        except ConversionError as err:
-            self._reject(err)
+        cmd = receive(self._reject, "valve_command", self._stamped, ValveCommand.from_msg, msg)
+        if cmd is None:
             return
         self.core.submit_valves(cmd.opening.tolist())
 
     def _on_setpoint(self, msg: JointState) -> None:
         if not self._active:
             return
-        try:
-            sp = JointSetpoint.from_msg(msg, self.names)
-            self._check_stamp(sp.stamp_ns)
-        except ConversionError as err:
-            self._reject(err)
+        sp = receive(self._reject, "joint_setpoint", self._stamped, JointSetpoint.from_msg, msg)
+        if sp is None:
             return
         if sp.position is None:
             self.core.submit_hold()

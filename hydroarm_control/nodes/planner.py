@@ -29,13 +29,14 @@ from hydroarm_control.model import ArmModel, load_config
 from hydroarm_control.nodes.common import (
     PREFIX_SPEC,
     STAMP_SPECS,
-    ClockMismatchWarner,
     Health,
+    JointStateReceipt,
     ParameterError,
     ParamSpec,
     declare_parameters,
     in_default_namespace,
     log_events,
+    receive,
     ros_now_ns,
     run_node,
     sim_time_of,
@@ -44,7 +45,6 @@ from hydroarm_control.nodes.common import (
 )
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
-    ConversionError,
     EndpointVelocity,
     JointSample,
     TargetPoint,
@@ -144,7 +144,7 @@ class PlannerNode(Node):
         self.cmd_vel_timer = steady_timer(self, CMD_VEL_CHECK_S, self.check_cmd_vel_type)
         self.wait_timer = steady_timer(self, p["target_wait_s"], self.on_wait_timeout)
         self.wait_timer.cancel()
-        self.mismatch = ClockMismatchWarner(self, plausible=True)
+        self.receipt = JointStateReceipt(self, self.core.reject, plausible=True)
         self.health = Health(self, self.core.counters.snapshot, self.health_level)
         self.get_logger().info(
             f"planner up: eq 37 k_v={p['k_v']} 1/s, max {p['max_speed_m_s']} m/s, "
@@ -156,7 +156,7 @@ class PlannerNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         now = ros_now_ns(self)
-        sample = self.mismatch.joint_sample(msg, self.names, self.core, now)
+        sample = self.receipt.receive(msg, self.names, now)
         if sample is None:
             self.log_core()
             return
@@ -180,19 +180,16 @@ class PlannerNode(Node):
         self.log_core()
 
     def on_target(self, msg: PointStamped) -> None:
-        try:
-            target = TargetPoint.from_msg(msg, self.frame_id)
-        except ConversionError as err:
-            self.core.reject("target_point", err)
+        target = receive(self.core.reject, "target_point", TargetPoint.from_msg, msg,
+                         self.frame_id)
+        if target is None:
             return
         self.publish_or_none(self.core.on_target(target, ros_now_ns(self)))
         self.log_core()
 
     def on_schedule(self, msg: DiagnosticArray) -> None:
-        try:
-            schedule = TargetSchedule.from_msg(msg)
-        except ConversionError as err:
-            self.core.reject("target_schedule", err)
+        schedule = receive(self.core.reject, "target_schedule", TargetSchedule.from_msg, msg)
+        if schedule is None:
             self.log_core()
             return
         out = self.core.on_schedule(schedule)
@@ -202,11 +199,8 @@ class PlannerNode(Node):
             self.wait_timer.reset()  # now waiting for the step's target
 
     def on_twist_stamped(self, msg: TwistStamped, topic: str = "cmd_twist") -> None:
-        try:
-            cmd = EndpointVelocity.from_msg(msg, self.frame_id)
-        except ConversionError as err:
-            self.core.reject(topic, err)
-        else:
+        cmd = receive(self.core.reject, topic, EndpointVelocity.from_msg, msg, self.frame_id)
+        if cmd is not None:
             self.core.on_teleop(cmd, ros_now_ns(self) or 0, stamped=True, topic=topic)
         self.log_core()
 
@@ -215,11 +209,9 @@ class PlannerNode(Node):
 
     def on_twist(self, msg: Twist) -> None:
         now = ros_now_ns(self) or 0
-        try:
-            cmd = EndpointVelocity.from_twist(msg, now, self.frame_id)
-        except ConversionError as err:
-            self.core.reject("cmd_vel", err)
-        else:
+        cmd = receive(self.core.reject, "cmd_vel", EndpointVelocity.from_twist, msg, now,
+                      self.frame_id)
+        if cmd is not None:
             self.core.on_teleop(cmd, now, stamped=False, topic="cmd_vel")
         self.log_core()
 

@@ -30,6 +30,7 @@ from hydroarm_control.nodes.common import (
     ParamSpec,
     declare_parameters,
     in_default_namespace,
+    receive,
     ros_now_ns,
     run_node,
 )
@@ -95,16 +96,17 @@ class TargetGeneratorNode(Node):
             f"({'one per /clock tick' if self.sim_time else str(p['rate_hz']) + ' Hz'})")
 
     def on_clock(self, msg: Clock) -> None:
-        try:
-            t = clock_from_msg(msg)
-        except ConversionError as err:
-            self.counters.reject("clock", err.reason)
+        t = receive(self.reject, "clock", clock_from_msg, msg)
+        if t is None:
             return
         if self._last_clock is not None and t < self._last_clock:
             self.counters.inc("clock_rewinds")
             self.core.rewind()
         self._last_clock = t
         self.emit(t)
+
+    def reject(self, topic: str, err: ConversionError) -> None:
+        self.counters.reject(topic, err.reason)
 
     def on_timer(self) -> None:
         now = ros_now_ns(self)

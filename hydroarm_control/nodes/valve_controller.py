@@ -26,12 +26,13 @@ from hydroarm_control.model import ArmModel, load_config
 from hydroarm_control.nodes.common import (
     PREFIX_SPEC,
     STAMP_SPECS,
-    ClockMismatchWarner,
     Health,
+    JointStateReceipt,
     ParamSpec,
     declare_parameters,
     in_default_namespace,
     log_events,
+    receive,
     ros_now_ns,
     run_node,
     sim_time_of,
@@ -39,7 +40,7 @@ from hydroarm_control.nodes.common import (
 )
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import ConversionError, JointSetpoint, ValveCommand, seconds_to_ns
+from hydroarm_msgs_py.convert import JointSetpoint, ValveCommand, seconds_to_ns
 
 
 def parameter_specs() -> list[ParamSpec]:
@@ -86,7 +87,7 @@ class ValveControllerNode(Node):
                                  self.on_setpoint, qos.profile(topics.JOINT_SETPOINT))
         # Staleness is judged on the node clock (sim time under use_sim_time).
         self.create_timer(1.0 / p["check_rate_hz"], self.on_check)
-        self.mismatch = ClockMismatchWarner(self)
+        self.receipt = JointStateReceipt(self, self.core.reject)
         self.health = Health(self, self.core.counters.snapshot, self.health_level)
         self.get_logger().info(
             f"valve_controller up: PID ({cfg.pid.units}), stale timeout "
@@ -94,16 +95,15 @@ class ValveControllerNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         now = ros_now_ns(self)
-        sample = self.mismatch.joint_sample(msg, self.names, self.core, now)
+        sample = self.receipt.receive(msg, self.names, now)
         if sample is None:
             return
         self.publish(self.core.on_joint_state(sample, now))
 
     def on_setpoint(self, msg: JointState) -> None:
-        try:
-            setpoint = JointSetpoint.from_msg(msg, self.names)
-        except ConversionError as err:
-            self.core.reject("joint_setpoint", err)
+        setpoint = receive(self.core.reject, "joint_setpoint", JointSetpoint.from_msg, msg,
+                           self.names)
+        if setpoint is None:
             return
         self.publish(self.core.on_setpoint(setpoint, ros_now_ns(self)))
 
