@@ -21,3 +21,9 @@ test: setup
 
 bench: setup
 	@.venv/bin/python -m bench
+
+# docs/nodes.md's parameter tables from the nodes' schema config/parameters.yaml
+# (test/nodes/test_parameters.py fails while they differ).
+.PHONY: params-doc
+params-doc: setup
+	@.venv/bin/python scripts/node_parameters_doc.py

@@ -28,13 +28,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from hydroarm_control.model import LPM, MPA, load_config
+from hydroarm_control.model import LPM, MPA, HydroarmConfig, load_config
 from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.nodes.common import (
-    PREFIX_SPEC,
     Health,
     ParameterError,
-    ParamSpec,
     declare_parameters,
     in_default_namespace,
     log_events,
@@ -42,6 +40,7 @@ from hydroarm_control.nodes.common import (
     steady_now,
     steady_timer,
 )
+from hydroarm_control.nodes.parameters import ParamSpec, node_specs
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import ConversionError, ValveCommand, clock_msg, seconds_to_ns
 from hydroarm_sim.lockstep import LockstepSettings, PlantStepper, StepOutputs
@@ -49,59 +48,12 @@ from hydroarm_sim.pacing import RealTimePacer
 
 NOBODY_STEPPING_S = 3.0  # [s] wall time waiting for the chain's first command before saying so
 NOBODY_STEPPING_REPEAT_S = 30.0  # [s] and again this often while nobody answers
-DEFAULT_CHAIN_SUBSCRIBERS = 4  # wait_for_subscribers: true -> planner, optimizer, controller,
-# and one recorder
 
 
-def _subscribers(value: Any) -> int:
-    if isinstance(value, bool):
-        return DEFAULT_CHAIN_SUBSCRIBERS if value else 0
-    if isinstance(value, int) and 0 <= value <= 1000:
-        return value
-    raise ValueError("an integer in [0, 1000] or true/false (true: 4)")
-
-
-def _path_or_empty(value: Any) -> str:
-    if not isinstance(value, str):
-        raise ValueError("a file path (empty: the shipped config/sim.yaml)")
-    return value
-
-
-def parameter_specs() -> list[ParamSpec]:
-    cfg = load_config()
-    h = cfg.hydraulics
-    return [
-        PREFIX_SPEC,
-        ParamSpec("control_period_s", cfg.planner.control_period,
-                  "Plant step = control period T [s] (sim time per lock-step).", lo=1e-4, hi=1.0),
-        ParamSpec("start_joints_deg", [math.degrees(v) for v in cfg.planner.start_joints],
-                  "Start joint positions [deg] (inside the joint limits).", lo=-360.0, hi=360.0,
-                  length=len(cfg.joints)),
-        ParamSpec("q_max_lpm", h.q_max / LPM, "Pump maximum flow Q_max [L/min].", lo=0.01,
-                  hi=1000.0),
-        ParamSpec("supply_pressure_mpa", h.supply_pressure / MPA,
-                  "Supply pressure setpoint [MPa].", lo=0.1, hi=35.0),
-        ParamSpec("duration_s", 0.0, "Exit cleanly after this sim time [s] (0: run forever).",
-                  lo=0.0, hi=1e9),
-        ParamSpec("lockstep", True,
-                  "Lock-step with the chain (deterministic); false: free-run on a wall timer."),
-        ParamSpec("real_time_factor", 0.0,
-                  "Lock-step pace as a multiple of real time (0: as fast as the chain answers).",
-                  lo=0.0, hi=1000.0),
-        ParamSpec("step_timeout_s", 1.0,
-                  "Wall time [s] to wait for a step's valve command before re-sending it / the "
-                  "timeout rule (docs/lockstep.md).", lo=0.001, hi=600.0),
-        ParamSpec("max_resends", 2, "Re-sends of a step before the timeout rule nulls the valves.",
-                  lo=0, hi=1000),
-        ParamSpec("command_timeout_s", 0.05,
-                  "Free-run: a valve command older than this [s] is replaced by null.",
-                  lo=0.001, hi=10.0),
-        ParamSpec("wait_for_subscribers", 0,
-                  "Hold step 0 until this many subscriptions match joint_states (true: 4).",
-                  dynamic=True, validate=_subscribers),
-        ParamSpec("sim_config", "", "Simulator config file (empty: the shipped config/sim.yaml).",
-                  validate=_path_or_empty),
-    ]
+def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
+    """The node's parameters (config/parameters.yaml, `sim_plant`), defaults from `cfg`
+    (default: the shipped config/hydroarm.yaml)."""
+    return node_specs("sim_plant", cfg if cfg is not None else load_config())
 
 
 class SimPlantNode(Node):
@@ -110,7 +62,8 @@ class SimPlantNode(Node):
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("sim_plant", **in_default_namespace(node_kwargs))
-        p = declare_parameters(self, parameter_specs())
+        cfg = load_config()
+        p = declare_parameters(self, parameter_specs(cfg))
         from hydroarm_sim.plant import HydraulicArmPlant
 
         try:
@@ -137,7 +90,7 @@ class SimPlantNode(Node):
                              seconds_to_ns(duration) if duration > 0.0 else None,
                              max_resends=p["max_resends"],
                              command_timeout_ns=seconds_to_ns(p["command_timeout_s"]),
-                             valve_rate=load_config().safety.valve_rate),
+                             valve_rate=cfg.safety.valve_rate),
             q0, pressure_setpoint=self.plant.pressure_setpoint, q_max=self.plant.q_max)
         self.lockstep: bool = p["lockstep"]
         self.rtf: float = p["real_time_factor"]

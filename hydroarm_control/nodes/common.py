@@ -1,13 +1,18 @@
 """Shared pieces of the hydroarm node shells: parameters, clocks, health, logging, main().
 
-- `ParamSpec` + `declare_parameters(node, specs)`: declared with descriptions and ranges (so
-  `ros2 param describe` is useful), defaults from config/hydroarm.yaml (the callers pass them),
-  validated at start-up; a bad value raises `ParameterError` naming the parameter, the value and
-  what was expected, and `run_node` turns it into `ERROR: ...` and exit code 1. Integers given
-  for floating-point parameters (`-p start_time_s:=10`) are accepted as floats.
+- `declare_parameters(node, specs)`: the ParamSpecs of the node's schema entries
+  (config/parameters.yaml through `hydroarm_control.nodes.parameters`) declared with their
+  descriptions and ranges (so `ros2 param describe` is useful), by public rclpy API only; a bad
+  value raises `ParameterError` naming the parameter, the value and what was expected, and
+  `run_node` turns it into `ERROR: ...` and exit code 1. Integers given for floating-point
+  parameters (`-p start_time_s:=10`) are accepted as floats.
 - `lock_parameters(node)` (declare_parameters calls it): at run time `use_sim_time` and every
-  read-only parameter are refused with the reason; only parameters declared `read_only=False`
-  (flow_optimizer's `method`) may change.
+  read-only parameter are refused with the reason; a writable one (flow_optimizer's `method`)
+  is checked against its spec in the on-set callback, and the node applies it in a post-set
+  callback.
+- `receive(reject, topic, convert, *args)`: the receipt of every subscribed message (convert,
+  or count the rejection and return None); `JointStateReceipt` adds the safety envelope's
+  plausibility check and the clock-mismatch warning for joint_states.
 - `ros_now_ns(node)`: the node clock (sim time with use_sim_time) in ns, None before the first
   /clock message.
 - `steady_timer(node, period, callback)`: a wall-clock timer, whatever use_sim_time says
@@ -20,18 +25,15 @@
 from __future__ import annotations
 
 import gc
-import math
 import os
 import re
 import signal
 import sys
 import traceback
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -39,7 +41,12 @@ from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 
 from hydroarm_control.chain.stamps import StampPolicy
-from hydroarm_control.model.errors import ConfigError, HydroarmError
+from hydroarm_control.model.errors import HydroarmError
+from hydroarm_control.nodes.parameters import (
+    InvalidParameterValue,
+    ParameterError,
+    ParamSpec,
+)
 from hydroarm_control.safety import EnvelopeLimits, EnvelopeViolation, StateCheck
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import ConversionError, JointSample, health_msg, seconds_to_ns
@@ -48,164 +55,69 @@ from hydroarm_msgs_py.convert import ConversionError, JointSample, health_msg, s
 CLOCK_MISMATCH_S = 1000.0
 
 
-class ParameterError(ConfigError):
-    """A node parameter holds a bad value: names the parameter, the value and the expectation."""
-
-    def __init__(self, node: str, name: str, value: object, expected: str) -> None:
-        super().__init__(name, value, expected, source=f"node {node} parameter")
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One declared parameter. `lo`/`hi` give a range (FloatingPointRange / IntegerRange for
-    scalars, checked per element for arrays); `length` fixes an array's length; `choices` a
-    string's allowed values (`choices_fn` when they are only known at run time)."""
-
-    name: str
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    length: int | None = None
-    choices: Sequence[str] | None = None
-    read_only: bool = True
-    dynamic: bool = False  # several types allowed (validated by `validate`)
-    validate: Callable[[Any], Any] | None = None  # extra check/convert; raise ValueError(expected)
-
-    def descriptor(self) -> ParameterDescriptor:
-        d = ParameterDescriptor(description=self.description, read_only=self.read_only,
-                                dynamic_typing=self.dynamic)
-        extra = []
-        if self.choices is not None:
-            extra.append(f"one of: {', '.join(self.choices)}")
-        if self.length is not None:
-            extra.append(f"{self.length} values")
-        if extra:
-            d.additional_constraints = "; ".join(extra)
-        if isinstance(self.default, bool) or self.lo is None or self.hi is None:
-            return d
-        if isinstance(self.default, float):
-            d.floating_point_range = [FloatingPointRange(from_value=float(self.lo),
-                                                         to_value=float(self.hi), step=0.0)]
-        elif isinstance(self.default, int):
-            d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi),
-                                            step=1)]
-        elif self.length is None and isinstance(self.default, (list, tuple)):
-            d.additional_constraints = (d.additional_constraints + "; " if
-                                        d.additional_constraints else "") + \
-                f"each in [{self.lo}, {self.hi}]"
-        return d
-
-    def expected(self) -> str:
-        if self.choices is not None:
-            return f"one of {', '.join(self.choices)}"
-        kind = _kind(self.default)
-        if self.lo is not None or self.hi is not None:
-            lo = "-inf" if self.lo is None else f"{self.lo:g}"
-            hi = "inf" if self.hi is None else f"{self.hi:g}"
-            kind += f" in [{lo}, {hi}]"
-        if self.length is not None:
-            kind = f"{self.length} values, each {kind}"
-        return kind
-
-    def check(self, value: Any) -> Any:
-        """The validated value (floats for float parameters); ValueError(expected) if bad."""
-        if self.validate is not None:
-            return self.validate(value)
-        if isinstance(self.default, bool):
-            if not isinstance(value, bool):
-                raise ValueError("true or false")
-            return value
-        if isinstance(self.default, str):
-            if not isinstance(value, str) or not value:
-                raise ValueError("a non-empty string")
-            if self.choices is not None and value not in self.choices:
-                raise ValueError(self.expected())
-            return value
-        if isinstance(self.default, (list, tuple)):
-            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-                raise ValueError(self.expected())
-            items = [self._number(v) for v in value]
-            if self.length is not None and len(items) != self.length:
-                raise ValueError(self.expected())
-            return items
-        return self._number(value)
-
-    def _number(self, value: Any) -> float | int:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(self.expected())
-        integer = isinstance(self.default, int) and not isinstance(self.default, bool)
-        if integer and isinstance(value, float):
-            raise ValueError(self.expected())
-        x: float | int = value if integer else float(value)
-        if not math.isfinite(float(x)):
-            raise ValueError(self.expected())
-        if (self.lo is not None and x < self.lo) or (self.hi is not None and x > self.hi):
-            raise ValueError(self.expected())
-        return x
-
-
-def _kind(default: Any) -> str:
-    if isinstance(default, bool):
-        return "true or false"
-    if isinstance(default, int):
-        return "an integer"
-    if isinstance(default, float):
-        return "a number"
-    if isinstance(default, str):
-        return "a string"
-    if isinstance(default, (list, tuple)):
-        return "a number"
-    return type(default).__name__
-
-
-def _coerce_overrides(node: Node, specs: Sequence[ParamSpec]) -> None:
-    """Integers given for float parameters become floats (rclpy would refuse the type)."""
-    overrides = getattr(node, "_parameter_overrides", None)
-    if not isinstance(overrides, dict):
-        return
-    for spec in specs:
-        p = overrides.get(spec.name)
-        if p is None:
-            continue
-        v = p.value
-        if isinstance(spec.default, float) and isinstance(v, int) and not isinstance(v, bool):
-            overrides[spec.name] = Parameter(spec.name, value=float(v))
-        elif isinstance(spec.default, (list, tuple)) and spec.default and \
-                isinstance(spec.default[0], float) and isinstance(v, (list, tuple)) and \
-                all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-            overrides[spec.name] = Parameter(spec.name, value=[float(x) for x in v])
-
-
 def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
-    """Declare and validate `specs`; returns name -> validated value (ParameterError if bad)."""
+    """Declare and validate `specs`; returns name -> validated value (ParameterError if bad).
+
+    Public rclpy API only: `declare_parameter` with the spec's descriptor (the override, if
+    any, wins). An override of another number type (an integer for a floating-point
+    parameter) fails that declaration; it is then read through a dynamically typed one and the
+    parameter gets its type and descriptor back by `set_descriptor` with the converted value.
+    Afterwards the writable ones are checked on every set (`lock_parameters`)."""
+    values: dict[str, Any] = {}
+    for spec in specs:
+        values[spec.name] = _declare(node, spec)
+        if spec.name == PREFIX_NAME:
+            _check_prefix(node, values[spec.name])
+    lock_parameters(node, {s.name: s for s in specs if not s.read_only})
+    return values
+
+
+def _declare(node: Node, spec: ParamSpec) -> Any:
     from rclpy.exceptions import (
         InvalidParameterTypeException,
         InvalidParameterValueException,
     )
 
-    _coerce_overrides(node, specs)
-    values: dict[str, Any] = {}
-    for spec in specs:
-        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-        try:
-            param = node.declare_parameter(spec.name, default, spec.descriptor())
-        except (InvalidParameterValueException, InvalidParameterTypeException) as err:
-            raise ParameterError(node.get_name(), spec.name, _override(node, spec.name),
-                                 spec.expected() + f" ({_short(err)})") from None
-        value = param.value
-        if isinstance(value, tuple):
-            value = list(value)
-        elif hasattr(value, "tolist"):
-            value = value.tolist()
-        try:
-            values[spec.name] = spec.check(value)
-        except ValueError as err:
-            raise ParameterError(node.get_name(), spec.name, value, str(err)) from None
-        if spec is PREFIX_SPEC:
-            _check_prefix(node, values[spec.name])
-    lock_parameters(node, [s.name for s in specs if not s.read_only])
-    return values
+    default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+    try:
+        value = _plain(node.declare_parameter(spec.name, default, spec.descriptor()).value)
+    except (InvalidParameterTypeException, InvalidParameterValueException):
+        # Read what was given (another type, or outside the descriptor's range) through a
+        # declaration that takes any value, so the error can name it.
+        loose = spec.descriptor()
+        loose.dynamic_typing, loose.read_only = True, False
+        loose.floating_point_range, loose.integer_range = [], []
+        given = _plain(node.declare_parameter(spec.name, default, loose).value)
+        coerced = spec.coerce(given)
+        if coerced is None:
+            _raise(node, spec, given, spec.expected())
+        value = _checked(node, spec, coerced)
+        typed = spec.descriptor()
+        typed.type = Parameter.Type.from_parameter_value(coerced).value
+        node.set_descriptor(spec.name, typed,
+                            Parameter(spec.name, value=coerced).get_parameter_value())
+        return value
+    return _checked(node, spec, value)
+
+
+def _checked(node: Node, spec: ParamSpec, value: Any) -> Any:
+    try:
+        return spec.check(value)
+    except InvalidParameterValue as err:
+        _raise(node, spec, value, err.expected)
+
+
+def _raise(node: Node, spec: ParamSpec, value: Any, expected: str) -> NoReturn:
+    raise ParameterError(node.get_name(), spec.name, value, expected) from None
+
+
+def _plain(value: Any) -> Any:
+    """A parameter value as plain Python (rclpy gives arrays as array.array / numpy)."""
+    if isinstance(value, tuple):
+        return list(value)
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return value
 
 
 # Why a run-time change of these is refused (issue 12): the reason goes back to the caller.
@@ -216,23 +128,41 @@ _UNSAFE_AT_RUN_TIME = {
 }
 
 
-def lock_parameters(node: Node, writable: Sequence[str] = ()) -> None:
+def lock_parameters(node: Node, writable: Mapping[str, ParamSpec] | Sequence[str] = ()) -> None:
     """Refuse run-time changes of `use_sim_time` and of every parameter not in `writable`,
     with a reason (rclpy's own read-only check gives none for use_sim_time, which it declares
-    writable). Call once the node has declared its parameters."""
+    writable), and check a writable one's new value against its ParamSpec (given a mapping):
+    validation here, in the on-set callback; the node applies an accepted value in a post-set
+    callback (`add_post_set_parameters_callback`). Call once the node has declared its
+    parameters."""
     from rcl_interfaces.msg import SetParametersResult
 
+    specs = dict(writable) if isinstance(writable, Mapping) else {}
     allowed = frozenset(writable)
     if getattr(node, "_hydroarm_locked", None) is not None:
         node._hydroarm_locked |= allowed  # type: ignore[attr-defined]
+        node._hydroarm_specs.update(specs)  # type: ignore[attr-defined]
         return
     node._hydroarm_locked = set(allowed)  # type: ignore[attr-defined]
+    node._hydroarm_specs = specs  # type: ignore[attr-defined]
 
     def refuse(params: list[Parameter]) -> SetParametersResult:
         locked = node._hydroarm_locked  # type: ignore[attr-defined]
+        checks = node._hydroarm_specs  # type: ignore[attr-defined]
         for p in params:
-            if p.name in locked or not node.has_parameter(p.name):
-                continue  # writable, or being declared (rclpy runs this callback then too)
+            if not node.has_parameter(p.name):
+                continue  # being declared (rclpy runs this callback then too)
+            if p.name in locked:
+                spec = checks.get(p.name)
+                if spec is None:
+                    continue
+                try:
+                    spec.check(_plain(p.value))
+                except InvalidParameterValue as err:
+                    return SetParametersResult(
+                        successful=False, reason=f"{p.name} = {p.value!r}: expected "
+                                                 f"{err.expected}")
+                continue
             why = _UNSAFE_AT_RUN_TIME.get(
                 p.name, f"{p.name} is read at start-up only: a change at run time would not "
                         "take effect consistently (restart the node with the new value)")
@@ -241,16 +171,6 @@ def lock_parameters(node: Node, writable: Sequence[str] = ()) -> None:
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(refuse)
-
-
-def _override(node: Node, name: str) -> object:
-    p = getattr(node, "_parameter_overrides", {}).get(name)
-    return p.value if p is not None else "<default>"
-
-
-def _short(err: Exception) -> str:
-    text = str(err).strip().splitlines()
-    return text[-1] if text else type(err).__name__
 
 
 def in_default_namespace(kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -263,16 +183,7 @@ def in_default_namespace(kwargs: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def validate_prefix(value: Any) -> str:
-    if not isinstance(value, str) or (value and (not value.startswith("/") or " " in value)):
-        raise ValueError("empty, or the node's namespace (the parameter is retired)")
-    return value.rstrip("/") or ("/" if value else "")
-
-
-PREFIX_SPEC = ParamSpec("prefix", "",
-                        "Retired: the topics follow the node's namespace (use -r __ns:=/arm2). "
-                        "Accepted only empty or equal to the namespace, so old params files "
-                        "still load.", validate=validate_prefix)
+PREFIX_NAME = "prefix"
 
 
 def _check_prefix(node: Node, value: str) -> None:
@@ -285,23 +196,8 @@ def _check_prefix(node: Node, value: str) -> None:
                              f"topics follow the namespace; use --ros-args -r __ns:={value}")
 
 
-# The input stamp check every chain node applies (hydroarm_control.chain.stamps).
-STAMP_SPECS = (
-    ParamSpec("stamp_max_future_s", 0.5,
-              "Inputs stamped further than this [s] ahead of the node clock are rejected.",
-              lo=0.0, hi=3600.0),
-    ParamSpec("stamp_max_age_s", 1.0,
-              "Inputs stamped older than this [s] by the node clock are rejected (0: off).",
-              lo=0.0, hi=3600.0),
-    ParamSpec("stamp_max_lead_s", 0.05,
-              "Under use_sim_time inputs stamped further than this [s] ahead of the node clock "
-              "are rejected (docs/lockstep.md, recovery rule).",
-              lo=0.0, hi=3600.0),
-)
-
-
 def stamp_policy(p: Mapping[str, Any], sim_time: bool = False) -> StampPolicy:
-    """The StampPolicy of a node's declared STAMP_SPECS parameters (`sim_time`: the node runs
+    """The StampPolicy of a node's declared stamp_max_* parameters (`sim_time`: the node runs
     on the plant's step clock, so inputs beyond the lead are rejected)."""
     return StampPolicy(seconds_to_ns(p["stamp_max_future_s"]), seconds_to_ns(p["stamp_max_age_s"]),
                        max_lead_ns=seconds_to_ns(p["stamp_max_lead_s"]), reject_ahead=sim_time)

@@ -117,6 +117,10 @@ class _Composed:
         return super().add_on_set_parameters_callback(  # type: ignore[misc]
             self._locked(callback))
 
+    def add_post_set_parameters_callback(self, callback: Any) -> Any:
+        return super().add_post_set_parameters_callback(  # type: ignore[misc]
+            self._locked(callback))
+
 
 class ChainOptimizerNode(_Composed, FlowOptimizerNode):
     _handoff_name = "flow_optimizer"

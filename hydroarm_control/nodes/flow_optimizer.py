@@ -19,7 +19,6 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -31,15 +30,12 @@ from hydroarm_control.chain.optimizer_core import (
     OptimizerOutput,
     OptimizerSettings,
 )
-from hydroarm_control.model import LPM, ArmModel, load_config
+from hydroarm_control.model import LPM, ArmModel, HydroarmConfig, load_config
 from hydroarm_control.model.config import flow_threshold_problem
 from hydroarm_control.nodes.common import (
-    PREFIX_SPEC,
-    STAMP_SPECS,
     Health,
     JointStateReceipt,
     ParameterError,
-    ParamSpec,
     declare_parameters,
     in_default_namespace,
     log_events,
@@ -50,7 +46,8 @@ from hydroarm_control.nodes.common import (
     stamp_policy,
     steady_timer,
 )
-from hydroarm_control.resolution import ResolutionParams, UnknownMethodError, methods
+from hydroarm_control.nodes.parameters import ParamSpec, node_specs
+from hydroarm_control.resolution import ResolutionParams
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
     EndpointVelocity,
@@ -60,59 +57,17 @@ from hydroarm_msgs_py.convert import (
 from hydroarm_msgs_py.status import Status
 
 
-def parameter_specs() -> list[ParamSpec]:
-    cfg = load_config()
-    h, r = cfg.hydraulics, cfg.resolution
-    available = sorted(methods())
-    return [
-        PREFIX_SPEC,
-        ParamSpec("method", r.method,
-                  "Redundancy resolution method (the hydroarm_control.resolution registry).",
-                  choices=available, read_only=False),
-        ParamSpec("limit_handling", r.limit_handling,
-                  "Hold the joint speed, valve, acceleration and position limits by saturation in "
-                  "the null space (issue 11, docs/resolution.md); false: the paper's equations "
-                  "only (pure eq 14 / eq 34), a joint may then pass its limit."),
-        ParamSpec("q_f_lpm", h.q_f / LPM, "Eq 20 flow threshold Q_f [L/min].", lo=0.01,
-                  hi=1000.0),
-        ParamSpec("q_max_lpm", h.q_max / LPM, "Maximum pump flow Q_max [L/min] (saturated flag).",
-                  lo=0.01, hi=1000.0),
-        ParamSpec("q_leak_lpm", h.q_leak / LPM, "Leakage Q_l of eq 17 [L/min].", lo=0.0,
-                  hi=100.0),
-        ParamSpec("k", r.k, "Eq 30 flow-adaptive gain k [rad/m^3] (<= 0 descends the flow).",
-                  lo=-1e9, hi=0.0),
-        ParamSpec("k_m", r.k_m, "Eq 34 joint-limit avoidance gain k_m [rad^2/s].", lo=0.0,
-                  hi=1e6),
-        ParamSpec("optimal_time_budget_ms", cfg.optimal.time_budget * 1e3,
-                  "CPU budget of one optimal-method QP solve [ms]; slower solves fall back to "
-                  "anti_saturation_flow_optimization. 0: no budget (iteration cap only), for "
-                  "lock-step simulation where a load-dependent fallback breaks reproducibility.",
-                  lo=0.0, hi=1000.0),
-        ParamSpec("control_period_s", cfg.planner.control_period,
-                  "Control period T [s]: setpoints are integrated over one T.", lo=1e-4, hi=1.0),
-        ParamSpec("resync_threshold_deg", 10.0,
-                  "Re-synchronise the setpoint to the measured position when they differ by "
-                  "more than this on a joint [deg].", lo=0.01, hi=360.0),
-        ParamSpec("limit_margin_deg", 0.5, "Setpoints stay this far inside the joint limits "
-                  "[deg].", lo=0.0, hi=30.0),
-        ParamSpec("halt_manipulability", 1e-4,
-                  "Below this sqrt(det(J J^T)) [m^3] the arm is halted (status 4).", lo=0.0,
-                  hi=10.0),
-        ParamSpec("joint_state_timeout_s", 0.05,
-                  "A joint state older than this [s] by the node clock is stale: zero velocity.",
-                  lo=0.001, hi=10.0),
-        ParamSpec("command_timeout_s", 0.2,
-                  "No ee_velocity_cmd for this long [s]: status STALE_COMMAND.", lo=0.001,
-                  hi=60.0),
-        *STAMP_SPECS,
-    ]
+def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
+    """The node's parameters (config/parameters.yaml, `flow_optimizer`), defaults from `cfg`
+    (default: the shipped config/hydroarm.yaml)."""
+    return node_specs("flow_optimizer", cfg if cfg is not None else load_config())
 
 
 class FlowOptimizerNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("flow_optimizer", **in_default_namespace(node_kwargs))
-        p = declare_parameters(self, parameter_specs())
-        cfg = load_config()
+        cfg = load_config()  # once: the parameters' defaults and the model
+        p = declare_parameters(self, parameter_specs(cfg))
         model = ArmModel(cfg)
         self.names = model.joint_names
         q_f, q_max, q_leak = p["q_f_lpm"] * LPM, p["q_max_lpm"] * LPM, p["q_leak_lpm"] * LPM
@@ -151,7 +106,9 @@ class FlowOptimizerNode(Node):
                                  self.on_command, qos.profile(topics.EE_VELOCITY_CMD))
         self.create_service(SetBool, topics.PAUSE_SERVICE,
                             self.on_pause)
-        self.add_on_set_parameters_callback(self.on_set_parameters)
+        # `method` is checked against the registry before a set (declare_parameters' on-set
+        # check) and applied after it.
+        self.add_post_set_parameters_callback(self.on_parameters_set)
         self.status_timer = steady_timer(self, 0.1, self.on_status_timer)
         self.receipt = JointStateReceipt(self, self.core.reject, plausible=True)
         self.health = Health(self, self.health_values, self.health_level)
@@ -182,20 +139,12 @@ class FlowOptimizerNode(Node):
         self.status_pub.publish(status_msg(Status.PAUSED if self.core.paused else Status.OK))
         return response
 
-    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+    def on_parameters_set(self, params: list[Parameter]) -> None:
+        """Post-set: apply an accepted `method` (validated by the on-set check)."""
         for param in params:
-            if param.name != "method":
-                continue
-            name = param.value
-            if not isinstance(name, str):
-                return SetParametersResult(successful=False,
-                                           reason=f"method must be a string, got {name!r}")
-            try:
-                self.core.set_method(name)
-            except UnknownMethodError as err:
-                return SetParametersResult(successful=False, reason=str(err))
-            log_events(self, self.core.events)
-        return SetParametersResult(successful=True)
+            if param.name == "method":
+                self.core.set_method(param.value)
+                log_events(self, self.core.events)
 
     def on_status_timer(self) -> None:
         code = self.core.idle_status(ros_now_ns(self))

@@ -64,16 +64,15 @@ from hydroarm_control.chain.stamps import StampGuard, StampPolicy
 from hydroarm_control.model.config import Section, load_config
 from hydroarm_control.model.cylinders import CylinderGeometry
 from hydroarm_control.nodes.common import (
-    PREFIX_SPEC,
     Health,
     ParameterError,
-    ParamSpec,
     declare_parameters,
     in_default_namespace,
     receive,
     run_node,
     steady_timer,
 )
+from hydroarm_control.nodes.parameters import ParamSpec, load_schema, validate_path
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
     ChamberPressures,
@@ -128,16 +127,10 @@ _NODE_ONLY = frozenset({"prefix", "autostart", "peer_check_timeout_s", "arm_conf
 _CHOICES = {"mode": ("valve", "setpoint"), "clock": ("relative", "synchronized")}
 
 
-def _any_path(value: Any) -> str:
-    if not isinstance(value, str):
-        raise ValueError("a file path (empty: the shipped config)")
-    return value
-
-
 def parameter_specs() -> list[ParamSpec]:
     """The node's parameters, defaults from config/bridge.yaml (section hardware_bridge)."""
     defaults = bridge_parameter_defaults()
-    specs = [PREFIX_SPEC]
+    specs = [load_schema().shared_spec("prefix")]
     for name, (text, span) in _PARAMETERS.items():
         default = defaults[name]
         if span is not None and isinstance(span[0], float) and isinstance(default, int):
@@ -145,7 +138,7 @@ def parameter_specs() -> list[ParamSpec]:
         specs.append(ParamSpec(name, default, text, lo=None if span is None else span[0],
                                hi=None if span is None else span[1], choices=_CHOICES.get(name)))
     specs.append(ParamSpec("arm_config", "", "path of hydroarm.yaml (empty: the shipped config)",
-                           validate=_any_path))
+                           validate=validate_path))
     return specs
 
 

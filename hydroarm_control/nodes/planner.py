@@ -25,14 +25,11 @@ from sensor_msgs.msg import JointState
 
 from hydroarm_control.chain.planner_core import PlannerCore, PlannerOutput, PlannerSettings
 from hydroarm_control.chain.teleop import TeleopWindow
-from hydroarm_control.model import ArmModel, load_config
+from hydroarm_control.model import ArmModel, HydroarmConfig, load_config
 from hydroarm_control.nodes.common import (
-    PREFIX_SPEC,
-    STAMP_SPECS,
     Health,
     JointStateReceipt,
     ParameterError,
-    ParamSpec,
     declare_parameters,
     in_default_namespace,
     log_events,
@@ -43,6 +40,7 @@ from hydroarm_control.nodes.common import (
     stamp_policy,
     steady_timer,
 )
+from hydroarm_control.nodes.parameters import ParamSpec, node_specs
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
     EndpointVelocity,
@@ -58,52 +56,18 @@ _TYPE_NAMES = {"geometry_msgs/msg/Twist": "twist",
 CMD_VEL_CHECK_S = 0.25  # how often (wall time) auto looks at cmd_vel's publishers
 
 
-def parameter_specs() -> list[ParamSpec]:
-    cfg = load_config()
-    p = cfg.planner
-    return [
-        PREFIX_SPEC,
-        ParamSpec("control_period_s", p.control_period,
-                  "Nominal control period [s] (the paper's 10 ms); "
-                  "the planner runs on joint-state "
-                  "events, this sets the default target freshness.", lo=1e-4, hi=1.0),
-        ParamSpec("k_v", p.k_v, "Eq 37 gain k_v [1/s].", lo=1e-6, hi=1000.0),
-        ParamSpec("max_speed_m_s", p.max_speed, "Endpoint speed limit [m/s] on eq 37 and teleop.",
-                  lo=1e-6, hi=10.0),
-        ParamSpec("teleop_timeout_s", 0.75,
-                  "A teleop twist that starts a command holds this long [s] (node clock): longer "
-                  "than a keyboard's auto-repeat delay (250-660 ms), so a held key does not "
-                  "stutter; then ramp to zero / back to the target (said once).",
-                  lo=0.001, hi=10.0),
-        ParamSpec("teleop_stream_timeout_s", 0.2,
-                  "Once twists come as a stream (the previous one less than this ago), each holds "
-                  "only this long [s]: releasing a held key stops after this. At most "
-                  "teleop_timeout_s.", lo=0.001, hi=10.0),
-        ParamSpec("teleop_stamp_max_age_s", 1.0,
-                  "TwistStamped stamped older than this [s] by the node clock is rejected (0: "
-                  "off). A zero stamp is taken as now.", lo=0.0, hi=3600.0),
-        ParamSpec("teleop_stamp_max_future_s", 0.5,
-                  "TwistStamped stamped further than this [s] ahead of the node clock is "
-                  "rejected.", lo=0.0, hi=3600.0),
-        ParamSpec("cmd_vel_type", "auto",
-                  "Message type of cmd_vel: auto (follow its publishers: Twist or TwistStamped), "
-                  "twist or twist_stamped.", choices=CMD_VEL_TYPES),
-        ParamSpec("target_wait_s", 1.0,
-                  "Wall time [s] a step inside the target schedule waits for its target point "
-                  "(lock-step); then zero velocity, counted.", lo=0.001, hi=60.0),
-        ParamSpec("target_timeout_s", 0.0,
-                  "Without a schedule: a target older than this [s] is ignored (0: 3 control "
-                  "periods).", lo=0.0, hi=10.0),
-        *STAMP_SPECS,
-        ParamSpec("frame_id", cfg.base_frame, "Base frame of target points and twists."),
-    ]
+def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
+    """The node's parameters (config/parameters.yaml, `planner`), defaults from `cfg`
+    (default: the shipped config/hydroarm.yaml)."""
+    return node_specs("planner", cfg if cfg is not None else load_config())
 
 
 class PlannerNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("planner", **in_default_namespace(node_kwargs))
-        p = declare_parameters(self, parameter_specs())
-        model = ArmModel(load_config())
+        cfg = load_config()
+        p = declare_parameters(self, parameter_specs(cfg))
+        model = ArmModel(cfg)
         self.names = model.joint_names
         self.frame_id: str = p["frame_id"]
         self.sim_time = bool(self.get_parameter("use_sim_time").value)

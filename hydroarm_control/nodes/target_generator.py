@@ -23,42 +23,25 @@ from rosgraph_msgs.msg import Clock
 
 from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.target_core import TargetCore, TargetSettings
-from hydroarm_control.model import load_config
+from hydroarm_control.model import HydroarmConfig, load_config
 from hydroarm_control.nodes.common import (
-    PREFIX_SPEC,
     Health,
-    ParamSpec,
     declare_parameters,
     in_default_namespace,
     receive,
     ros_now_ns,
     run_node,
 )
+from hydroarm_control.nodes.parameters import ParamSpec, node_specs
 from hydroarm_control.planning.planner import CircleTarget
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import ConversionError, clock_from_msg, seconds_to_ns
 
 
-def parameter_specs() -> list[ParamSpec]:
-    cfg = load_config()
-    c = cfg.planner.circle
-    return [
-        PREFIX_SPEC,
-        ParamSpec("center_m", list(c.center), "Eq 36 circle centre (x0, y0, z0) [m], base frame.",
-                  lo=-10.0, hi=10.0, length=3),
-        ParamSpec("radius_m", c.radius, "Eq 36 radius R [m].", lo=0.0, hi=10.0),
-        ParamSpec("omega_rad_s", c.omega, "Eq 36 angular velocity omega [rad/s].",
-                  lo=-100.0, hi=100.0),
-        ParamSpec("start_time_s", 0.0,
-                  "First target at this time [s] (sim time; from node start without sim time); "
-                  "eq 36's t = time - start_time_s.", lo=0.0, hi=1e9),
-        ParamSpec("duration_s", 0.0, "Publish targets for this long [s] (0: no end).",
-                  lo=0.0, hi=1e9),
-        ParamSpec("rate_hz", 1.0 / cfg.planner.control_period,
-                  "Publish rate without sim time [Hz] (with sim time: one per /clock tick).",
-                  lo=0.1, hi=10000.0),
-        ParamSpec("frame_id", cfg.base_frame, "frame_id of the target points."),
-    ]
+def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
+    """The node's parameters (config/parameters.yaml, `target_generator`), defaults from `cfg`
+    (default: the shipped config/hydroarm.yaml)."""
+    return node_specs("target_generator", cfg if cfg is not None else load_config())
 
 
 class TargetGeneratorNode(Node):

@@ -22,13 +22,10 @@ from hydroarm_control.chain.controller_core import (
     ControllerOutput,
     ControllerSettings,
 )
-from hydroarm_control.model import ArmModel, load_config
+from hydroarm_control.model import ArmModel, HydroarmConfig, load_config
 from hydroarm_control.nodes.common import (
-    PREFIX_SPEC,
-    STAMP_SPECS,
     Health,
     JointStateReceipt,
-    ParamSpec,
     declare_parameters,
     in_default_namespace,
     log_events,
@@ -38,38 +35,23 @@ from hydroarm_control.nodes.common import (
     sim_time_of,
     stamp_policy,
 )
+from hydroarm_control.nodes.parameters import ParamSpec, node_specs
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import JointSetpoint, ValveCommand, seconds_to_ns
 
 
-def parameter_specs() -> list[ParamSpec]:
-    cfg = load_config()
-    return [
-        PREFIX_SPEC,
-        ParamSpec("control_period_s", cfg.planner.control_period,
-                  "Nominal control period [s]: the PID's dt on the first step and after a gap.",
-                  lo=1e-4, hi=1.0),
-        ParamSpec("max_gap_s", 0.0,
-                  "A stamp gap above this [s] resets the PID (0: 5 control periods).",
-                  lo=0.0, hi=60.0),
-        ParamSpec("stale_timeout_s", 0.05,
-                  "Joint states older than this [s] (node clock): valves to null.",
-                  lo=0.001, hi=10.0),
-        ParamSpec("setpoint_timeout_s", 0.1,
-                  "No joint setpoint for this long [s] after the first one: valves to null.",
-                  lo=0.001, hi=60.0),
-        ParamSpec("check_rate_hz", 50.0, "Rate of the staleness check [Hz].", lo=1.0,
-                  hi=1000.0),
-        *STAMP_SPECS,
-    ]
+def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
+    """The node's parameters (config/parameters.yaml, `valve_controller`), defaults from `cfg`
+    (default: the shipped config/hydroarm.yaml)."""
+    return node_specs("valve_controller", cfg if cfg is not None else load_config())
 
 
 class ValveControllerNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("valve_controller", **in_default_namespace(node_kwargs))
-        p = declare_parameters(self, parameter_specs())
         cfg = load_config()
+        p = declare_parameters(self, parameter_specs(cfg))
         model = ArmModel(cfg)
         self.names = model.joint_names
         period = p["control_period_s"]

@@ -1,0 +1,148 @@
+"""The nodes' parameter schema (config/parameters.yaml, hydroarm_control.nodes.parameters):
+declarations, ranges and docs/nodes.md's tables all come from it; values are read through
+public rclpy API; a run-time set is validated on-set and applied post-set."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+from rcl_interfaces.msg import ParameterType
+from rclpy.parameter import Parameter
+
+from hydroarm_control.model import load_config
+from hydroarm_control.model.errors import ConfigError
+from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
+from hydroarm_control.nodes.parameters import (
+    config_value,
+    load_schema,
+    parse_schema,
+    render_docs,
+)
+from hydroarm_control.nodes.planner import PlannerNode
+from hydroarm_control.nodes.target_generator import TargetGeneratorNode
+from hydroarm_control.nodes.valve_controller import ValveControllerNode
+from hydroarm_control.resolution import methods
+from hydroarm_sim.node import SimPlantNode
+from test.nodes.harness import ros_session
+
+ROOT = Path(__file__).resolve().parents[2]
+NODES = {"target_generator": TargetGeneratorNode, "planner": PlannerNode,
+         "flow_optimizer": FlowOptimizerNode, "valve_controller": ValveControllerNode,
+         "sim_plant": SimPlantNode}
+
+
+def test_docs_parameter_tables_are_the_ones_the_schema_generates() -> None:
+    text = (ROOT / "docs" / "nodes.md").read_text()
+    assert render_docs(text, load_schema()) == text, \
+        "docs/nodes.md's parameter tables differ from config/parameters.yaml: make params-doc"
+
+
+def test_the_schema_covers_exactly_the_documented_nodes() -> None:
+    assert set(load_schema().nodes) == set(NODES)
+
+
+def test_config_defaults_are_the_raw_yaml_values_in_the_keys_units() -> None:
+    # Independent of the loader: config/hydroarm.yaml read as plain YAML, in its own units.
+    raw = yaml.safe_load((ROOT / "config" / "hydroarm.yaml").read_text())
+    cfg = load_config()
+    schema = load_schema()
+    checked = 0
+    for entries in schema.nodes.values():
+        for e in entries:
+            if not isinstance(e.default, dict):
+                continue
+            key = e.default["cfg"]
+            node = raw
+            for part in key.split("."):
+                node = node[part]
+            got = config_value(cfg, key)
+            if isinstance(node, list):
+                assert got == pytest.approx(node, rel=1e-12), key
+            elif isinstance(node, (int, float)) and not isinstance(node, bool):
+                assert got == pytest.approx(node, rel=1e-12), key
+            else:
+                assert got == node, key
+            checked += 1
+    assert checked >= 15
+
+
+def test_a_malformed_schema_is_refused_naming_the_key() -> None:
+    good = {"default": 1.0, "description": "x"}
+    with pytest.raises(ConfigError, match=r"nodes\.n\.p"):
+        parse_schema({"nodes": {"n": {"p": {**good, "rnage": [0, 1]}}}})
+    with pytest.raises(ConfigError, match=r"nodes\.n\.p\.range"):
+        parse_schema({"nodes": {"n": {"p": {**good, "range": [1.0, 0.0]}}}})
+    with pytest.raises(ConfigError, match="shared"):
+        parse_schema({"nodes": {"n": {"p": {"shared": "q"}}}})
+    with pytest.raises(ConfigError, match="validate"):
+        parse_schema({"nodes": {"n": {"p": {**good, "validate": "nothing"}}}})
+
+
+@pytest.mark.ros
+def test_every_node_declares_exactly_its_schema_entries_with_their_descriptors() -> None:
+    cfg = load_config()
+    schema = load_schema()
+    with ros_session() as ros:
+        for name, cls in NODES.items():
+            node = cls(**ros.kwargs())
+            try:
+                specs = schema.specs(name, cfg)
+                rclpy_own = {"use_sim_time", "start_type_description_service"}
+                declared = set(node.get_parameters_by_prefix("")) - rclpy_own
+                assert declared == {s.name for s in specs}, name
+                for spec in specs:
+                    d = node.describe_parameter(spec.name)
+                    assert d.description == spec.description, (name, spec.name)
+                    assert d.read_only == spec.read_only, (name, spec.name)
+                    value = node.get_parameter(spec.name).value
+                    if isinstance(spec.default, float):
+                        assert d.type == ParameterType.PARAMETER_DOUBLE
+                        assert value == spec.default  # bit for bit: the same computation
+                        if spec.lo is not None:
+                            r = d.floating_point_range[0]
+                            assert (r.from_value, r.to_value) == (spec.lo, spec.hi)
+            finally:
+                node.destroy_node()
+
+
+@pytest.mark.ros
+def test_an_integer_for_a_float_parameter_becomes_a_read_only_double() -> None:
+    with ros_session() as ros:
+        node = TargetGeneratorNode(**ros.kwargs(start_time_s=10, center_m=[0, 1, 1]))
+        try:
+            assert node.get_parameter("start_time_s").type_ == Parameter.Type.DOUBLE
+            assert node.get_parameter("start_time_s").value == 10.0
+            assert list(node.get_parameter("center_m").value) == [0.0, 1.0, 1.0]
+            d = node.describe_parameter("start_time_s")
+            assert d.read_only and d.type == ParameterType.PARAMETER_DOUBLE
+            assert d.floating_point_range[0].to_value == 1e9
+            result = node.set_parameters([Parameter("start_time_s", value=20.0)])[0]
+            assert not result.successful
+        finally:
+            node.destroy_node()
+
+
+@pytest.mark.ros
+def test_a_method_change_is_validated_on_set_and_applied_post_set() -> None:
+    with ros_session() as ros:
+        node = FlowOptimizerNode(**ros.kwargs(method="pseudo_inverse"))
+        try:
+            bad = node.set_parameters([Parameter("method", value="teleport")])[0]
+            assert not bad.successful
+            assert "teleport" in bad.reason and all(m in bad.reason for m in methods())
+            assert node.core.method == "pseudo_inverse"
+            assert node.get_parameter("method").value == "pseudo_inverse"
+            wrong_type = node.set_parameters([Parameter("method", value=3)])[0]
+            assert not wrong_type.successful and node.core.method == "pseudo_inverse"
+            good = node.set_parameters([Parameter("method", value="flow_optimization")])[0]
+            assert good.successful
+            assert node.core.method == "flow_optimization"  # applied after the set
+            locked = node.set_parameters([Parameter("q_f_lpm", value=10.0)])[0]
+            assert not locked.successful
+            assert math.isclose(node.get_parameter("q_f_lpm").value,
+                                load_config().hydraulics.q_f * 60_000.0)
+        finally:
+            node.destroy_node()
