@@ -416,7 +416,7 @@ def _range_doc(e: Entry) -> str:
     if e.range_doc:
         return e.range_doc
     if isinstance(e.choices, str):
-        return "registered names: " + ", ".join(REGISTRIES[e.choices]())
+        return "registered names: " + ", ".join(sorted(REGISTRIES[e.choices]()))
     if e.choices is not None:
         return ", ".join(e.choices)
     if e.validate is None and isinstance(e.default, bool):
