@@ -32,9 +32,12 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -51,6 +54,22 @@ from hydroarm_control.bags.reader import (
     ProgressFn,
     ValuesSeries,
     decode_stamped_doubles,
+)
+from hydroarm_control.bags.registry import (
+    COUNT,
+    DEGREE,
+    KILOJOULE,
+    L_PER_MIN,
+    MILLIMETRE,
+    MILLISECOND,
+    MM_PER_S,
+    PERCENT,
+    SECOND,
+    WATT,
+    Metric,
+    Registry,
+    Unit,
+    UnknownMetricError,
 )
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import LPM
@@ -294,94 +313,7 @@ def _load(bag: Bag, model: ArmModel | None, prefix: str | None,
     )
 
 
-# ---- metrics -------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class MetricSpec:
-    key: str
-    label: str
-    unit: str
-    digits: int = 2
-    relative: bool = True  # a % difference between runs means something (not for shares)
-
-
-METRICS: tuple[MetricSpec, ...] = (
-    MetricSpec("duration_s", "analysed time", "s", 2, relative=False),
-    MetricSpec("avg_system_flow_lpm", "average system flow", "L/min", 3),
-    MetricSpec("peak_system_flow_lpm", "peak system flow", "L/min", 3),
-    MetricSpec("avg_demand_flow_lpm", "average demand flow", "L/min", 3),
-    MetricSpec("peak_demand_flow_lpm", "peak demand flow", "L/min", 3),
-    MetricSpec("avg_unsaturated_demand_lpm", "average demand before eqs 20-21", "L/min", 3),
-    MetricSpec("peak_unsaturated_demand_lpm", "peak demand before eqs 20-21", "L/min", 3),
-    MetricSpec("avg_theoretical_joint_flow_lpm", "theoretical joint flow (eq 18)", "L/min", 3),
-    MetricSpec("energy_kj", "energy E_c (eq 38)", "kJ", 3),
-    MetricSpec("avg_power_w", "average power", "W", 1),
-    MetricSpec("energy_measured_kj", "energy at the measured pressure", "kJ", 3),
-    MetricSpec("avg_endpoint_speed_mm_s", "average endpoint speed", "mm/s", 2),
-    MetricSpec("max_position_error_mm", "max position error", "mm", 2),
-    MetricSpec("avg_position_error_mm", "average position error", "mm", 2),
-    MetricSpec("max_direction_error_deg", "max velocity direction error", "deg", 2),
-    MetricSpec("saturated_time_s", "time saturated", "s", 2),
-    MetricSpec("compute_time_mean_ms", "compute time per step, mean", "ms", 3),
-    MetricSpec("compute_time_p99_ms", "compute time per step, p99", "ms", 3),
-    MetricSpec("fallback_steps", "fallback steps", "", 0, relative=False),
-    MetricSpec("avg_flow_lower_bound_lpm", "instantaneous flow lower bound", "L/min", 3),
-    MetricSpec("possible_reduction_share_pct", "share of the per-step achievable cut", "%", 1,
-               relative=False),
-    MetricSpec("whole_task_optimum_lpm", "whole-task flow optimum (hydroarm-optimum)", "L/min",
-               3),
-    MetricSpec("whole_task_share_pct", "share of the whole-task achievable cut", "%", 1,
-               relative=False),
-)
-METRIC_SPECS: Mapping[str, MetricSpec] = {s.key: s for s in METRICS}
-
-
-@dataclass(frozen=True)
-class Analysis:
-    """Metrics of one run over one window; `values[key]` is None when not measurable."""
-
-    bag: str
-    name: str
-    method: str
-    window: Window
-    values: Mapping[str, float | None]
-    reference: str | None = None
-    run_info: Mapping[str, Any] = field(default_factory=dict)
-    notes: tuple[str, ...] = ()
-
-    def __getitem__(self, key: str) -> float | None:
-        return self.values.get(key)
-
-    def rows(self) -> Iterator[tuple[MetricSpec, float | None]]:
-        for spec in METRICS:
-            if spec.key in self.values:
-                yield spec, self.values[spec.key]
-
-    def format(self) -> str:
-        lines = [f"{self.name}  (method {self.method}; window {self.window}"
-                 + (f"; reference {self.reference})" if self.reference else ")")]
-        width = max(len(f"{s.label} [{s.unit}]") for s in METRICS)
-        for spec, value in self.rows():
-            label = f"{spec.label} [{spec.unit}]" if spec.unit else spec.label
-            lines.append(f"  {label:<{width}}  {format_value(value, spec.digits)}")
-        lines.extend(f"  note: {n}" for n in self.notes)
-        return "\n".join(lines)
-
-
-def format_value(value: float | None, digits: int = 2) -> str:
-    if value is None or not math.isfinite(value):
-        return "n/a"
-    return f"{value:.{digits}f}"
-
-
-def _avg_peak(t: FloatArray, y: FloatArray, mask: NDArray[np.bool_]
-              ) -> tuple[float | None, float | None]:
-    tt, yy = t[mask], y[mask]
-    ok = np.isfinite(yy)
-    if ok.sum() == 0:
-        return None, None
-    return m.time_average(tt, yy) / LPM, float(np.max(yy[ok])) / LPM
+# ---- the shared pieces: path errors, the flow bounds ---------------------------------------
 
 
 @dataclass(frozen=True)
@@ -422,18 +354,6 @@ def path_errors(run: RunData, reference: RunData, window: Window, *,
     return PathErrors(t, dist, m.direction_errors(vel, tangent, min_speed))
 
 
-def _joint_flow_average(model: ArmModel, t: FloatArray, q: FloatArray, qdot: FloatArray,
-                        mask: NDArray[np.bool_]) -> float | None:
-    if mask.sum() < 2:
-        return None
-    qq, vv = q[mask], qdot[mask]
-    ok = np.all(np.isfinite(qq), axis=1) & np.all(np.isfinite(vv), axis=1)
-    if ok.sum() < 2:
-        return None
-    flows = model.cylinders.joint_flows(qq[ok], vv[ok]).sum(axis=1)  # eq 18 [m^3/s]
-    return m.time_average(t[mask][ok], flows) / LPM
-
-
 BoundFn = Callable[[ArmModel, FloatArray, FloatArray, Any], float]
 
 
@@ -445,9 +365,11 @@ def _bound_function() -> tuple[BoundFn | None, str]:
     return flow_lower_bound, ""
 
 
-def lower_bound_average(run: RunData, model: ArmModel, window: Window, *, samples: int = 1500,
-                        progress: ProgressFn | None = None) -> tuple[float | None, str]:
-    """Issue 7's instantaneous bound averaged over the run's steps in the window [L/min]."""
+def mean_flow_lower_bound(run: RunData, model: ArmModel, window: Window, *,
+                          samples: int = 1500, progress: ProgressFn | None = None
+                          ) -> tuple[float | None, str]:
+    """Issue 7's instantaneous bound averaged over the run's steps in the window [m^3/s], and a
+    note on why it is missing or partial ("" when complete)."""
     fn, why = _bound_function()
     if fn is None:
         return None, why
@@ -482,12 +404,22 @@ def lower_bound_average(run: RunData, model: ArmModel, window: Window, *, sample
     if not values:
         return None, f"flow lower bound failed at every step ({failures})"
     note = f"flow lower bound failed at {failures} steps (skipped)" if failures else ""
-    return float(np.mean(values)) / LPM, note
+    return float(np.mean(values)), note
 
 
-def whole_task_optimum(run: RunData, model: ArmModel, window: Window) -> tuple[float | None, str]:
+def lower_bound_average(run: RunData, model: ArmModel, window: Window, *, samples: int = 1500,
+                        progress: ProgressFn | None = None) -> tuple[float | None, str]:
+    """Deprecated: `mean_flow_lower_bound` in L/min (it returns m^3/s)."""
+    warnings.warn("lower_bound_average returns L/min; use mean_flow_lower_bound (m^3/s)",
+                  DeprecationWarning, stacklevel=2)
+    value, note = mean_flow_lower_bound(run, model, window, samples=samples, progress=progress)
+    return (None if value is None else value / LPM), note
+
+
+def whole_task_optimum_flow(run: RunData, model: ArmModel, window: Window
+                            ) -> tuple[float | None, str]:
     """Issue 17: the least mean demand flow any method could have used along this run's
-    endpoint path in `window`, at its timing (`hydroarm_control.optimum`) [L/min]."""
+    endpoint path in `window`, at its timing (`hydroarm_control.optimum`) [m^3/s]."""
     from hydroarm_control.optimum import (
         FlowKinematics,
         OptimumError,
@@ -513,17 +445,480 @@ def whole_task_optimum(run: RunData, model: ArmModel, window: Window) -> tuple[f
                                             closure_tolerance=0.0))
     except OptimumError as err:
         return None, f"whole-task optimum unavailable: {err}"
-    return opt.mean_flow / LPM, ""
+    return opt.mean_flow, ""
+
+
+def whole_task_optimum(run: RunData, model: ArmModel, window: Window) -> tuple[float | None, str]:
+    """Deprecated: `whole_task_optimum_flow` in L/min (it returns m^3/s)."""
+    warnings.warn("whole_task_optimum returns L/min; use whole_task_optimum_flow (m^3/s)",
+                  DeprecationWarning, stacklevel=2)
+    value, note = whole_task_optimum_flow(run, model, window)
+    return (None if value is None else value / LPM), note
+
+
+# ---- the metrics: one registry, in SI ------------------------------------------------------
+
+DEFAULT_VELOCITY_FILTER = 0.05  # [s] mean filter for Figure 14's directions (run_info may say)
+DEFAULT_BOUND_SAMPLES = 1500  # sampled steps for the lower bound (an LP each)
+
+
+def _mean_peak(t: FloatArray, y: FloatArray, mask: NDArray[np.bool_]
+               ) -> tuple[float | None, float | None]:
+    """Time-weighted mean and peak of a signal over the mask (None when nothing is finite)."""
+    tt, yy = t[mask], y[mask]
+    ok = np.isfinite(yy)
+    if ok.sum() == 0:
+        return None, None
+    return m.time_average(tt, yy), float(np.max(yy[ok]))
+
+
+@dataclass(frozen=True, eq=False)
+class RunContext:
+    """One decoded run over one window with the analysis' options: what every metric reads.
+
+    The pieces several metrics share (masks, eq 38's energy, Figure 14's errors, the bounds) are
+    computed once per context, on first use (`cached_property`; the context stays immutable).
+    """
+
+    data: RunData
+    window: Window
+    model: ArmModel
+    reference: RunData | None = None
+    velocity_filter: float = DEFAULT_VELOCITY_FILTER  # [s]
+    min_speed: float = 0.01  # [m/s] directions below it are not judged
+    lower_bound: bool = True  # issue 7's bound (an LP per sampled step)
+    bound_samples: int = DEFAULT_BOUND_SAMPLES
+    cut_share: bool = True  # the share of the cut against a pseudo-inverse reference's bound
+    optimum: bool = False  # issue 17's whole-task optimum (a trajectory optimisation)
+    whole_task: tuple[float | None, str] | None = None  # precomputed along the reference [m^3/s]
+
+    # -- windows
+    @cached_property
+    def state_mask(self) -> NDArray[np.bool_]:
+        return self.window.mask(self.data.t_state)
+
+    @cached_property
+    def hps_mask(self) -> NDArray[np.bool_]:
+        return self.window.mask(self.data.t_hps)
+
+    @cached_property
+    def flow_mask(self) -> NDArray[np.bool_]:
+        return self.window.mask(self.data.t_flow)
+
+    @property
+    def has_hps(self) -> bool:
+        return bool(self.hps_mask.sum() > 1)
+
+    @property
+    def has_flow(self) -> bool:
+        return bool(self.flow_mask.sum())
+
+    # -- shared measurements
+    @cached_property
+    def system_flow(self) -> tuple[float | None, float | None]:
+        """Pump outlet flow, mean and peak [m^3/s] (Figures 10 and 12)."""
+        return _mean_peak(self.data.t_hps, self.data.pump_flow, self.hps_mask)
+
+    @cached_property
+    def demand_flow(self) -> tuple[float | None, float | None]:
+        """Q_kn of eq 22, mean and peak [m^3/s]."""
+        return _mean_peak(self.data.t_flow, self.data.demand_after, self.flow_mask)
+
+    @cached_property
+    def demand_before(self) -> tuple[float | None, float | None]:
+        """Q_d of eq 17 before eqs 20-21, mean and peak [m^3/s]."""
+        return _mean_peak(self.data.t_flow, self.data.demand_before, self.flow_mask)
+
+    @cached_property
+    def energy(self) -> tuple[float, float, float] | None:
+        """(E_c at the pressure setting [J], its span [s], E_c at the measured pressure [J])."""
+        if not self.has_hps:
+            return None
+        d, mh = self.data, self.hps_mask
+        # Eq 38 as the paper evaluates it: the system pressure p (the 12 MPa setting) times the
+        # measured flow; the plant's measured outlet pressure sags when the pump saturates.
+        p_set = d.pressure_setpoint[mh] if np.isfinite(d.pressure_setpoint[mh]).all() \
+            else d.supply_pressure[mh]
+        e = m.energy(d.t_hps[mh], p_set, d.pump_flow[mh])
+        span = float(d.t_hps[mh][-1] - d.t_hps[mh][0])
+        return e, span, m.energy(d.t_hps[mh], d.supply_pressure[mh], d.pump_flow[mh])
+
+    @property
+    def joint_flow_from_states(self) -> bool:
+        """Eq 18 from joint_states, because no joint_setpoint was recorded."""
+        return not len(self.data.t_setpoint)
+
+    @cached_property
+    def path(self) -> tuple[PathErrors | None, str]:
+        """Figure 14's errors against the reference (None and why when unavailable)."""
+        if self.reference is None:
+            return None, ""
+        try:
+            return path_errors(self.data, self.reference, self.window,
+                               velocity_filter=self.velocity_filter,
+                               min_speed=self.min_speed), ""
+        except BagError as err:
+            return None, f"path errors unavailable: {err}"
+
+    @property
+    def judged_against_pseudo_inverse(self) -> bool:
+        return self.reference is not None and self.reference.method == "pseudo_inverse"
+
+    @cached_property
+    def bound(self) -> tuple[float | None, str]:
+        if not self.lower_bound:
+            return None, ""
+        return mean_flow_lower_bound(self.data, self.model, self.window,
+                                     samples=self.bound_samples)
+
+    @cached_property
+    def reference_bound(self) -> tuple[float | None, str]:
+        """The bound along the pseudo-inverse reference run (for the share of the cut)."""
+        if not self.cut_share or self.bound[0] is None or not self.judged_against_pseudo_inverse:
+            return None, ""
+        assert self.reference is not None
+        return mean_flow_lower_bound(self.reference, self.model, self.window,
+                                     samples=self.bound_samples)
+
+    @cached_property
+    def reference_demand(self) -> float | None:
+        """The reference run's mean demand flow Q_kn over the window [m^3/s]."""
+        assert self.reference is not None
+        ref = self.reference
+        return _mean_peak(ref.t_flow, ref.demand_after, self.window.mask(ref.t_flow))[0]
+
+    @cached_property
+    def whole_task_flow(self) -> tuple[float | None, str]:
+        """Issue 17's optimum along the pseudo-inverse reference's path (the task every run is
+        judged on) when there is one, else along the run's own path [m^3/s]."""
+        if not self.optimum:
+            return None, ""
+        on_reference = self.judged_against_pseudo_inverse
+        if self.whole_task is not None and on_reference:
+            return self.whole_task
+        assert self.reference is not None or not on_reference
+        return whole_task_optimum_flow(self.reference if on_reference and self.reference
+                                       else self.data, self.model, self.window)
+
+    def notes(self) -> tuple[str, ...]:
+        """Why figures are missing or where they come from, in the order of the analysis."""
+        out = []
+        if not self.has_hps:
+            out.append("no hps_state in the window: system flow and energy unavailable")
+        if self.joint_flow_from_states:
+            out.append("theoretical joint flow from joint_states (no joint_setpoint recorded)")
+        if self.path[1]:
+            out.append(self.path[1])
+        if not self.has_flow:
+            out.append("no flow_estimate in the window: demand flow, saturation and timing "
+                       "unavailable")
+        if self.lower_bound:
+            if self.bound[1]:
+                out.append(self.bound[1])
+            if self.reference_bound[1]:
+                out.append(f"reference: {self.reference_bound[1]}")
+        if self.optimum:
+            if self.whole_task_flow[1]:
+                out.append(self.whole_task_flow[1])
+            elif not self.judged_against_pseudo_inverse:
+                out.append("whole-task optimum along this run's own path (no pseudo_inverse "
+                           "reference given)")
+        return tuple(out)
+
+
+# The metric functions, one per figure (SI; None when the run cannot give it).
+
+def _duration(c: RunContext) -> float | None:
+    ts = c.data.t_state[c.state_mask]
+    return float(ts[-1] - ts[0]) if len(ts) > 1 else 0.0
+
+
+def _theoretical_flow(c: RunContext) -> float | None:
+    """Eq 18 summed over the joints from the desired joint velocities (Figure 8)."""
+    d = c.data
+    if c.joint_flow_from_states:
+        t, q, qdot, mask = d.t_state, d.q, d.qdot, c.state_mask
+    else:
+        t, q, qdot = d.t_setpoint, d.q_setpoint, d.qdot_setpoint
+        mask = c.window.mask(t)
+    if mask.sum() < 2:
+        return None
+    qq, vv = q[mask], qdot[mask]
+    ok = np.all(np.isfinite(qq), axis=1) & np.all(np.isfinite(vv), axis=1)
+    if ok.sum() < 2:
+        return None
+    flows = c.model.cylinders.joint_flows(qq[ok], vv[ok]).sum(axis=1)  # eq 18 [m^3/s]
+    return m.time_average(t[mask][ok], flows)
+
+
+def _path_speed(c: RunContext) -> float | None:
+    """Path length of the forward kinematics over the elapsed time (Section 4.3)."""
+    ts = c.data.t_state[c.state_mask]
+    return m.average_speed(ts, c.data.endpoint[c.state_mask]) if len(ts) > 1 else None
+
+
+def _max_position_error(c: RunContext) -> float | None:
+    errs = c.path[0]
+    return None if errs is None else float(np.max(errs.position))
+
+
+def _mean_position_error(c: RunContext) -> float | None:
+    errs = c.path[0]
+    return None if errs is None else m.time_average(errs.t, errs.position)
+
+
+def _max_direction_error(c: RunContext) -> float | None:
+    errs = c.path[0]
+    if errs is None:
+        return None
+    d = errs.direction[np.isfinite(errs.direction)]
+    return float(d.max()) if len(d) else None
+
+
+def _energy(i: int) -> Callable[[RunContext], float | None]:
+    def energy(c: RunContext) -> float | None:
+        e = c.energy
+        return None if e is None else e[i]
+    return energy
+
+
+def _mean_power(c: RunContext) -> float | None:
+    if c.energy is None:
+        return None
+    e, span, _ = c.energy
+    return e / span if span > 0 else None
+
+
+def _on_flow_estimate(fn: Callable[[RunData, NDArray[np.bool_]], float | None]
+                      ) -> Callable[[RunContext], float | None]:
+    def metric(c: RunContext) -> float | None:
+        return fn(c.data, c.flow_mask) if c.has_flow else None
+    return metric
+
+
+def _compute_times(d: RunData, mf: NDArray[np.bool_]) -> FloatArray:
+    ct = d.compute_time[mf]
+    return ct[np.isfinite(ct)]
+
+
+def _mean_compute_time(d: RunData, mf: NDArray[np.bool_]) -> float | None:
+    ct = _compute_times(d, mf)
+    return float(np.mean(ct)) if len(ct) else None
+
+
+def _p99_compute_time(d: RunData, mf: NDArray[np.bool_]) -> float | None:
+    ct = _compute_times(d, mf)
+    return float(np.percentile(ct, 99)) if len(ct) else None
+
+
+def _reduction_share(c: RunContext) -> float | None:
+    """(D_ref - D) / (D_ref - B_ref): the per-step achievable cut captured, as a fraction."""
+    bound = c.reference_bound[0]
+    if bound is None:
+        return None
+    return m.fraction_of_reduction(c.reference_demand, c.demand_flow[0], bound)
+
+
+def _whole_task_share(c: RunContext) -> float | None:
+    best, why = c.whole_task_flow
+    if why or best is None or not c.judged_against_pseudo_inverse:
+        return None
+    return m.fraction_of_reduction(c.reference_demand, c.demand_flow[0], best)
+
+
+def _pick(fn: Callable[[RunContext], tuple[float | None, ...]], i: int
+          ) -> Callable[[RunContext], float | None]:
+    def metric(c: RunContext) -> float | None:
+        return fn(c)[i]
+    return metric
+
+
+def _system_flow(c: RunContext) -> tuple[float | None, ...]:
+    return c.system_flow
+
+
+def _demand(c: RunContext) -> tuple[float | None, ...]:
+    return c.demand_flow
+
+
+def _demand_before(c: RunContext) -> tuple[float | None, ...]:
+    return c.demand_before
+
+
+def _bound(c: RunContext) -> tuple[float | None, ...]:
+    return (c.bound[0],)
+
+
+def _whole_task(c: RunContext) -> tuple[float | None, ...]:
+    return (c.whole_task_flow[0],)
+
+
+M = Metric  # keeps the table below readable
+METRICS: Registry[RunContext] = Registry((
+    M("duration", "analysed time", "s", SECOND, _duration, 2, "duration_s", relative=False),
+    M("mean_system_flow", "average system flow", "m^3/s", L_PER_MIN, _pick(_system_flow, 0), 3,
+      "avg_system_flow_lpm", kind="flow"),
+    M("peak_system_flow", "peak system flow", "m^3/s", L_PER_MIN, _pick(_system_flow, 1), 3,
+      "peak_system_flow_lpm", kind="flow"),
+    M("mean_demand_flow", "average demand flow", "m^3/s", L_PER_MIN, _pick(_demand, 0), 3,
+      "avg_demand_flow_lpm", report_label="average demand flow Q_kn (eq 22)", kind="flow"),
+    M("peak_demand_flow", "peak demand flow", "m^3/s", L_PER_MIN, _pick(_demand, 1), 3,
+      "peak_demand_flow_lpm", kind="flow"),
+    M("mean_demand_before", "average demand before eqs 20-21", "m^3/s", L_PER_MIN,
+      _pick(_demand_before, 0), 3, "avg_unsaturated_demand_lpm", kind="flow"),
+    M("peak_demand_before", "peak demand before eqs 20-21", "m^3/s", L_PER_MIN,
+      _pick(_demand_before, 1), 3, "peak_unsaturated_demand_lpm",
+      report_label="peak demand Q_d before eqs 20-21", kind="flow"),
+    M("mean_theoretical_flow", "theoretical joint flow (eq 18)", "m^3/s", L_PER_MIN,
+      _theoretical_flow, 3, "avg_theoretical_joint_flow_lpm", kind="flow"),
+    M("energy", "energy E_c (eq 38)", "J", KILOJOULE, _energy(0), 3, "energy_kj", kind="flow"),
+    M("mean_power", "average power", "W", WATT, _mean_power, 1, "avg_power_w", kind="flow"),
+    M("energy_measured", "energy at the measured pressure", "J", KILOJOULE, _energy(2), 3,
+      "energy_measured_kj", kind="flow"),
+    M("path_speed", "average endpoint speed", "m/s", MM_PER_S, _path_speed, 2,
+      "avg_endpoint_speed_mm_s", report_label="average endpoint speed (path length / time)",
+      kind="speed"),
+    M("max_position_error", "max position error", "m", MILLIMETRE, _max_position_error, 2,
+      "max_position_error_mm", kind="path"),
+    M("mean_position_error", "average position error", "m", MILLIMETRE, _mean_position_error, 2,
+      "avg_position_error_mm", kind="path"),
+    M("max_direction_error", "max velocity direction error", "rad", DEGREE,
+      _max_direction_error, 2, "max_direction_error_deg", report_label="max direction error",
+      kind="path"),
+    M("saturated_time", "time saturated", "s", SECOND,
+      _on_flow_estimate(lambda d, mf: m.time_true(d.t_flow[mf], d.saturated[mf])), 2,
+      "saturated_time_s", kind="flow"),
+    M("mean_compute_time", "compute time per step, mean", "s", MILLISECOND,
+      _on_flow_estimate(_mean_compute_time), 3, "compute_time_mean_ms",
+      report_label="average compute time per step", kind="compute"),
+    M("p99_compute_time", "compute time per step, p99", "s", MILLISECOND,
+      _on_flow_estimate(_p99_compute_time), 3, "compute_time_p99_ms",
+      report_label="p99 compute time per step", kind="compute"),
+    M("fallback_steps", "fallback steps", "", COUNT,
+      _on_flow_estimate(lambda d, mf: float(np.sum(d.fallback[mf]))), 0, "fallback_steps",
+      relative=False),
+    M("lower_bound_flow", "instantaneous flow lower bound", "m^3/s", L_PER_MIN,
+      _pick(_bound, 0), 3, "avg_flow_lower_bound_lpm",
+      report_label="instantaneous lower bound of demand", kind="flow"),
+    M("reduction_share", "share of the per-step achievable cut", "", PERCENT, _reduction_share,
+      1, "possible_reduction_share_pct", relative=False),
+    M("whole_task_optimum_flow", "whole-task flow optimum (hydroarm-optimum)", "m^3/s",
+      L_PER_MIN, _pick(_whole_task, 0), 3, "whole_task_optimum_lpm", kind="flow"),
+    M("whole_task_share", "share of the whole-task achievable cut", "", PERCENT,
+      _whole_task_share, 1, "whole_task_share_pct", relative=False),
+    # Issue 7, across runs (this run, anti_saturation's, the unlimited pump's): no function of
+    # one run; `compare(unsaturated=...)` and the experiments' claims compute it.
+    M("speed_won_back", "speed lost to saturation won back", "", PERCENT, None, 1,
+      "speed_won_back_pct", relative=False),
+))
+"""Every figure `hydroarm-bag analyse` gives, in the order it prints them."""
+
+# Deprecated: the display-key view of the registry (`METRICS[key]` takes either key).
+METRIC_SPECS: Mapping[str, Metric[RunContext]] = MappingProxyType(
+    {mt.display_key: mt for mt in METRICS})
+
+
+def MetricSpec(key: str, label: str, unit: str, digits: int = 2,  # noqa: N802
+               relative: bool = True) -> Metric[Any]:
+    """Deprecated: a `Metric` shown in `unit` as computed (no SI value behind it)."""
+    warnings.warn("MetricSpec is replaced by registry.Metric", DeprecationWarning, stacklevel=2)
+    return Metric(key, label, unit, Unit(unit), None, digits, key, relative)
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Metrics of one run over one window.
+
+    `si[key]` holds SI values by metric key (None when not measurable); `a[key]` looks up a
+    metric of `metrics` by SI key (the SI value) or by display key (the value in its display
+    unit, e.g. `a["avg_system_flow_lpm"]`), and raises `UnknownMetricError` for other keys.
+    """
+
+    bag: str
+    name: str
+    method: str
+    window: Window
+    si: Mapping[str, float | None]
+    reference: str | None = None
+    run_info: Mapping[str, Any] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    metrics: Registry[Any] = field(default=METRICS, repr=False, compare=False)
+
+    def __getitem__(self, key: str) -> float | None:
+        metric = self.metrics[key]
+        value = self.si.get(metric.key)
+        return value if key == metric.key else metric.shown(value)
+
+    @property
+    def values(self) -> dict[str, float | None]:
+        """Display values by display key, in registry order (`hydroarm-bag analyse --json`)."""
+        return {mt.display_key: mt.shown(self.si[mt.key]) for mt in self.metrics
+                if mt.key in self.si and mt.display_key}
+
+    def with_si(self, **values: float | None) -> Analysis:
+        """A copy with these SI values set (keys must be registered)."""
+        for k in values:
+            if self.metrics[k].key != k:
+                raise UnknownMetricError(f"with_si takes SI keys, got display key {k!r}")
+        return replace(self, si={**self.si, **values})
+
+    def rows(self) -> Iterator[tuple[Metric[Any], float | None]]:
+        """(metric, SI value) of every metric this analysis has, in registry order."""
+        for metric in self.metrics:
+            if metric.key in self.si:
+                yield metric, self.si[metric.key]
+
+    def format(self) -> str:
+        lines = [f"{self.name}  (method {self.method}; window {self.window}"
+                 + (f"; reference {self.reference})" if self.reference else ")")]
+        width = max(len(f"{mt.label} [{mt.display.symbol}]") for mt in METRICS)
+        for metric, value in self.rows():
+            lines.append(f"  {_row_label(metric):<{width}}  {metric.format(value)}")
+        lines.extend(f"  note: {n}" for n in self.notes)
+        return "\n".join(lines)
+
+
+def _row_label(metric: Metric[Any]) -> str:
+    unit = metric.display.symbol
+    return f"{metric.label} [{unit}]" if unit else metric.label
+
+
+def format_value(value: float | None, digits: int = 2) -> str:
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    return f"{value:.{digits}f}"
 
 
 def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[str] | RunData
             | None = None, window: str | Window | tuple[float, float] | None = None, *,
-            model: ArmModel | None = None, lower_bound: bool = True, bound_samples: int = 1500,
-            optimum: bool = False, whole_task: tuple[float | None, str] | None = None,
+            model: ArmModel | None = None, lower_bound: bool = True,
+            bound_samples: int = DEFAULT_BOUND_SAMPLES, optimum: bool = False,
+            whole_task_flow: tuple[float | None, str] | None = None,
             velocity_filter: float | None = None, min_speed: float = 0.01,
-            progress: ProgressFn | None = None) -> Analysis:
+            progress: ProgressFn | None = None,
+            whole_task: tuple[float | None, str] | None = None) -> Analysis:
     """All metrics of one run (see the module docstring). `window` defaults to the run's
-    `run_info["window"]` when the recorder was given one, else the whole run."""
+    `run_info["window"]` when the recorder was given one, else the whole run.
+    `whole_task_flow` is the whole-task optimum along the reference's path [m^3/s] when already
+    solved (`analyse_many` solves it once); `whole_task` is the deprecated L/min form."""
+    if whole_task is not None:
+        warnings.warn("analyse(whole_task=...) takes L/min; pass whole_task_flow (m^3/s)",
+                      DeprecationWarning, stacklevel=2)
+        best, why = whole_task
+        whole_task_flow = (None if best is None else best * LPM), why
+    ctx = run_context(run, reference, window, model=model, lower_bound=lower_bound,
+                      bound_samples=bound_samples, optimum=optimum,
+                      whole_task=whole_task_flow, velocity_filter=velocity_filter,
+                      min_speed=min_speed, progress=progress)
+    return analysis_of(ctx)
+
+
+def run_context(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[str]
+                | RunData | None = None, window: str | Window | tuple[float, float] | None = None,
+                *, model: ArmModel | None = None, velocity_filter: float | None = None,
+                progress: ProgressFn | None = None, **options: Any) -> RunContext:
+    """The `RunContext` `analyse` evaluates: loads what is a path, resolves the window and the
+    velocity filter from the run's `run_info` when not given."""
     model = model or ArmModel.from_config()
     data = run if isinstance(run, RunData) else load_run(run, model, progress=progress)
     ref = (reference if isinstance(reference, RunData) or reference is None
@@ -531,114 +926,16 @@ def analyse(run: str | os.PathLike[str] | RunData, reference: str | os.PathLike[
     win = Window.parse(window) if window is not None else _default_window(data)
     if velocity_filter is None:
         velocity_filter = _run_number(data, "direction_filter_s", DEFAULT_VELOCITY_FILTER)
-    notes: list[str] = []
-    v: dict[str, float | None] = {}
-
-    ms = win.mask(data.t_state)
-    ts = data.t_state[ms]
-    v["duration_s"] = float(ts[-1] - ts[0]) if len(ts) > 1 else 0.0
-
-    mh = win.mask(data.t_hps)
-    v["avg_system_flow_lpm"], v["peak_system_flow_lpm"] = _avg_peak(data.t_hps, data.pump_flow, mh)
-    if mh.sum() > 1:
-        # Eq 38 as the paper evaluates it: the system pressure p (the 12 MPa setting) times the
-        # measured flow; the plant's measured outlet pressure sags when the pump saturates.
-        p_set = data.pressure_setpoint[mh] if np.isfinite(data.pressure_setpoint[mh]).all() \
-            else data.supply_pressure[mh]
-        e = m.energy(data.t_hps[mh], p_set, data.pump_flow[mh])
-        span = float(data.t_hps[mh][-1] - data.t_hps[mh][0])
-        v["energy_kj"] = e / 1e3
-        v["avg_power_w"] = e / span if span > 0 else None
-        v["energy_measured_kj"] = m.energy(data.t_hps[mh], data.supply_pressure[mh],
-                                           data.pump_flow[mh]) / 1e3
-    else:
-        v["energy_kj"] = v["avg_power_w"] = v["energy_measured_kj"] = None
-        notes.append("no hps_state in the window: system flow and energy unavailable")
-
-    mf = win.mask(data.t_flow)
-    v["avg_demand_flow_lpm"], v["peak_demand_flow_lpm"] = _avg_peak(
-        data.t_flow, data.demand_after, mf)
-    v["avg_unsaturated_demand_lpm"], v["peak_unsaturated_demand_lpm"] = _avg_peak(
-        data.t_flow, data.demand_before, mf)
-
-    if len(data.t_setpoint):
-        v["avg_theoretical_joint_flow_lpm"] = _joint_flow_average(
-            model, data.t_setpoint, data.q_setpoint, data.qdot_setpoint,
-            win.mask(data.t_setpoint))
-    else:
-        v["avg_theoretical_joint_flow_lpm"] = _joint_flow_average(
-            model, data.t_state, data.q, data.qdot, ms)
-        notes.append("theoretical joint flow from joint_states (no joint_setpoint recorded)")
-
-    v["avg_endpoint_speed_mm_s"] = (m.average_speed(ts, data.endpoint[ms]) * 1e3
-                                    if len(ts) > 1 else None)
-
-    v["max_position_error_mm"] = v["avg_position_error_mm"] = None
-    v["max_direction_error_deg"] = None
-    if ref is not None:
-        try:
-            errs = path_errors(data, ref, win, velocity_filter=velocity_filter,
-                               min_speed=min_speed)
-        except BagError as err:
-            notes.append(f"path errors unavailable: {err}")
-        else:
-            v["max_position_error_mm"] = float(np.max(errs.position)) * 1e3
-            v["avg_position_error_mm"] = m.time_average(errs.t, errs.position) * 1e3
-            d = errs.direction[np.isfinite(errs.direction)]
-            v["max_direction_error_deg"] = float(np.degrees(d.max())) if len(d) else None
-
-    if mf.sum():
-        v["saturated_time_s"] = m.time_true(data.t_flow[mf], data.saturated[mf])
-        ct = data.compute_time[mf]
-        ct = ct[np.isfinite(ct)]
-        v["compute_time_mean_ms"] = float(np.mean(ct)) * 1e3 if len(ct) else None
-        v["compute_time_p99_ms"] = float(np.percentile(ct, 99)) * 1e3 if len(ct) else None
-        v["fallback_steps"] = float(np.sum(data.fallback[mf]))
-    else:
-        for k in ("saturated_time_s", "compute_time_mean_ms", "compute_time_p99_ms",
-                  "fallback_steps"):
-            v[k] = None
-        notes.append("no flow_estimate in the window: demand flow, saturation and timing "
-                     "unavailable")
-
-    v["avg_flow_lower_bound_lpm"] = v["possible_reduction_share_pct"] = None
-    if lower_bound:
-        bound, why = lower_bound_average(data, model, win, samples=bound_samples)
-        v["avg_flow_lower_bound_lpm"] = bound
-        if why:
-            notes.append(why)
-        if ref is not None and bound is not None and ref.method == "pseudo_inverse":
-            ref_bound, why_ref = lower_bound_average(ref, model, win, samples=bound_samples)
-            ref_demand, _ = _avg_peak(ref.t_flow, ref.demand_after, win.mask(ref.t_flow))
-            v["possible_reduction_share_pct"] = m.share_of_reduction(
-                ref_demand, v["avg_demand_flow_lpm"], ref_bound)
-            if why_ref:
-                notes.append(f"reference: {why_ref}")
-
-    v["whole_task_optimum_lpm"] = v["whole_task_share_pct"] = None
-    if optimum:
-        # Along the pseudo-inverse reference's path (the task every run is judged on) when there
-        # is one, else along the run's own path.
-        on_reference = ref is not None and ref.method == "pseudo_inverse"
-        best, why = whole_task if whole_task is not None and on_reference else \
-            whole_task_optimum(ref if ref is not None and on_reference else data, model, win)
-        v["whole_task_optimum_lpm"] = best
-        if why:
-            notes.append(why)
-        elif on_reference and ref is not None:
-            ref_demand, _ = _avg_peak(ref.t_flow, ref.demand_after, win.mask(ref.t_flow))
-            v["whole_task_share_pct"] = m.share_of_reduction(
-                ref_demand, v["avg_demand_flow_lpm"], best)
-        else:
-            notes.append("whole-task optimum along this run's own path (no pseudo_inverse "
-                         "reference given)")
-
-    return Analysis(bag=data.path, name=data.name, method=data.method, window=win,
-                    values=v, reference=ref.name if ref is not None else None,
-                    run_info=data.run_info, notes=tuple(notes))
+    return RunContext(data, win, model, ref, velocity_filter, **options)
 
 
-DEFAULT_VELOCITY_FILTER = 0.05  # [s] mean filter for Figure 14's directions (run_info may say)
+def analysis_of(ctx: RunContext, metrics: Registry[Any] = METRICS) -> Analysis:
+    """Evaluate every metric of `metrics` over one context."""
+    values = metrics.evaluate(ctx)
+    return Analysis(bag=ctx.data.path, name=ctx.data.name, method=ctx.data.method,
+                    window=ctx.window, si=values,
+                    reference=ctx.reference.name if ctx.reference is not None else None,
+                    run_info=ctx.data.run_info, notes=ctx.notes(), metrics=metrics)
 
 
 def _run_number(run: RunData, key: str, default: float) -> float:
@@ -671,11 +968,11 @@ def analyse_many(paths: list[str | os.PathLike[str]], *, reference: str | os.Pat
     whole_task = None  # along the reference's path: solved once for every run
     if optimum and ref is not None and ref.method == "pseudo_inverse":
         win = Window.parse(window) if window is not None else _default_window(ref)
-        whole_task = whole_task_optimum(ref, model, win)
+        whole_task = whole_task_optimum_flow(ref, model, win)
     out = []
     for p in paths:
         same = ref is not None and Path(p).resolve() == Path(ref.path).resolve()
-        out.append(analyse(ref if same and ref is not None else p, ref, window, model=model,
-                           lower_bound=lower_bound, optimum=optimum, whole_task=whole_task,
+        out.append(analyse(ref if same else p, ref, window, model=model,
+                           lower_bound=lower_bound, optimum=optimum, whole_task_flow=whole_task,
                            progress=progress))
     return out

@@ -43,7 +43,8 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"bag": result.bag, "method": result.method,
                           "window": str(result.window), "reference": result.reference,
-                          "metrics": dict(result.values), "notes": list(result.notes)},
+                          "metrics": result.values, "metrics_si": dict(result.si),
+                          "notes": list(result.notes)},
                          indent=2))
     else:
         print(result.format())

@@ -16,13 +16,13 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from hydroarm_control.bags import metrics as m
 from hydroarm_control.bags.analysis import (
     METRIC_SPECS,
     METRICS,
     Analysis,
-    MetricSpec,
     Window,
     analyse_many,
     format_value,
@@ -30,16 +30,16 @@ from hydroarm_control.bags.analysis import (
 )
 from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.reader import ProgressFn
+from hydroarm_control.bags.registry import Metric, UnknownMetricError
 from hydroarm_control.model.arm import ArmModel
 
-SPEED_WON_BACK = MetricSpec("speed_won_back_pct", "speed lost to saturation won back", "%", 1,
-                            relative=False)
+SPEED_WON_BACK = METRICS["speed_won_back"]  # across runs: `compare(unsaturated=...)` adds it
 
 
 @dataclass(frozen=True)
 class Row:
-    spec: MetricSpec
-    values: tuple[float | None, ...]  # one per run
+    spec: Metric[Any]
+    values: tuple[float | None, ...]  # one per run, in the metric's display unit
     percent: tuple[float | None, ...]  # vs the baseline run (None for the baseline itself)
     extra: Mapping[str, str] = field(default_factory=dict)  # added columns, e.g. the paper's
 
@@ -57,10 +57,12 @@ class ComparisonTable:
     analyses: tuple[Analysis, ...] = ()
 
     def row(self, key: str) -> Row:
+        """The row of a metric, by SI key or display key (`avg_system_flow_lpm`)."""
         for r in self.rows:
-            if r.spec.key == key:
+            if key in (r.spec.key, r.spec.display_key):
                 return r
-        raise KeyError(key)
+        names = ", ".join(r.spec.display_key or r.spec.key for r in self.rows)
+        raise UnknownMetricError(f"no row {key!r} in this table; rows: {names}")
 
     def value(self, key: str, run: int | str) -> float | None:
         return self.row(key).values[self._index(run)]
@@ -77,8 +79,10 @@ class ComparisonTable:
         raise KeyError(run)
 
     def with_column(self, name: str, cells: Mapping[str, str]) -> ComparisonTable:
-        """A copy with one more text column (metric key -> text), e.g. the paper's figures."""
-        rows = tuple(replace(r, extra={**r.extra, name: cells.get(r.spec.key, "")})
+        """A copy with one more text column (display or SI key -> text), e.g. the paper's
+        figures."""
+        rows = tuple(replace(r, extra={**r.extra, name: cells.get(r.spec.display_key,
+                                                                  cells.get(r.spec.key, ""))})
                      for r in self.rows)
         return replace(self, rows=rows, extra_columns=self.extra_columns + (name,))
 
@@ -93,7 +97,8 @@ class ComparisonTable:
     def cells(self) -> list[list[str]]:
         out = []
         for r in self.rows:
-            label = f"{r.spec.label} [{r.spec.unit}]" if r.spec.unit else r.spec.label
+            unit = r.spec.display.symbol
+            label = f"{r.spec.label} [{unit}]" if unit else r.spec.label
             line = [label]
             for i, value in enumerate(r.values):
                 line.append(format_value(value, r.spec.digits))
@@ -145,12 +150,13 @@ def table_from_analyses(analyses: Sequence[Analysis], *, baseline: int | str = 0
         if not 0 <= b < len(analyses):
             raise BagError(f"baseline index {b} out of range (0..{len(analyses) - 1})")
     rows = []
-    specs = list(METRICS) + ([SPEED_WON_BACK] if speed_won_back is not None else [])
+    specs = [mt for mt in METRICS if mt.compute is not None]
+    specs += [SPEED_WON_BACK] if speed_won_back is not None else []
     for spec in specs:
         if spec is SPEED_WON_BACK:
             values = tuple(speed_won_back or ())
         else:
-            values = tuple(a[spec.key] for a in analyses)
+            values = tuple(spec.shown(a[spec.key]) for a in analyses)
         if not keep_empty and all(x is None for x in values):
             continue
         # No percentage against a baseline that shows as zero (a run against itself as the

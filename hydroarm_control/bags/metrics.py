@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from hydroarm_base.typing import FloatArray
+FloatArray = NDArray[np.float64]
 
 
 def integral(t: FloatArray, y: FloatArray) -> float:
@@ -42,7 +42,7 @@ def energy(t: FloatArray, pressure: FloatArray, flow: FloatArray) -> float:
     return integral(t, np.asarray(pressure, float) * np.asarray(flow, float))
 
 
-def time_true(t: FloatArray, flag: NDArray[np.bool_] | FloatArray) -> float:
+def time_true(t: FloatArray, flag: FloatArray) -> float:
     """Time a boolean signal spends true [s]: each sample holds until the next one (the last for
     the median step)."""
     t = np.asarray(t, float)
@@ -210,23 +210,31 @@ def percent_change(new: float | None, old: float | None) -> float | None:
     return (new - old) / abs(old) * 100.0
 
 
-def share_of_reduction(reference: float | None, achieved: float | None,
-                       bound: float | None) -> float | None:
-    """Issue 7: share of the possible reduction (reference -> bound) captured [%]."""
+def fraction_of_reduction(reference: float | None, achieved: float | None,
+                          bound: float | None) -> float | None:
+    """Issue 7: share of the possible reduction (reference -> bound) captured, as a fraction:
+    (reference - achieved) / (reference - bound); None when no reduction is possible."""
     if reference is None or achieved is None or bound is None:
         return None
     possible = reference - bound
     if not math.isfinite(possible) or possible <= 0:
         return None
-    return (reference - achieved) / possible * 100.0
+    return (reference - achieved) / possible
+
+
+def share_of_reduction(reference: float | None, achieved: float | None,
+                       bound: float | None) -> float | None:
+    """`fraction_of_reduction` in % (the same floating-point result times 100)."""
+    share = fraction_of_reduction(reference, achieved, bound)
+    return None if share is None else share * 100.0
 
 
 def speed_won_back(v_method: float | None, v_anti_saturation: float | None,
                    v_unsaturated: float | None) -> float | None:
     """Issue 7: (v_method - v_as) / (v_unsat - v_as) [%] of the speed lost to saturation."""
-    if v_method is None or v_anti_saturation is None or v_unsaturated is None:
+    if None in (v_method, v_anti_saturation, v_unsaturated):
         return None
-    lost = v_unsaturated - v_anti_saturation
+    lost = v_unsaturated - v_anti_saturation  # type: ignore[operator]
     if not math.isfinite(lost) or lost <= 0:
         return None
-    return (v_method - v_anti_saturation) / lost * 100.0
+    return (v_method - v_anti_saturation) / lost * 100.0  # type: ignore[operator]

@@ -1,9 +1,10 @@
-"""One bag -> `RunMetrics`: the bag analysis of `hydroarm-bag analyse`, plus the experiment-level
-figures (joint-limit excursion, velocity steps, per-joint speeds) from the same loaded arrays.
+"""One bag -> `RunMetrics`: the experiments' metric registry (`EXPERIMENT_METRICS`: the bag
+analysis of `hydroarm-bag analyse` plus the experiment-level figures) evaluated over the loaded
+arrays, in SI.
 
-The bag is read once (`load_run`); `analyse` and the extras work on those arrays. The issue 7
-lower bound is averaged over the run's commanded steps (`lower_bound_average`, an exact LP per
-sampled step, solved offline).
+The bag is read once (`load_run`); every figure works on those arrays. The issue 7 lower bound is
+averaged over the run's commanded steps (`mean_flow_lower_bound`, an exact LP per sampled step,
+solved offline).
 """
 
 from __future__ import annotations
@@ -20,134 +21,38 @@ from hydroarm_control.bags.analysis import (
     Analysis,
     RunData,
     Window,
-    analyse,
+    analysis_of,
     load_run,
-    lower_bound_average,
 )
 from hydroarm_control.bags.errors import BagError
 from hydroarm_control.experiments.job import PlannedRun
-from hydroarm_control.experiments.metrics import RunMetrics
+from hydroarm_control.experiments.metrics import (  # noqa: F401 (the functions' old home)
+    EXPERIMENT_METRICS,
+    FILTERED_SPEED_KEY,
+    OWN_SAMPLES,
+    OWN_STATE_METHODS,
+    RIPPLE_SPAN,
+    ExperimentContext,
+    RunMetrics,
+    filtered_speed,
+    joint_extras,
+    own_states_flows,
+    velocity_ripple,
+)
 from hydroarm_control.experiments.protocol import Protocol, RunSpec
 from hydroarm_control.model.arm import ArmModel
-from hydroarm_control.model.config import LPM
 
 BOUND_SAMPLES = 600  # sampled steps per run for the lower bound (an LP each, ~1 ms)
-OWN_SAMPLES = 300  # sampled steps per run for the share on the run's own states
-OWN_STATE_METHODS = ("flow_optimization", "optimal")  # the runs whose own-state share is shown
+# Figures 11 and 14: the path errors are measured over the protocol's stable period.
+PATH_KEYS = ("max_position_error", "mean_position_error", "max_direction_error")
 
 
-def own_states_flows(data: RunData, model: ArmModel, window: Window, *,
-                     samples: int = OWN_SAMPLES) -> tuple[float, float, float]:
-    """(Q_method, Q_pi, Q_bound) averaged over sampled steps of the run's own states [m^3/s].
-
-    At each sampled setpoint step: q the last measured joint state, q_dot the commanded joint
-    velocities, x_a = J(q) q_dot the endpoint velocity that command achieves at that pose.
-    Q_method = eq 17-19 demand of q_dot; Q_pi = that of the pure eq 14 pseudo-inverse J+ x_a (no
-    limit handling); Q_bound = the instantaneous lower bound for x_a (`flow_lower_bound`).
-    Judging the method against Q_pi and Q_bound of the same x_a means a method cannot earn a
-    share by slowing down, and the bound follows the method's own poses, not the baseline's
-    (issue 13). NaN when the bound is unavailable or no step can be sampled."""
-    try:
-        from hydroarm_control.resolution.optimal import flow_lower_bound
-    except Exception:  # noqa: BLE001 (optional solver)
-        return math.nan, math.nan, math.nan
-    from hydroarm_control.resolution.base import ResolutionParams
-
-    params = ResolutionParams.from_config(model.config)
-    idx = np.flatnonzero(window.mask(data.t_setpoint))
-    if len(idx) == 0 or len(data.t_state) == 0:
-        return math.nan, math.nan, math.nan
-    if len(idx) > samples:
-        idx = idx[np.linspace(0, len(idx) - 1, samples).round().astype(int)]
-    state = np.searchsorted(data.t_state, data.t_setpoint[idx], side="right") - 1
-    qm, qp, qb = [], [], []
-    for i, j in zip(idx, state, strict=True):
-        if j < 0:
-            continue
-        q, qdot = data.q[j], data.qdot_setpoint[i]
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
-            continue
-        jac = model.position_jacobian(q)
-        xa = jac @ qdot
-        if float(np.linalg.norm(xa)) < 1e-6:
-            continue
-        try:
-            bound = flow_lower_bound(model, q, xa, params)
-        except Exception:  # noqa: BLE001 (a failed LP is skipped, as in the bag analysis)
-            continue
-        qm.append(model.demand_flow(q, qdot))
-        qp.append(model.demand_flow(q, np.linalg.pinv(jac) @ xa))
-        qb.append(bound)
-    if not qm:
-        return math.nan, math.nan, math.nan
-    return float(np.mean(qm)), float(np.mean(qp)), float(np.mean(qb))
+def _f(value: float | None) -> float:
+    return math.nan if value is None or not math.isfinite(value) else float(value)
 
 
-def _f(value: float | None, factor: float = 1.0) -> float:
-    return math.nan if value is None or not math.isfinite(value) else float(value) * factor
-
-
-def joint_extras(data: RunData, model: ArmModel, window: Window) -> dict[str, object]:
-    """Per-joint figures: mean |q_dot_i| in the window [rad/s] (Figure 9), the largest step
-    change of a commanded joint velocity in the window [rad/s], and over the whole run the
-    largest excursion past a Table 1 limit and the smallest margin to one [rad]."""
-    ms = window.mask(data.t_state)
-    t, qd = data.t_state[ms], data.qdot[ms]
-    speeds = tuple(bm.time_average(t, np.abs(qd[:, j])) if len(t) else math.nan
-                   for j in range(qd.shape[1]))
-    msp = window.mask(data.t_setpoint)
-    v = data.qdot_setpoint[msp]
-    step = float(np.nanmax(np.abs(np.diff(v, axis=0)))) if len(v) > 1 else math.nan
-    q = data.q[np.all(np.isfinite(data.q), axis=1)]
-    if len(q):
-        below = model.lower[None, :] - q
-        above = q - model.upper[None, :]
-        violation = float(max(0.0, np.max(below), np.max(above)))
-        margin = float(np.min(np.minimum(-below, -above)))
-    else:
-        violation = margin = math.nan
-    return {"mean_joint_speeds": speeds, "max_velocity_step": step,
-            "limit_violation": violation, "min_limit_margin": margin}
-
-
-PATH_KEYS = ("max_position_error_mm", "avg_position_error_mm", "max_direction_error_deg")
-FILTERED_SPEED_KEY = "avg_filtered_speed_mm_s"  # added to the bag analysis' values [mm/s]
-RIPPLE_SPAN = 0.25  # [s] joint-velocity ripple = q_dot minus its moving average over this span
-
-
-def velocity_ripple(data: RunData, window: Window) -> tuple[float, str, float]:
-    """The largest joint-velocity ripple in the window: (rms of q_dot_i minus its 0.25 s moving
-    average [rad/s], that joint's name, the ripple's dominant frequency [Hz]). A smooth motion
-    has almost none; a joint oscillating around its setpoint shows up here."""
-    ms = window.mask(data.t_state)
-    t, qd = data.t_state[ms], data.qdot[ms]
-    if len(t) < 8:
-        return math.nan, "", math.nan
-    n = bm.samples_for(RIPPLE_SPAN, t)
-    hf = qd - bm.mean_filter(qd, n)
-    rms = np.sqrt(np.nanmean(hf ** 2, axis=0))
-    j = int(np.nanargmax(rms))
-    dt = float(np.median(np.diff(t)))
-    spectrum = np.abs(np.fft.rfft(np.nan_to_num(hf[:, j])))
-    freqs = np.fft.rfftfreq(len(t), dt)
-    freq = float(freqs[1:][np.argmax(spectrum[1:])]) if len(freqs) > 1 else math.nan
-    return float(rms[j]), data.joint_names[j], freq
-
-
-def filtered_speed(data: RunData, window: Window, span: float) -> float:
-    """Average endpoint speed [m/s] as Figure 13 shows it: the norm of the endpoint velocity
-    (central differences of the forward-kinematics path) after a `span` [s] mean filter,
-    time-averaged over the window."""
-    # The plant re-sends step 0 until the chain answers: keep one sample per stamp (the last).
-    t, keep = np.unique(data.t_state[::-1], return_index=True)
-    pos = data.endpoint[::-1][keep]
-    if len(t) < 3:
-        return math.nan
-    vel = bm.mean_filter(bm.velocities(t, pos), bm.samples_for(span, t))
-    ms = window.mask(t)
-    if ms.sum() < 2:
-        return math.nan
-    return bm.time_average(t[ms], np.linalg.norm(vel[ms], axis=1))
+def _nan(value: float | None) -> float:
+    return math.nan if value is None else float(value)
 
 
 def path_errors_3d(run: RunData, reference: RunData, window: Window, span: float,
@@ -194,62 +99,38 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
     and the bag analysis they come from (with the lower bound filled in when computed)."""
     window = Window.parse(protocol.analysis_window)
     ref = None if reference is None else smoothed_reference(reference, protocol.motion_filter)
-    a = analyse(data, ref, window, model=model, lower_bound=False,
-                velocity_filter=protocol.motion_filter)
+    ctx = ExperimentContext(data, window, model, ref, velocity_filter=protocol.motion_filter,
+                            lower_bound=bound, bound_samples=bound_samples, cut_share=False,
+                            motion_filter=protocol.motion_filter,
+                            own_states=bound and run.method in OWN_STATE_METHODS)
+    a = analysis_of(ctx, EXPERIMENT_METRICS)
     if ref is not None:  # Figures 11 and 14: the errors over the stable period only
-        path = analyse(smoothed_reference(data, protocol.motion_filter), ref,
-                       Window.parse(protocol.path_window), model=model,
-                       lower_bound=False, velocity_filter=protocol.motion_filter)
-        a = replace(a, values={**a.values, **{k: path.values.get(k) for k in PATH_KEYS}})
-    lower = math.nan
-    own = (math.nan, math.nan, math.nan)
-    if bound and run.method in OWN_STATE_METHODS:
-        own = own_states_flows(data, model, window)
-    if bound:
-        value, note = lower_bound_average(data, model, window, samples=bound_samples)
-        lower = _f(value, LPM)
-        a = replace(a, values={**a.values, "avg_flow_lower_bound_lpm": value},
-                    notes=a.notes + ((note,) if note else ()))
-    speed = filtered_speed(data, window, protocol.motion_filter)
-    a = replace(a, values={**a.values, FILTERED_SPEED_KEY: speed * 1e3})
-    v = a.values
-    mh = window.mask(data.t_hps)
-    cumulative = bm.integral(data.t_hps[mh], data.pump_flow[mh]) if mh.sum() > 1 else math.nan
-    duration = _f(v.get("duration_s"))
-    sat = _f(v.get("saturated_time_s"))
-    extras = joint_extras(data, model, window)
-    ripple, ripple_joint, ripple_hz = velocity_ripple(data, window)
+        path = ExperimentContext(smoothed_reference(data, protocol.motion_filter),
+                                 Window.parse(protocol.path_window), model, ref,
+                                 velocity_filter=protocol.motion_filter, lower_bound=False)
+        a = a.with_si(**EXPERIMENT_METRICS.evaluate(path, PATH_KEYS))
+    v = a.si
+    # Through `_f` (None and non-finite -> NaN) as the bag analysis' figures always went; the
+    # experiment-level ones are NaN already where unavailable.
+    finite = {k: _f(v[k]) for k in (
+        "mean_system_flow", "peak_system_flow", "mean_demand_flow", "peak_demand_flow",
+        "peak_demand_before", "mean_theoretical_flow", "energy", "mean_power", "path_speed",
+        "max_position_error", "mean_position_error", "max_direction_error",
+        "saturated_fraction", "mean_compute_time", "p99_compute_time")}
+    plain = {k: _nan(v[k]) for k in (
+        "cumulative_flow", "mean_endpoint_speed", "max_velocity_step", "limit_violation",
+        "min_limit_margin", "ripple", "ripple_hz", "own_method_flow", "own_pinv_flow",
+        "own_bound_flow")}
+    speeds = ctx.joints["mean_joint_speeds"]
+    assert isinstance(speeds, tuple)
     metrics = RunMetrics(
         protocol=protocol.name, run=run.name, method=run.method,
         q_max=protocol.run_q_max(run), q_f=protocol.q_f, window=protocol.analysis_window,
-        mean_system_flow=_f(v.get("avg_system_flow_lpm"), LPM),
-        peak_system_flow=_f(v.get("peak_system_flow_lpm"), LPM),
-        mean_demand_flow=_f(v.get("avg_demand_flow_lpm"), LPM),
-        peak_demand_flow=_f(v.get("peak_demand_flow_lpm"), LPM),
-        peak_demand_before=_f(v.get("peak_unsaturated_demand_lpm"), LPM),
-        mean_theoretical_flow=_f(v.get("avg_theoretical_joint_flow_lpm"), LPM),
-        energy=_f(v.get("energy_kj"), 1e3),
-        mean_power=_f(v.get("avg_power_w")),
-        cumulative_flow=cumulative,
-        mean_endpoint_speed=speed,
-        path_speed=_f(v.get("avg_endpoint_speed_mm_s"), 1e-3),
-        max_position_error=_f(v.get("max_position_error_mm"), 1e-3),
-        mean_position_error=_f(v.get("avg_position_error_mm"), 1e-3),
-        max_direction_error=math.radians(_f(v.get("max_direction_error_deg"))),
-        saturated_fraction=sat / duration if duration > 0 else math.nan,
-        mean_compute_time=_f(v.get("compute_time_mean_ms"), 1e-3),
-        p99_compute_time=_f(v.get("compute_time_p99_ms"), 1e-3),
-        mean_joint_speeds=extras["mean_joint_speeds"],  # type: ignore[arg-type]
-        lower_bound_flow=lower,
-        own_method_flow=own[0], own_pinv_flow=own[1], own_bound_flow=own[2],
-        max_velocity_step=extras["max_velocity_step"],  # type: ignore[arg-type]
-        limit_violation=extras["limit_violation"],  # type: ignore[arg-type]
-        min_limit_margin=extras["min_limit_margin"],  # type: ignore[arg-type]
-        ripple=ripple, ripple_joint=ripple_joint, ripple_hz=ripple_hz,
-        role=run.role,
-        fallback_steps=int(_f(v.get("fallback_steps")) if v.get("fallback_steps") is not None
-                           else 0),
-        steps=int(window.mask(data.t_flow).sum()),
+        **finite, **plain, mean_joint_speeds=speeds,
+        lower_bound_flow=_f(v["lower_bound_flow"]) if bound else math.nan,
+        ripple_joint=ctx.ripple[1], role=run.role,
+        fallback_steps=int(_f(v["fallback_steps"])) if v["fallback_steps"] is not None else 0,
+        steps=int(_nan(v["steps"])),
         bag=data.path,
     )
     return metrics, a

@@ -22,10 +22,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from hydroarm_control.bags import metrics as bag_metrics
-from hydroarm_control.experiments.metrics import RunMetrics
+from hydroarm_control.experiments.metrics import EXPERIMENT_METRICS, RunMetrics
 from hydroarm_control.experiments.protocol import ClaimSpec
-
-LPM = 1e-3 / 60.0
+from hydroarm_control.experiments.reference import figure
 
 # "Flow pinned at Q_max" (sanity): the pump delivers at least this share of Q_max at its peak.
 PINNED_SHARE = 0.95
@@ -52,7 +51,7 @@ class Check:
 
 
 def _lpm(x: float) -> str:
-    return f"{x / LPM:.3f} L/min"
+    return f"{EXPERIMENT_METRICS['mean_system_flow'].display.from_si(x):.3f} L/min"
 
 
 def _pct(new: float, old: float) -> str:
@@ -103,15 +102,6 @@ def _check(out: list[Check], protocol: str, claim: str, passed: bool, detail: st
 
 # ---- claims of the protocol file ----------------------------------------------------------
 
-# How a metric is shown in a claim's detail: factor from SI, unit.
-_SHOW: Mapping[str, tuple[float, str]] = {
-    "mean_theoretical_flow": (1 / LPM, "L/min"), "mean_system_flow": (1 / LPM, "L/min"),
-    "mean_demand_flow": (1 / LPM, "L/min"), "mean_endpoint_speed": (1e3, "mm/s"),
-    "mean_position_error": (1e3, "mm"), "max_position_error": (1e3, "mm"),
-    "max_direction_error": (180 / math.pi, "deg"), "min_limit_margin": (180 / math.pi, "deg"),
-    "max_velocity_step": (180 / math.pi, "deg/s"), "bound_share_own": (100.0, "%"),
-    "speed_won_back": (100.0, "%"), "limit_violation": (180 / math.pi, "deg"),
-}
 
 
 def claim_value(spec_metric: str, run: RunMetrics, runs: Mapping[str, RunMetrics]) -> float:
@@ -124,9 +114,14 @@ def claim_value(spec_metric: str, run: RunMetrics, runs: Mapping[str, RunMetrics
     return float(getattr(run, spec_metric))
 
 
+def _shown(metric: str, value: float) -> float:
+    """A claim's SI value in the metric's display unit (the registry's)."""
+    return EXPERIMENT_METRICS[metric].display.from_si(value)
+
+
 def _show(metric: str, value: float) -> str:
-    f, unit = _SHOW.get(metric, (1.0, ""))
-    return "n/a" if not math.isfinite(value) else f"{value * f:.2f} {unit}".rstrip()
+    unit = EXPERIMENT_METRICS[metric].display.symbol
+    return "n/a" if not math.isfinite(value) else f"{_shown(metric, value):.2f} {unit}".rstrip()
 
 
 def evaluate_claim(protocol: str, spec: ClaimSpec, runs: Mapping[str, RunMetrics]
@@ -145,7 +140,7 @@ def evaluate_claim(protocol: str, spec: ClaimSpec, runs: Mapping[str, RunMetrics
         detail = (f"{_show(spec.metric, value)} (pass: {rel} {_show(spec.metric, spec.limit)})"
                   + paper)
         return Check(protocol, spec.claim, bool(ok and math.isfinite(value)), detail,
-                     spec.source, spec.group, value * _SHOW.get(spec.metric, (1.0, ""))[0],
+                     spec.source, spec.group, _shown(spec.metric, value),
                      f"{rel} {_show(spec.metric, spec.limit)}")
     assert other is not None
     base = claim_value(spec.metric, other, runs)
@@ -166,7 +161,7 @@ def evaluate_claim(protocol: str, spec: ClaimSpec, runs: Mapping[str, RunMetrics
         effect_text = f"{effect:+.2f} %"
     else:
         assert spec.margin is not None
-        effect = gain * _SHOW.get(spec.metric, (1.0, ""))[0]  # in the shown unit
+        effect = _shown(spec.metric, gain)  # in the shown unit
         margin_text = f">= {_show(spec.metric, spec.margin)}"
         ok = math.isfinite(gain) and gain >= spec.margin
         effect_text = f"{_show(spec.metric, gain)}"
@@ -195,16 +190,21 @@ def sanity_checks(protocol: str, runs: Mapping[str, RunMetrics]) -> list[Check]:
                pinned, f"peak {_lpm(pi.peak_system_flow)} of Q_max {_lpm(pi.q_max)}, demand above "
                f"Q_max {100 * pi.saturated_fraction:.1f} % of the time", "Section 4.3, Figure 12",
                "sanity")
+        peak = figure(protocol, "pseudo_inverse", "unsaturated_peak_flow")
         _check(out, protocol, "without the pump limit the pseudo-inverse needs more than Q_max",
                unl.peak_system_flow > pi.q_max,
-               f"unlimited-pump peak {_lpm(unl.peak_system_flow)} (paper 23.5 L/min) > "
-               f"{_lpm(pi.q_max)}", "Section 4.3, Figure 12", "sanity")
+               f"unlimited-pump peak {_lpm(unl.peak_system_flow)}"
+               + (f" (paper {peak.value:g} {peak.unit})" if peak else "") +
+               f" > {_lpm(pi.q_max)}", "Section 4.3, Figure 12", "sanity")
     if aso is not None and unl is not None:
+        slow = figure(protocol, "anti_saturation", "mean_endpoint_speed")
+        fast = figure(protocol, "pseudo_inverse", "mean_endpoint_speed")  # "the original value"
         _check(out, protocol, "anti_saturation slows the endpoint",
                aso.mean_endpoint_speed < unl.mean_endpoint_speed,
-               f"{aso.mean_endpoint_speed * 1e3:.2f} mm/s vs {unl.mean_endpoint_speed * 1e3:.2f} "
-               "mm/s with the unlimited pump (paper 267.48 vs 308.05)", "Section 4.3, Figure 13",
-               "sanity")
+               f"{_show('mean_endpoint_speed', aso.mean_endpoint_speed)} vs "
+               f"{_show('mean_endpoint_speed', unl.mean_endpoint_speed)} with the unlimited pump"
+               + (f" (paper {slow.value:g} vs {fast.value:g})" if slow and fast else ""),
+               "Section 4.3, Figure 13", "sanity")
     return out
 
 

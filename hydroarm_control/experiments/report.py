@@ -11,7 +11,9 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from hydroarm_control.bags.registry import Metric
 from hydroarm_control.experiments.assumptions import Assumption
 from hydroarm_control.experiments.checks import (
     Check,
@@ -20,58 +22,17 @@ from hydroarm_control.experiments.checks import (
     speed_won_back,
     unsaturated_run,
 )
-from hydroarm_control.experiments.metrics import RunMetrics
+from hydroarm_control.experiments.metrics import EXPERIMENT_METRICS, RunMetrics
 from hydroarm_control.experiments.protocol import Protocol
 from hydroarm_control.experiments.reference import PAPER_CHANGES, PaperFigure, figures_for
 from hydroarm_control.experiments.tuning import TUNING_RECORD, value_of
-
-LPM = 1e-3 / 60.0
-
-
-@dataclass(frozen=True)
-class Display:
-    """How one metric is shown: label, unit, factor from SI, decimals, cause family."""
-
-    label: str
-    unit: str
-    factor: float
-    decimals: int
-    family: str
+from hydroarm_control.model.config import LPM
 
 
-DISPLAY: Mapping[str, Display] = {
-    "mean_system_flow": Display("average system flow", "L/min", 1 / LPM, 3, "flow"),
-    "peak_system_flow": Display("peak system flow", "L/min", 1 / LPM, 3, "flow"),
-    "mean_demand_flow": Display("average demand flow Q_kn (eq 22)", "L/min", 1 / LPM, 3, "flow"),
-    "peak_demand_before": Display("peak demand Q_d before eqs 20-21", "L/min", 1 / LPM, 3, "flow"),
-    "mean_theoretical_flow": Display("theoretical joint flow (eq 18)", "L/min", 1 / LPM, 3,
-                                     "flow"),
-    "unsaturated_peak_flow": Display("unsaturated peak flow", "L/min", 1 / LPM, 3, "flow"),
-    "max_flow_reduction": Display("largest instantaneous flow reduction", "L/min", 1 / LPM, 3,
-                                  "flow"),
-    "energy": Display("energy E_c (eq 38)", "kJ", 1e-3, 3, "flow"),
-    "mean_power": Display("average power", "W", 1.0, 1, "flow"),
-    "mean_power_change": Display("average power change", "W", 1.0, 1, "flow"),
-    "cumulative_flow": Display("cumulative flow", "mL", 1e6, 1, "flow"),
-    "mean_endpoint_speed": Display("average endpoint speed (mean filtered)", "mm/s", 1e3, 2,
-                                   "speed"),
-    "path_speed": Display("average endpoint speed (path length / time)", "mm/s", 1e3, 2,
-                          "speed"),
-    "ripple": Display("largest joint-velocity ripple (rms)", "deg/s", 180 / math.pi, 2,
-                      "joints"),
-    "max_position_error": Display("max position error", "mm", 1e3, 2, "path"),
-    "mean_position_error": Display("average position error", "mm", 1e3, 2, "path"),
-    "max_direction_error": Display("max direction error", "deg", 180 / math.pi, 2, "path"),
-    "saturated_fraction": Display("time saturated", "%", 100.0, 1, "flow"),
-    "mean_compute_time": Display("average compute time per step", "ms", 1e3, 3, "compute"),
-    "p99_compute_time": Display("p99 compute time per step", "ms", 1e3, 3, "compute"),
-    "mean_joint4_speed": Display("average joint 4 speed", "deg/s", 180 / math.pi, 2, "joints"),
-    "mean_joint5_speed": Display("average joint 5 speed", "deg/s", 180 / math.pi, 2, "joints"),
-    "lower_bound_flow": Display("instantaneous lower bound of demand", "L/min", 1 / LPM, 3,
-                                "flow"),
-    "max_velocity_step": Display("largest joint velocity step", "deg/s", 180 / math.pi, 3,
-                                 "joints"),
-}
+def _metric(key: str) -> Metric[Any]:
+    """How a figure is shown: the registry's label, display unit, decimals and cause family."""
+    return EXPERIMENT_METRICS[key]
+
 
 # Why our magnitudes differ from the rig's, by kind of figure. The directions are checked
 # separately; these are the known modelling differences behind the sizes.
@@ -150,12 +111,8 @@ def metric_value(m: RunMetrics, key: str) -> float:
 
 
 def fmt(value: float, key: str) -> str:
-    d = DISPLAY.get(key)
-    if value is None or not math.isfinite(value):
-        return "n/a"
-    if d is None:
-        return f"{value:.4g}"
-    return f"{value * d.factor:.{d.decimals}f}"
+    """An SI value of metric `key` as the report shows it (`UnknownMetricError` for others)."""
+    return _metric(key).format(value)
 
 
 def _pct(new: float, old: float) -> float:
@@ -185,13 +142,12 @@ def _paper_rows(pr: ProtocolReport) -> list[list[str]]:
         ours, key = _ours_for_figure(f, pr.metrics, unsat)
         if m is None and not math.isfinite(ours):
             continue
-        d = DISPLAY.get(key)
-        paper_si = f.value / d.factor if d else f.value
-        diff = _pct(ours, paper_si)
+        d = _metric(key)
+        diff = _pct(ours, d.display.to_si(f.value))
         label = f.run
         if f.metric == "unsaturated_peak_flow" and unsat is not None:
             label = f"{f.run} ({unsat.run}: pump flow peak)"
-        rows.append([label, d.label if d else f.metric, f"{fmt(ours, key)}",
+        rows.append([label, d.title, f"{fmt(ours, key)}",
                      f"{f.value:g}", f.unit, _p(diff), f.source])
     return rows
 
@@ -226,7 +182,7 @@ def _change_rows(pr: ProtocolReport) -> list[list[str]]:
             continue
         ours = _pct(metric_value(m, key), metric_value(b, key))
         same_sign = math.isfinite(ours) and (ours > 0) == (paper_pct > 0)
-        rows.append([f"{run} vs {base}", DISPLAY[key].label, _p(ours), f"{paper_pct:+.2f} %",
+        rows.append([f"{run} vs {base}", _metric(key).title, _p(ours), f"{paper_pct:+.2f} %",
                      "same" if same_sign else "OPPOSITE", source])
     return rows
 
@@ -238,8 +194,8 @@ def _runs_table(pr: ProtocolReport) -> str:
             "mean_compute_time", "p99_compute_time", "ripple")
     names = list(pr.metrics)
     header = ["metric", "unit", *names]
-    rows = [[DISPLAY[k].label, DISPLAY[k].unit, *(fmt(metric_value(pr.metrics[n], k), k)
-                                                  for n in names)] for k in keys]
+    rows = [[_metric(k).title, _metric(k).display.symbol,
+             *(fmt(metric_value(pr.metrics[n], k), k) for n in names)] for k in keys]
     rows.append(["ripple: joint, dominant frequency", "Hz",
                  *(f"{pr.metrics[n].ripple_joint} {pr.metrics[n].ripple_hz:.1f}"
                    if pr.metrics[n].ripple_joint else "n/a" for n in names)])
@@ -421,13 +377,13 @@ def _differences_section(job: JobReport) -> str:
         for f in figures_for(pr.protocol.name):
             unsat = unsaturated_run(pr.metrics)
             ours, key = _ours_for_figure(f, pr.metrics, unsat)
-            d = DISPLAY.get(key)
-            if d is None or not math.isfinite(ours):
+            d = _metric(key)
+            if not math.isfinite(ours):
                 continue
-            diff = _pct(ours, f.value / d.factor)
+            diff = _pct(ours, d.display.to_si(f.value))
             if math.isfinite(diff) and abs(diff) > 10.0:
-                families.setdefault(d.family, []).append(
-                    f"{pr.protocol.name}/{f.run} {d.label}: {fmt(ours, key)} vs {f.value:g} "
+                families.setdefault(d.kind, []).append(
+                    f"{pr.protocol.name}/{f.run} {d.title}: {fmt(ours, key)} vs {f.value:g} "
                     f"{f.unit} ({_p(diff)})")
     out = ["## Where the magnitudes differ, by how much and why", "",
            "Figures more than 10 % away from the paper's, grouped by cause. Several inputs were "

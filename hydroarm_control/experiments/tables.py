@@ -8,35 +8,27 @@ from collections.abc import Mapping
 from dataclasses import replace
 
 from hydroarm_control.bags import metrics as bm
-from hydroarm_control.bags.analysis import Analysis, MetricSpec
+from hydroarm_control.bags.analysis import Analysis
 from hydroarm_control.bags.compare import ComparisonTable, Row, table_from_analyses
-from hydroarm_control.experiments.analysis import FILTERED_SPEED_KEY
 from hydroarm_control.experiments.checks import speed_won_back, unsaturated_run
-from hydroarm_control.experiments.metrics import RunMetrics
+from hydroarm_control.experiments.metrics import EXPERIMENT_METRICS, RunMetrics
 from hydroarm_control.experiments.protocol import Protocol
 from hydroarm_control.experiments.reference import figures_for
 
-# The paper's figures shown in the compare table: our metric key -> `hydroarm-bag` metric key.
-COMPARE_KEYS: Mapping[str, str] = {
-    "mean_system_flow": "avg_system_flow_lpm",
-    "mean_theoretical_flow": "avg_theoretical_joint_flow_lpm",
-    "energy": "energy_kj",
-    "mean_power_change": "avg_power_w",
-    "mean_endpoint_speed": "avg_filtered_speed_mm_s",
-    "max_position_error": "max_position_error_mm",
-    "mean_position_error": "avg_position_error_mm",
-    "max_direction_error": "max_direction_error_deg",
-    "unsaturated_peak_flow": "peak_unsaturated_demand_lpm",
-    "mean_compute_time": "compute_time_mean_ms",
+# Paper figures without a row of their own, shown in the row of the metric they compare with.
+SHOWN_IN_ROW: Mapping[str, str] = {
+    "mean_power_change": "mean_power",  # the change, beside the powers
+    "unsaturated_peak_flow": "peak_demand_before",  # the demand the cap cut
 }
 
 
 def paper_cells(protocol: str) -> dict[str, str]:
-    """The compare table's `paper` column: hydroarm-bag metric key -> the paper's figures."""
+    """The compare table's `paper` column: display key of a row -> the paper's figures (the
+    figures of metrics with a row in the table, i.e. with a display key)."""
     cells: dict[str, list[str]] = {}
     for f in figures_for(protocol):
-        key = COMPARE_KEYS.get(f.metric)
-        if key is None:
+        key = EXPERIMENT_METRICS[SHOWN_IN_ROW.get(f.metric, f.metric)].display_key
+        if not key:
             continue
         text = f"{f.run} {f.value:g}" + (" (change)" if f.metric == "mean_power_change" else "")
         cells.setdefault(key, []).append(text)
@@ -72,15 +64,14 @@ def compare_table_text(protocol: Protocol, metrics: Mapping[str, RunMetrics],
 
 def with_filtered_speed(table: ComparisonTable, protocol: Protocol) -> ComparisonTable:
     """The table with the Figure 13 (mean-filtered) endpoint speed after the path-length one."""
-    spec = MetricSpec(FILTERED_SPEED_KEY,
-                      f"average endpoint speed, {protocol.motion_filter:g} s mean filter",
-                      "mm/s", 2)
-    values = tuple(a[FILTERED_SPEED_KEY] for a in table.analyses)
+    spec = replace(EXPERIMENT_METRICS["mean_endpoint_speed"],
+                   label=f"average endpoint speed, {protocol.motion_filter:g} s mean filter")
+    values = tuple(spec.shown(a[spec.key]) for a in table.analyses)
     b = table.baseline
     row = Row(spec, values, tuple(None if i == b else bm.percent_change(x, values[b])
                                   for i, x in enumerate(values)))
     rows = list(table.rows)
-    at = next((i + 1 for i, r in enumerate(rows) if r.spec.key == "avg_endpoint_speed_mm_s"),
+    at = next((i + 1 for i, r in enumerate(rows) if r.spec.key == "path_speed"),
               len(rows))
     rows.insert(at, row)
     return replace(table, rows=tuple(rows))
