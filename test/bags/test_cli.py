@@ -60,6 +60,28 @@ def test_analyse_and_compare_print_the_metrics(bags, capsys):
     assert "-10.00 %" in out and "flow_optimization" in out
 
 
+# The JSON keys of `hydroarm-bag analyse --json` "metrics" (display units): a public contract.
+JSON_KEYS = (
+    "duration_s", "avg_system_flow_lpm", "peak_system_flow_lpm", "avg_demand_flow_lpm",
+    "peak_demand_flow_lpm", "avg_unsaturated_demand_lpm", "peak_unsaturated_demand_lpm",
+    "avg_theoretical_joint_flow_lpm", "energy_kj", "avg_power_w", "energy_measured_kj",
+    "avg_endpoint_speed_mm_s", "max_position_error_mm", "avg_position_error_mm",
+    "max_direction_error_deg", "saturated_time_s", "compute_time_mean_ms",
+    "compute_time_p99_ms", "fallback_steps", "avg_flow_lower_bound_lpm",
+    "possible_reduction_share_pct", "whole_task_optimum_lpm", "whole_task_share_pct")
+
+
+def test_analyse_json_keeps_the_display_keys_and_adds_the_si_values(bags, capsys):
+    assert main(["analyse", str(bags["fo"]), "--window", "5:15", "--no-bound", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert sorted(result["metrics"]) == sorted(JSON_KEYS)
+    si = result["metrics_si"]
+    assert si["mean_system_flow"] == pytest.approx(13.5 * 1e-3 / 60.0)  # m^3/s
+    assert si["energy"] == pytest.approx(12e6 * 13.5 * 1e-3 / 60.0 * 10)  # J
+    assert si["duration"] == pytest.approx(10.0)
+    assert len(si) == len(JSON_KEYS)
+
+
 def test_plot_writes_the_figures(bags, tmp_path, capsys):
     assert main(["plot", str(bags["pinv"]), str(bags["fo"]), "--out", str(tmp_path / "fig")]) == 0
     names = sorted(os.listdir(tmp_path / "fig"))
