@@ -972,7 +972,7 @@ def analyse_many(paths: list[str | os.PathLike[str]], *, reference: str | os.Pat
     out = []
     for p in paths:
         same = ref is not None and Path(p).resolve() == Path(ref.path).resolve()
-        out.append(analyse(ref if same else p, ref, window, model=model,
+        out.append(analyse(ref if same and ref is not None else p, ref, window, model=model,
                            lower_bound=lower_bound, optimum=optimum, whole_task_flow=whole_task,
                            progress=progress))
     return out

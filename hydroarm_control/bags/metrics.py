@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-FloatArray = NDArray[np.float64]
+from hydroarm_base.typing import FloatArray
 
 
 def integral(t: FloatArray, y: FloatArray) -> float:
@@ -42,7 +42,7 @@ def energy(t: FloatArray, pressure: FloatArray, flow: FloatArray) -> float:
     return integral(t, np.asarray(pressure, float) * np.asarray(flow, float))
 
 
-def time_true(t: FloatArray, flag: FloatArray) -> float:
+def time_true(t: FloatArray, flag: NDArray[np.bool_] | FloatArray) -> float:
     """Time a boolean signal spends true [s]: each sample holds until the next one (the last for
     the median step)."""
     t = np.asarray(t, float)
@@ -232,9 +232,9 @@ def share_of_reduction(reference: float | None, achieved: float | None,
 def speed_won_back(v_method: float | None, v_anti_saturation: float | None,
                    v_unsaturated: float | None) -> float | None:
     """Issue 7: (v_method - v_as) / (v_unsat - v_as) [%] of the speed lost to saturation."""
-    if None in (v_method, v_anti_saturation, v_unsaturated):
+    if v_method is None or v_anti_saturation is None or v_unsaturated is None:
         return None
-    lost = v_unsaturated - v_anti_saturation  # type: ignore[operator]
+    lost = v_unsaturated - v_anti_saturation
     if not math.isfinite(lost) or lost <= 0:
         return None
-    return (v_method - v_anti_saturation) / lost * 100.0  # type: ignore[operator]
+    return (v_method - v_anti_saturation) / lost * 100.0
