@@ -2,7 +2,12 @@
 
     from hydroarm_control.bags import analyse
     a = analyse("bags/sat_asfo", reference="bags/nosat_pinv", window="10:40")
-    a["avg_endpoint_speed_mm_s"], a["max_direction_error_deg"]
+    a["path_speed"], a["max_direction_error"]                  # SI: m/s, rad
+    a["avg_endpoint_speed_mm_s"], a["max_direction_error_deg"]  # the same, as displayed
+
+Each figure is one `Metric` of the registry `METRICS` (SI key, function over a `RunContext`,
+SI unit, display unit and display key; `hydroarm_control.bags.registry`); `analyse` builds the
+context and evaluates the registry (`analysis_of`).
 
 What is measured, and from which topic (times are header stamps, sim time when it runs from 0):
 
