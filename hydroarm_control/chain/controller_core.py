@@ -68,7 +68,7 @@ class ControllerSettings:
 @dataclass(frozen=True)
 class ControllerOutput:
     command: ValveCommand
-    reason: str  # "pid", "hold", "stale_joint_state", "stale_setpoint", "non_finite"
+    reason: str  # "pid", "hold", "stale_joint_state", "stale_setpoint", "non_finite", "fault"
 
 
 class ControllerCore:
@@ -89,6 +89,7 @@ class ControllerCore:
         self._last_js_ns: int | None = None  # node clock at the newest joint state
         self._last_sp_ns: int | None = None  # node clock at the newest setpoint
         self._stale: str | None = None  # why the valves are nulled by the timer, if they are
+        self._fault: str | None = None  # the node failed: every command null (latched)
         envelope = settings.envelope
         if envelope is None:
             from hydroarm_control.model.config import load_config
@@ -184,11 +185,28 @@ class ControllerCore:
     def stale_reason(self) -> str | None:
         return self._stale
 
+    def fault(self, why: str, now_ns: int | None) -> ControllerOutput:
+        """The node hit an unexpected error (a bug in one of its callbacks): valves to null
+        now (stamped `now_ns`) and at every later step, latched until the node restarts; an
+        unknown state never gets a PID command."""
+        if self._fault is None:
+            self.events.append(f"valves to null: {why}; latched until the node restarts")
+        self._fault = self._fault or why
+        self.pid.reset()
+        self._last_step_ns = None
+        return self._null(now_ns or 0, "fault")
+
+    @property
+    def fault_reason(self) -> str | None:
+        return self._fault
+
     # ---- the step -------------------------------------------------------------------------
 
     def _step(self, setpoint: JointSetpoint, sample: JointSample, now_ns: int | None
               ) -> ControllerOutput:
         t = setpoint.stamp_ns
+        if self._fault is not None:
+            return self._remember(self._null(t, "fault"))
         if setpoint.hold:
             self.pid.reset()
             self._last_step_ns = None

@@ -235,7 +235,10 @@ def steady_now() -> float:
 
 
 class Health:
-    """Publishes `values()` as the node's DiagnosticStatus on /diagnostics at `rate` Hz."""
+    """Publishes `values()` as the node's DiagnosticStatus on /diagnostics at `rate` Hz.
+
+    After `fault()` (run_node: a callback of the process raised) the level is ERROR for good,
+    with the count as `callback_errors` and the first failure in the message."""
 
     def __init__(self, node: Node, values: Callable[[], Mapping[str, Any]],
                  level: Callable[[], tuple[str, str]] | None = None, rate: float = 1.0) -> None:
@@ -248,12 +251,27 @@ class Health:
         self._pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,  # global
                                           qos.profile(topics.DIAGNOSTICS))
         self._timer = steady_timer(node, 1.0 / rate, self.publish)
+        self.faults = 0  # unexpected callback exceptions in this process
+        self._fault_text = ""
+        node._hydroarm_health = self  # type: ignore[attr-defined]  # run_node finds it here
+
+    def fault(self, text: str) -> None:
+        """A callback of this process raised: ERROR from now on, said at once."""
+        self.faults += 1
+        self._fault_text = self._fault_text or text
+        self.publish()
 
     def publish(self) -> None:
         level, message = self._level() if self._level is not None else ("ok", "running")
+        values = self._values()
+        if self.faults:
+            level = "error"
+            message = (f"{self.faults} callback failure(s) in this process, the first: "
+                       f"{self._fault_text} ({message})")
+            values = {**values, "callback_errors": self.faults}
         stamp = self._node.get_clock().now().nanoseconds
         self._pub.publish(health_msg(max(stamp, 0), self._name, level,  # type: ignore[arg-type]
-                                     message, self._values()))
+                                     message, values))
 
 
 def log_events(node: Node, events: list[str], *, warn: bool = False) -> None:
@@ -413,6 +431,27 @@ class ShutdownSignals:
             raise KeyboardInterrupt
 
 
+def callback_failed(node: Node, err: BaseException) -> None:
+    """The policy after an unexpected callback exception (docs/nodes.md, "Bad input and
+    health"): every node of the process (`node` and its `companions`) reports ERROR on
+    /diagnostics from now on, with the count (`Health.fault`), and a node that commands valves
+    acts through its `on_callback_error(text)`: the valve controller puts the valves to null at
+    once and keeps them there (latched until the node restarts). The process keeps spinning so
+    that the null commands and the diagnostics keep flowing."""
+    text = f"{type(err).__name__}: {err}"
+    for each in (node, *getattr(node, "companions", ())):
+        try:
+            health = getattr(each, "_hydroarm_health", None)
+            if isinstance(health, Health):
+                health.fault(text)
+            handler = getattr(each, "on_callback_error", None)
+            if callable(handler):
+                handler(text)
+        except Exception as again:  # noqa: BLE001  the policy itself must not stop the loop
+            print(f"warning: {each.get_name()}: the callback-failure policy failed: {again}",
+                  file=sys.stderr)
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin it until SIGINT/SIGTERM or until it finishes; 0 on a clean exit.
 
@@ -501,12 +540,13 @@ def _spin(factory: Callable[[], Node], signals: ShutdownSignals) -> int:
                 executor.spin_once(timeout_sec=0.1)
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
-            except Exception:  # noqa: BLE001  a bug in one callback must not kill the node
+            except Exception as err:  # noqa: BLE001  a bug: the fault policy, not a crash
                 errors += 1
                 if errors <= 5 or errors % 1000 == 0:
                     node.get_logger().error(
-                        f"callback failed ({errors} so far); the node keeps running:\n"
-                        f"{traceback.format_exc()}")
+                        f"callback failed ({errors} so far): valves to null where this process "
+                        f"commands them, ERROR on /diagnostics:\n{traceback.format_exc()}")
+                callback_failed(node, err)
         code = 0 if signals.received is not None else int(getattr(node, "exit_code", 0))
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0

@@ -343,6 +343,13 @@ class ControlChainNode(_Composed, PlannerNode):
                 latency = max(latency, now - stamp_ns)
         self.deadline.observe(latency)
 
+    def on_callback_error(self, text: str) -> None:
+        """run_node: a callback of this process raised. The controller companion nulls the
+        valve_command topic (its own on_callback_error, latched); with the composed bridge the
+        null also goes to the arm at once (the bridge's command path)."""
+        if self.valve_sink is not None:
+            self.valve_sink(ValveCommand.null(ros_now_ns(self) or 0, self.names))
+
     def close(self) -> None:
         bridge = getattr(self, "bridge_node", None)
         if bridge is not None:  # stop the UDP thread before the chain goes

@@ -98,6 +98,11 @@ class ValveControllerNode(Node):
         if self.core.events:
             log_events(self, self.core.events, warn=out is not None and out.reason != "pid")
 
+    def on_callback_error(self, text: str) -> None:
+        """run_node: a callback of this process raised. Null valves now and for every later
+        step (ControllerCore.fault, latched); /diagnostics says ERROR (Health.fault)."""
+        self.publish(self.core.fault(f"a callback raised {text}", ros_now_ns(self)))
+
     def close(self) -> None:
         """Stopping (SIGINT/SIGTERM; run_node calls this with ROS still up): on wall time (a
         real arm through hardware_bridge) the last word is every valve at null, stamped now.
@@ -112,6 +117,8 @@ class ValveControllerNode(Node):
 
     def health_level(self) -> tuple[str, str]:
         c = self.core.counters
+        if self.core.fault_reason is not None:
+            return "error", f"valves at null: {self.core.fault_reason}"
         if self.core.stale_reason is not None:
             return "warn", f"valves at null: {self.core.stale_reason}"
         if c["rejected"]:

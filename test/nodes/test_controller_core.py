@@ -154,3 +154,22 @@ def test_setpoints_waiting_for_their_states_are_answered_and_orphans_counted() -
     assert core.on_joint_state(_js(2 * T), 3 * T).command.stamp_ns == 2 * T  # 1 never came
     assert core.on_joint_state(_js(3 * T), 3 * T).command.stamp_ns == 3 * T
     assert core.counters["unpaired_setpoints"] == 1
+
+
+def test_after_a_fault_every_step_is_null_and_the_pid_is_never_asked_again() -> None:
+    pid = RecordingPid()
+    core = _core(pid)
+    core.on_joint_state(_js(T, 0.05), T)
+    assert np.any(core.on_setpoint(_sp(T), T).command.opening)
+    calls = len(pid.dts)
+    now = core.fault("a callback raised RuntimeError: bug", T + 3 * MS)
+    assert now.reason == "fault" and now.command.stamp_ns == T + 3 * MS
+    assert not np.any(now.command.opening)
+    for k in range(2, 12):  # fresh, valid pairs: still null (latched), the PID untouched
+        core.on_joint_state(_js(k * T, 0.05), k * T)
+        out = core.on_setpoint(_sp(k * T), k * T)
+        assert out is not None and out.reason == "fault" and out.command.stamp_ns == k * T
+        assert not np.any(out.command.opening)
+    assert len(pid.dts) == calls and pid.resets >= 1
+    assert core.fault_reason is not None and "bug" in core.fault_reason
+    assert sum("latched" in e for e in core.events) == 1  # said once
