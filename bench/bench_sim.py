@@ -8,7 +8,7 @@ limits; every 10 ms the JointPid turns it into valve commands and the plant step
 
 Baselines timed in the same run:
 - the plant alone (zero commands, no PID): the cost of the PID and the reference lookup;
-- the same sub-step kernel run by CPython instead of numba (`integrate.py_func`, its small
+- the same sub-step kernel run by CPython instead of numba (`integrate(compiled=False)`, its small
   helpers still compiled) over 0.5 s of the same loop, extrapolated: why numba is used.
 
     python -m bench sim
@@ -16,6 +16,7 @@ Baselines timed in the same run:
 
 from __future__ import annotations
 
+import functools
 import math
 import statistics
 import time
@@ -25,6 +26,7 @@ import numpy as np
 from hydroarm_control.kinematic_loop import run_circle
 from hydroarm_control.model import LPM, ArmModel
 from hydroarm_control.valve_control import JointPid
+from hydroarm_sim import kernel
 from hydroarm_sim.plant import HydraulicArmPlant
 
 DT = 0.01
@@ -93,7 +95,7 @@ def main() -> int:
 
     interp_steps = 50
     compiled = plant.integrator
-    plant.integrator = compiled.py_func
+    plant.integrator = functools.partial(kernel.integrate, compiled=False)
     interp_wall, _, _ = closed_loop(plant, pid, q_ref, qdot_ref, steps=interp_steps)
     plant.integrator = compiled
     interp_rtf = interp_steps * DT / interp_wall

@@ -37,6 +37,7 @@ volumes are accumulated from them, so the volume balance holds to rounding.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -99,31 +100,88 @@ def lever_and_stroke(q: float, linear: bool, b: float, c: float, phi: float,
     return 1.0, q - q_lower
 
 
-# Rows of the per-joint parameter matrix (NJP x n).
-J_LIN, J_B, J_C, J_PHI, J_QLO, J_QHI, J_LLO, J_SMAX = 0, 1, 2, 3, 4, 5, 6, 7
-J_A1, J_A2, J_V0A, J_V0B, J_K, J_CINT, J_CEXT, J_CVIS, J_FC, J_STUCK = (
-    8, 9, 10, 11, 12, 13, 14, 15, 16, 17)
-NJP = 18
-# Scalar parameters.
-S_BETA, S_VLINE, S_PT, S_PVAP, S_PSET, S_QMAX, S_DROOP = 0, 1, 2, 3, 4, 5, 6
-S_PCRACK, S_KREL, S_WREL, S_AREG, S_CVL, S_VC = 7, 8, 9, 10, 11, 12
-NSP = 13
-# Accumulators and last flows.
+class JointParams(NamedTuple):
+    """Per-joint plant parameters, each an array over the n joints (SI). A NamedTuple of arrays
+    is a struct numba compiles against (typed by field), so the kernel reads `jp.area_a[i]`
+    instead of rows of a matrix addressed by index constants. The arrays are the plant's own:
+    faults change entries in place (`stuck`, `internal_leakage`)."""
+
+    linear: np.ndarray  # bool: linear cylinder on a guide-bar mechanism (eqs 4-7), else swing
+    b: np.ndarray  # [m] Table 2 (0 for swing joints)
+    c: np.ndarray  # [m]
+    phi: np.ndarray  # [rad]
+    q_lower: np.ndarray  # [rad] Table 1 limits: the hard end stops
+    q_upper: np.ndarray  # [rad]
+    length_lower: np.ndarray  # [m] l(q_lower) (linear) or q_lower (swing): zero stroke
+    stroke_max: np.ndarray  # [m or rad] stroke at q_upper
+    area_a: np.ndarray  # A_1, rodless [m^2] (swing: displacement [m^3/rad])
+    area_b: np.ndarray  # A_2, rod side
+    dead_volume_a: np.ndarray  # V0_A [m^3]
+    dead_volume_b: np.ndarray  # V0_B [m^3]
+    flow_coefficient: np.ndarray  # valve k [m^3/s/sqrt(Pa)] at full opening
+    internal_leakage: np.ndarray  # C_i [m^3/s/Pa]
+    external_leakage: np.ndarray  # C_e [m^3/s/Pa]
+    viscous: np.ndarray  # c_v [N m s/rad]
+    coulomb: np.ndarray  # F_c [N m]
+    stuck: np.ndarray  # bool: the spool does not move (fault)
+
+    def copy(self) -> JointParams:
+        """A copy whose arrays can be changed without touching these (the plant's reset)."""
+        return JointParams(*(a.copy() for a in self))
+
+
+class SupplyParams(NamedTuple):
+    """Scalar plant parameters (SI); immutable: the plant replaces it (`_replace`) when the supply
+    settings change or a fault lowers Q_max."""
+
+    bulk_modulus: float  # beta [Pa]
+    line_volume: float  # V_s [m^3]
+    tank_pressure: float  # p_T [Pa]
+    vapour_pressure: float  # [Pa]
+    pressure_setpoint: float  # [Pa]
+    q_max: float  # pump maximum flow [m^3/s]
+    pump_droop: float  # [Pa]
+    relief_crack: float  # [Pa]
+    relief_gain: float  # [m^3/s/Pa]
+    relief_width: float  # [Pa]
+    root_regularisation: float  # a of the regularised root [Pa]
+    null_leakage: float  # valve null leakage P->T per valve [m^3/s/Pa]
+    coulomb_velocity: float  # v_c of F_c tanh(q_dot / v_c) [rad/s]
+
+
+class PlantArrays(NamedTuple):
+    """The state arrays `integrate` advances in place (SI), and the outputs it writes."""
+
+    q: np.ndarray  # [rad]
+    v: np.ndarray  # q_dot [rad/s]
+    m_a: np.ndarray  # chamber A content [m^3 at reference density]
+    m_b: np.ndarray  # chamber B content
+    p_a: np.ndarray  # [Pa]
+    p_b: np.ndarray  # [Pa]
+    x: np.ndarray  # spool position [-1, 1]
+    x_dot: np.ndarray  # spool velocity [1/s]
+    supply: np.ndarray  # [m_s, p_s]: supply line content and pressure
+    acc: np.ndarray  # accumulators and last flows, indexed by A_* below
+    flow_a: np.ndarray  # out: last valve flow into chamber A [m^3/s]
+    flow_b: np.ndarray  # out: last valve flow into chamber B [m^3/s]
+
+
+# Accumulators and last flows (PlantArrays.acc): energy, volumes, flows.
 A_E, A_VPUMP, A_VREL, A_VRET, A_VLEAK, A_QPUMP, A_QREL, A_QRET, A_QLEAK = range(9)
 NACC = 9
 
 
 @njit(cache=True)
-def chamber_volumes(q: np.ndarray, jp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def chamber_volumes(q: np.ndarray, jp: JointParams) -> tuple[np.ndarray, np.ndarray]:
     """(V_A, V_B) [m^3] of every joint at q."""
     n = q.shape[0]
     va = np.empty(n)
     vb = np.empty(n)
     for i in range(n):
-        _, s = lever_and_stroke(q[i], jp[J_LIN, i] > 0.5, jp[J_B, i], jp[J_C, i], jp[J_PHI, i],
-                                jp[J_QLO, i], jp[J_LLO, i])
-        va[i] = jp[J_V0A, i] + jp[J_A1, i] * s
-        vb[i] = jp[J_V0B, i] + jp[J_A2, i] * (jp[J_SMAX, i] - s)
+        _, s = lever_and_stroke(q[i], jp.linear[i], jp.b[i], jp.c[i], jp.phi[i], jp.q_lower[i],
+                                jp.length_lower[i])
+        va[i] = jp.dead_volume_a[i] + jp.area_a[i] * s
+        vb[i] = jp.dead_volume_b[i] + jp.area_b[i] * (jp.stroke_max[i] - s)
     return va, vb
 
 
@@ -183,24 +241,43 @@ def _solve_locked(abase: np.ndarray, r0: np.ndarray, r1: np.ndarray, locked: np.
         y1[r] = s1 / a[r, r]
 
 
-@njit(cache=True)
-def integrate(n_sub: int, h: float, jp: np.ndarray, sp: np.ndarray, mass: np.ndarray,
+def integrate(n_sub: int, h: float, jp: JointParams, sp: SupplyParams, mass: np.ndarray,
               bias: np.ndarray, u: np.ndarray, phi: np.ndarray, gam: np.ndarray,
-              q: np.ndarray, v: np.ndarray, ma: np.ndarray, mb: np.ndarray, pa: np.ndarray,
-              pb: np.ndarray, xs: np.ndarray, xd: np.ndarray, sup: np.ndarray,
-              acc: np.ndarray, qa_out: np.ndarray, qb_out: np.ndarray) -> None:
+              state: PlantArrays, *, compiled: bool = True) -> None:
     """Advance the plant state arrays in place by n_sub sub-steps of h [s].
 
-    sup = [m_s, p_s]; acc holds the accumulators (A_*); qa_out/qb_out receive the last valve
-    flows into chambers A and B [m^3/s].
+    Inputs held over the call: the mass matrix M and bias b (Pinocchio), the valve commands u
+    and the spool's exact discretisation (phi, gam) for h. `state.acc` holds the accumulators
+    (A_*); `state.flow_a`/`flow_b` receive the last valve flows into chambers A and B [m^3/s].
+    `compiled=False` runs the same kernel in CPython (bench/bench_sim.py's baseline).
+
+    The structs go to the compiled kernel as plain tuples and are rebuilt there (free in
+    compiled code): numba's per-call type dispatch of the three NamedTuples (43 fields) costs
+    ~5 us a call, of plain tuples ~0.2 us more than the 21 positional arrays it replaced
+    (docs/simulator.md, "Kernel parameters").
     """
+    kernel = _substeps if compiled else _substeps.py_func
+    kernel(n_sub, h, tuple(jp), tuple(sp), mass, bias, u, phi, gam, tuple(state))
+
+
+@njit(cache=True)
+def _substeps(n_sub: int, h: float, joint_params: tuple, supply_params: tuple,
+              mass: np.ndarray, bias: np.ndarray, u: np.ndarray, phi: np.ndarray,
+              gam: np.ndarray, arrays: tuple) -> None:
+    """`integrate`'s compiled body; the tuples are JointParams, SupplyParams, PlantArrays."""
+    jp = JointParams(*joint_params)
+    sp = SupplyParams(*supply_params)
+    state = PlantArrays(*arrays)
+    q, v, ma, mb = state.q, state.v, state.m_a, state.m_b
+    pa, pb, xs, xd = state.p_a, state.p_b, state.x, state.x_dot
+    sup, acc, qa_out, qb_out = state.supply, state.acc, state.flow_a, state.flow_b
     n = q.shape[0]
-    beta = sp[S_BETA]
-    pt = sp[S_PT]
-    pvap = sp[S_PVAP]
-    areg = sp[S_AREG]
-    vc = sp[S_VC]
-    cs = beta / sp[S_VLINE]
+    beta = sp.bulk_modulus
+    pt = sp.tank_pressure
+    pvap = sp.vapour_pressure
+    areg = sp.root_regularisation
+    vc = sp.coulomb_velocity
+    cs = beta / sp.line_volume
     # work arrays
     ga = np.empty(n)
     gb = np.empty(n)
@@ -237,7 +314,7 @@ def integrate(n_sub: int, h: float, jp: np.ndarray, sp: np.ndarray, mass: np.nda
         ps = sup[1]
         # ---- spool (exact ZOH), travel limit |x| <= 1, stuck spools do not move
         for i in range(n):
-            if jp[J_STUCK, i] > 0.5:
+            if jp.stuck[i]:
                 xd[i] = 0.0
                 continue
             x0 = xs[i]
@@ -253,23 +330,23 @@ def integrate(n_sub: int, h: float, jp: np.ndarray, sp: np.ndarray, mass: np.nda
             xs[i] = nx
             xd[i] = nd
         # ---- supply node: pump, relief, valve null leakage
-        qpump, dqpump = pump_flow(ps, sp[S_PSET], sp[S_QMAX], sp[S_DROOP])
-        qrel, dqrel = relief_flow(ps, sp[S_PCRACK], sp[S_KREL], sp[S_WREL])
-        qvl = n * sp[S_CVL] * (ps - pt)
-        dqvl = n * sp[S_CVL]
+        qpump, dqpump = pump_flow(ps, sp.pressure_setpoint, sp.q_max, sp.pump_droop)
+        qrel, dqrel = relief_flow(ps, sp.relief_crack, sp.relief_gain, sp.relief_width)
+        qvl = n * sp.null_leakage * (ps - pt)
+        dqvl = n * sp.null_leakage
         fs = qpump - qrel - qvl
         dfs = dqpump - dqrel - dqvl
         # ---- per joint: orifice flows, chamber equations, 2x2 elimination
         for i in range(n):
-            gamma, s = lever_and_stroke(q[i], jp[J_LIN, i] > 0.5, jp[J_B, i], jp[J_C, i],
-                                        jp[J_PHI, i], jp[J_QLO, i], jp[J_LLO, i])
-            a1 = jp[J_A1, i]
-            a2 = jp[J_A2, i]
+            gamma, s = lever_and_stroke(q[i], jp.linear[i], jp.b[i], jp.c[i],
+                                        jp.phi[i], jp.q_lower[i], jp.length_lower[i])
+            a1 = jp.area_a[i]
+            a2 = jp.area_b[i]
             ga[i] = gamma * a1
             gb[i] = gamma * a2
-            va = jp[J_V0A, i] + a1 * s
-            vb = jp[J_V0B, i] + a2 * (jp[J_SMAX, i] - s)
-            k = jp[J_K, i]
+            va = jp.dead_volume_a[i] + a1 * s
+            vb = jp.dead_volume_b[i] + a2 * (jp.stroke_max[i] - s)
+            k = jp.flow_coefficient[i]
             x = xs[i]
             p_a = pa[i]
             p_b = pb[i]
@@ -309,8 +386,8 @@ def integrate(n_sub: int, h: float, jp: np.ndarray, sp: np.ndarray, mass: np.nda
                 qbs = qps[i]
             qa_out[i] = qa
             qb_out[i] = qb
-            ci = jp[J_CINT, i]
-            ce = jp[J_CEXT, i]
+            ci = jp.internal_leakage[i]
+            ce = jp.external_leakage[i]
             fa[i] = qa - ci * (p_a - p_b) - ce * (p_a - pt)
             fb[i] = qb + ci * (p_a - p_b) - ce * (p_b - pt)
             caa[i] = qaa - ci - ce
@@ -345,10 +422,10 @@ def integrate(n_sub: int, h: float, jp: np.ndarray, sp: np.ndarray, mass: np.nda
             # friction: viscous plus Coulomb as a secant (always dissipative) damping
             vi = v[i]
             if abs(vi) > 1e-9 * vc:
-                cf = jp[J_FC, i] * math.tanh(vi / vc) / vi
+                cf = jp.coulomb[i] * math.tanh(vi / vc) / vi
             else:
-                cf = jp[J_FC, i] / vc
-            cvis[i] = jp[J_CVIS, i] + cf
+                cf = jp.coulomb[i] / vc
+            cvis[i] = jp.viscous[i] + cf
             tau0 = ga[i] * p_a - gb[i] * p_b - bias[i] - cvis[i] * vi
             rhs0[i] = h * (tau0 + ga[i] * d_a[i, 0] - gb[i] * d_b[i, 0])
             rhs1[i] = h * (ga[i] * d_a[i, 2] - gb[i] * d_b[i, 2])
@@ -381,13 +458,13 @@ def integrate(n_sub: int, h: float, jp: np.ndarray, sp: np.ndarray, mass: np.nda
                 if locked[i]:
                     continue
                 qn = q[i] + h * (v[i] + y0[i] + y1[i] * dps)
-                if qn > jp[J_QHI, i]:
+                if qn > jp.q_upper[i]:
                     locked[i] = True
-                    target[i] = (jp[J_QHI, i] - q[i]) / h - v[i]
+                    target[i] = (jp.q_upper[i] - q[i]) / h - v[i]
                     changed = True
-                elif qn < jp[J_QLO, i]:
+                elif qn < jp.q_lower[i]:
                     locked[i] = True
-                    target[i] = (jp[J_QLO, i] - q[i]) / h - v[i]
+                    target[i] = (jp.q_lower[i] - q[i]) / h - v[i]
                     changed = True
             if not changed:
                 break
@@ -406,7 +483,7 @@ def integrate(n_sub: int, h: float, jp: np.ndarray, sp: np.ndarray, mass: np.nda
             mb[i] += h * (fb[i] + cba[i] * dpa[i] + cbb[i] * dpb[i] + cbs[i] * dps)
             flow_sup += qp[i] + qpa[i] * dpa[i] + qpb[i] * dpb[i] + qps[i] * dps
             vol_ret += qt[i] + qta[i] * dpa[i] + qtb[i] * dpb[i]
-            ce = jp[J_CEXT, i]
+            ce = jp.external_leakage[i]
             vol_leak += ce * (pa[i] + dpa[i] - pt) + ce * (pb[i] + dpb[i] - pt)
         qpump_n = qpump + dqpump * dps
         qrel_n = qrel + dqrel * dps
@@ -425,20 +502,20 @@ def integrate(n_sub: int, h: float, jp: np.ndarray, sp: np.ndarray, mass: np.nda
         for i in range(n):
             vn = v[i] + dv[i]
             qn = q[i] + h * vn
-            if qn >= jp[J_QHI, i]:
-                qn = jp[J_QHI, i]
+            if qn >= jp.q_upper[i]:
+                qn = jp.q_upper[i]
                 if vn > 0.0:
                     vn = 0.0
-            elif qn <= jp[J_QLO, i]:
-                qn = jp[J_QLO, i]
+            elif qn <= jp.q_lower[i]:
+                qn = jp.q_lower[i]
                 if vn < 0.0:
                     vn = 0.0
             q[i] = qn
             v[i] = vn
         for i in range(n):
-            _, s = lever_and_stroke(q[i], jp[J_LIN, i] > 0.5, jp[J_B, i], jp[J_C, i],
-                                    jp[J_PHI, i], jp[J_QLO, i], jp[J_LLO, i])
-            pa[i] = _pressure(ma[i], jp[J_V0A, i] + jp[J_A1, i] * s, beta, pvap)
-            pb[i] = _pressure(mb[i], jp[J_V0B, i] + jp[J_A2, i] * (jp[J_SMAX, i] - s), beta,
-                              pvap)
-        sup[1] = _pressure(sup[0], sp[S_VLINE], beta, pvap)
+            _, s = lever_and_stroke(q[i], jp.linear[i], jp.b[i], jp.c[i],
+                                    jp.phi[i], jp.q_lower[i], jp.length_lower[i])
+            pa[i] = _pressure(ma[i], jp.dead_volume_a[i] + jp.area_a[i] * s, beta, pvap)
+            pb[i] = _pressure(mb[i], jp.dead_volume_b[i] + jp.area_b[i] * (jp.stroke_max[i] - s),
+                              beta, pvap)
+        sup[1] = _pressure(sup[0], sp.line_volume, beta, pvap)

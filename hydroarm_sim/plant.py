@@ -92,7 +92,7 @@ class HydraulicArmPlant:
         self._schedule = FaultSchedule(sim.faults)
         self._sensors = SensorModel(sim.sensors)
         self._spool_cache: dict[float, tuple[FloatArray, FloatArray]] = {}
-        # the compiled sub-step integrator; bench/bench_sim.py swaps in its interpreted py_func
+        # the sub-step integrator; bench/bench_sim.py swaps in its CPython run (compiled=False)
         self.integrator = K.integrate
         self.rejected_commands = 0
         self.nonfinite_commands = 0
@@ -110,44 +110,51 @@ class HydraulicArmPlant:
     # ---- parameters -------------------------------------------------------------------------
 
     @staticmethod
-    def _joint_parameters(model: ArmModel, sim: SimConfig) -> FloatArray:
+    def _joint_parameters(model: ArmModel, sim: SimConfig) -> K.JointParams:
         geo = model.cylinders
-        jp = np.zeros((K.NJP, model.n))
-        jp[K.J_LIN] = geo.linear.astype(float)
-        jp[K.J_B], jp[K.J_C], jp[K.J_PHI] = geo.b, geo.c, geo.phi
-        jp[K.J_QLO], jp[K.J_QHI] = model.lower, model.upper
+        n = model.n
         l_lo = geo.lengths(model.lower)
         l_hi = geo.lengths(model.upper)
-        jp[K.J_LLO] = np.where(geo.linear, l_lo, model.lower)
-        jp[K.J_SMAX] = np.where(geo.linear, l_hi - l_lo, model.upper - model.lower)
-        jp[K.J_A1], jp[K.J_A2] = geo.area_extend, geo.area_retract
-        jp[K.J_V0A] = jp[K.J_V0B] = sim.cylinders.dead_volume
-        jp[K.J_K] = sim.valves.flow_coefficient
-        jp[K.J_CINT] = sim.cylinders.internal_leakage
-        jp[K.J_CEXT] = sim.cylinders.external_leakage
-        jp[K.J_CVIS] = sim.friction.viscous
-        jp[K.J_FC] = sim.friction.coulomb
-        if np.any(jp[K.J_SMAX] <= 0.0):
+
+        def row(value: object) -> FloatArray:  # a fresh float array over the joints
+            return np.array(np.broadcast_to(np.asarray(value, dtype=float), (n,)))
+
+        jp = K.JointParams(
+            linear=np.array(geo.linear, dtype=np.bool_),
+            b=row(geo.b), c=row(geo.c), phi=row(geo.phi),
+            q_lower=row(model.lower), q_upper=row(model.upper),
+            length_lower=row(np.where(geo.linear, l_lo, model.lower)),
+            stroke_max=row(np.where(geo.linear, l_hi - l_lo, model.upper - model.lower)),
+            area_a=row(geo.area_extend), area_b=row(geo.area_retract),
+            dead_volume_a=row(sim.cylinders.dead_volume),
+            dead_volume_b=row(sim.cylinders.dead_volume),
+            flow_coefficient=row(sim.valves.flow_coefficient),
+            internal_leakage=row(sim.cylinders.internal_leakage),
+            external_leakage=row(sim.cylinders.external_leakage),
+            viscous=row(sim.friction.viscous), coulomb=row(sim.friction.coulomb),
+            stuck=np.zeros(n, dtype=np.bool_),
+        )
+        if np.any(jp.stroke_max <= 0.0):
             raise InputError("every cylinder must lengthen from the lower to the upper limit")
         return jp
 
     @staticmethod
-    def _scalar_parameters(cfg: HydroarmConfig, sim: SimConfig) -> FloatArray:
-        sp = np.zeros(K.NSP)
-        sp[K.S_BETA] = sim.fluid.bulk_modulus
-        sp[K.S_VLINE] = sim.supply.line_volume
-        sp[K.S_PT] = sim.fluid.tank_pressure
-        sp[K.S_PVAP] = sim.fluid.vapour_pressure
-        sp[K.S_PSET] = cfg.hydraulics.supply_pressure
-        sp[K.S_QMAX] = cfg.hydraulics.q_max
-        sp[K.S_DROOP] = sim.supply.pump_droop
-        sp[K.S_PCRACK] = cfg.hydraulics.supply_pressure + sim.supply.relief_offset
-        sp[K.S_KREL] = sim.supply.relief_gain
-        sp[K.S_WREL] = RELIEF_WIDTH * sim.supply.relief_overpressure
-        sp[K.S_AREG] = sim.valves.root_regularisation
-        sp[K.S_CVL] = sim.valves.null_leakage
-        sp[K.S_VC] = sim.friction.coulomb_velocity
-        return sp
+    def _scalar_parameters(cfg: HydroarmConfig, sim: SimConfig) -> K.SupplyParams:
+        return K.SupplyParams(
+            bulk_modulus=float(sim.fluid.bulk_modulus),
+            line_volume=float(sim.supply.line_volume),
+            tank_pressure=float(sim.fluid.tank_pressure),
+            vapour_pressure=float(sim.fluid.vapour_pressure),
+            pressure_setpoint=float(cfg.hydraulics.supply_pressure),
+            q_max=float(cfg.hydraulics.q_max),
+            pump_droop=float(sim.supply.pump_droop),
+            relief_crack=float(cfg.hydraulics.supply_pressure + sim.supply.relief_offset),
+            relief_gain=float(sim.supply.relief_gain),
+            relief_width=float(RELIEF_WIDTH * sim.supply.relief_overpressure),
+            root_regularisation=float(sim.valves.root_regularisation),
+            null_leakage=float(sim.valves.null_leakage),
+            coulomb_velocity=float(sim.friction.coulomb_velocity),
+        )
 
     @property
     def substep(self) -> float:
@@ -155,11 +162,11 @@ class HydraulicArmPlant:
 
     @property
     def pressure_setpoint(self) -> float:
-        return float(self._sp[K.S_PSET])
+        return self._sp.pressure_setpoint
 
     @property
     def q_max(self) -> float:
-        return float(self._sp[K.S_QMAX])
+        return self._sp.q_max
 
     def set_supply(self, q_max: float | None = None, pressure: float | None = None) -> None:
         """Change the pump's maximum flow [m^3/s] and/or the pressure setpoint [Pa] (the relief
@@ -168,13 +175,14 @@ class HydraulicArmPlant:
             if not (isinstance(q_max, (int, float)) and math.isfinite(q_max) and q_max > 0.0):
                 raise InputError(f"q_max must be a positive finite flow [m^3/s], got {q_max!r}")
             self._q_max_setting = float(q_max)
-            self._sp[K.S_QMAX] = float(q_max)
+            self._sp = self._sp._replace(q_max=float(q_max))
         if pressure is not None:
             if not (isinstance(pressure, (int, float)) and math.isfinite(pressure)
                     and 0.0 < pressure <= MAX_PRESSURE):
                 raise InputError(f"pressure must be in (0, {MAX_PRESSURE:g}] Pa, got {pressure!r}")
-            self._sp[K.S_PSET] = float(pressure)
-            self._sp[K.S_PCRACK] = float(pressure) + self.sim.supply.relief_offset
+            self._sp = self._sp._replace(
+                pressure_setpoint=float(pressure),
+                relief_crack=float(pressure) + self.sim.supply.relief_offset)
 
     # ---- state ------------------------------------------------------------------------------
 
@@ -187,7 +195,7 @@ class HydraulicArmPlant:
             raise InputError(f"q0 must lie within the joint limits, got {qv.tolist()}")
         qv = np.clip(qv, self.model.lower, self.model.upper)
         self._jp = self._base_jp.copy()
-        self._sp[K.S_QMAX] = self._q_max_setting
+        self._sp = self._sp._replace(q_max=self._q_max_setting)
         self._t = 0.0
         self._q = qv.copy()
         self._v = np.zeros(self.n)
@@ -213,6 +221,10 @@ class HydraulicArmPlant:
         self._ma = va * (1.0 + self._pa / beta)
         self._mb = vb * (1.0 + self._pb / beta)
         self._sup = np.array([self.sim.supply.line_volume * (1.0 + ps / beta), ps])
+        self._arrays = K.PlantArrays(
+            q=self._q, v=self._v, m_a=self._ma, m_b=self._mb, p_a=self._pa, p_b=self._pb,
+            x=self._xs, x_dot=self._xd, supply=self._sup, acc=self._acc, flow_a=self._qa,
+            flow_b=self._qb)
         self._state = self._make_state()
         return self._state
 
@@ -286,16 +298,16 @@ class HydraulicArmPlant:
     def _apply(self, f: Fault) -> None:
         LOG.warning("fault %s active at t = %.3f s", f.name, self._t)
         if f.kind == "pump_q_max":
-            self._sp[K.S_QMAX] = f.value
+            self._sp = self._sp._replace(q_max=float(f.value))
         elif f.kind == "stuck_valve":
             assert f.joint is not None
-            self._jp[K.J_STUCK, f.joint] = 1.0
+            self._jp.stuck[f.joint] = True
             if math.isfinite(f.value):
                 self._xs[f.joint] = f.value
             self._xd[f.joint] = 0.0
         elif f.kind == "raised_leakage":
             assert f.joint is not None
-            self._jp[K.J_CINT, f.joint] *= f.value
+            self._jp.internal_leakage[f.joint] *= f.value
         else:
             self._sensors.kill(f)
 
@@ -319,9 +331,8 @@ class HydraulicArmPlant:
         for _ in range(chunks):
             mass = self.dynamics.mass_matrix(self._q)
             bias = self.dynamics.bias(self._q, self._v)
-            self.integrator(per, h, self._jp, self._sp, mass, bias, self._u, phi, gam, self._q,
-                        self._v, self._ma, self._mb, self._pa, self._pb, self._xs, self._xd,
-                        self._sup, self._acc, self._qa, self._qb)
+            self.integrator(per, h, self._jp, self._sp, mass, bias, self._u, phi, gam,
+                            self._arrays)
         self._t += dt
         if not (np.all(np.isfinite(self._q)) and np.all(np.isfinite(self._pa))
                 and math.isfinite(self._sup[1])):

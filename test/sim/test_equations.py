@@ -49,8 +49,8 @@ def test_compiled_lever_arm_and_stroke_are_eqs_4_and_7(arm) -> None:
         gamma = arm.velocity_ratios(q)
         lengths = arm.cylinder_lengths(q) - arm.cylinder_lengths(arm.lower)
         for i in range(7):
-            g, s = K.lever_and_stroke(q[i], bool(jp[K.J_LIN, i]), jp[K.J_B, i], jp[K.J_C, i],
-                                      jp[K.J_PHI, i], jp[K.J_QLO, i], jp[K.J_LLO, i])
+            g, s = K.lever_and_stroke(q[i], bool(jp.linear[i]), jp.b[i], jp.c[i], jp.phi[i],
+                                      jp.q_lower[i], jp.length_lower[i])
             assert g == pytest.approx(gamma[i], rel=1e-12)
             assert s == pytest.approx(lengths[i], abs=1e-12)
         # dV_A/dq = Gamma_A = gamma A_1 and dV_B/dq = -gamma A_2, by central differences
