@@ -146,7 +146,7 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
         qdot[k] = res.qdot
         demand[k] = res.demand_flow_after
         before[k] = res.demand_flow_before
-        k_n[k] = res.k_n
+        k_n[k] = res.flow_scale
         saturated[k] = res.saturated
         step_time[k] = res.compute_time
         q[k + 1] = q[k] + res.qdot * dt

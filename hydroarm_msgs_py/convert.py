@@ -52,7 +52,7 @@ import array
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Literal, get_args
+from typing import Any, Literal, Protocol, get_args
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -644,11 +644,45 @@ def named_values(msg: Float64MultiArray, required: Sequence[str] = (), what: str
 JOINT_FLOW_PREFIX = "joint_flow/"
 _FLOW_FLOATS = ("demand_flow_before", "demand_flow_after", "q_f", "q_max", "q_leak", "k_n",
                 "scale", "compute_time", "manipulability")
+_FLOW_BOOLS = ("saturated", "fallback")
 
 
-@dataclass(frozen=True, eq=False)
+class ResolvedStep(Protocol):
+    """What `FlowEstimate.from_resolution` reads of a resolved step
+    (`hydroarm_control.resolution.Resolution` is one; the contract does not import it)."""
+
+    @property
+    def method(self) -> str: ...
+    @property
+    def demand_flow_before(self) -> float: ...
+    @property
+    def demand_flow_after(self) -> float: ...
+    @property
+    def flow_scale(self) -> float: ...
+    @property
+    def scale(self) -> float: ...
+    @property
+    def saturated(self) -> bool: ...
+    @property
+    def compute_time(self) -> float: ...
+    @property
+    def manipulability(self) -> float: ...
+    @property
+    def fallback(self) -> bool: ...
+    @property
+    def joint_flows(self) -> FloatArray: ...
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
 class FlowEstimate(_Record):
-    """The flow optimizer's estimate for one step (eqs 17-22), flows [m^3/s], time [s]."""
+    """The flow optimizer's estimate for one step (eqs 17-22), flows [m^3/s], time [s].
+
+    Keyword-only; `from_resolution` builds it from a resolved step and `idle` for a step that
+    commands no motion. The fields are the flow_estimate keys (FLOW_ESTIMATE_KEYS), whose
+    meaning depends on the method for `k_n` (`Resolution.flow_scale`: for `optimal` the QP's
+    task scale, not eq 20's k_n) and `demand_flow_before` (for `optimal` the pseudo-inverse's
+    demand); docs/resolution.md, "What a Resolution says".
+    """
 
     stamp_ns: int
     method: str
@@ -672,11 +706,42 @@ class FlowEstimate(_Record):
             raise ConversionError("bad_value", f"method {self.method!r} must be a name")
         for key in _FLOW_FLOATS:
             _set(self, key, _finite(getattr(self, key), key))
-        _set(self, "saturated", bool(self.saturated))
-        _set(self, "fallback", bool(self.fallback))
+        for key in _FLOW_BOOLS:
+            _set(self, key, bool(getattr(self, key)))
         names = _names(self.joint_names)
         _set(self, "joint_names", names)
         _set(self, "joint_flows", _frozen(self.joint_flows, len(names), "joint flows"))
+
+    @classmethod
+    def from_resolution(cls, resolution: ResolvedStep, *, stamp_ns: int, q_f: float,
+                        q_max: float, q_leak: float, joint_names: Sequence[str],
+                        joint_flows: FloatArray | None = None,
+                        demand_flow_after: float | None = None) -> FlowEstimate:
+        """The estimate of one resolved step with the supply settings it ran under [m^3/s].
+
+        `joint_flows` and `demand_flow_after` replace the resolution's when the velocity
+        commanded differs from the resolved one (flow_optimizer clips it to the limits)."""
+        return cls(
+            stamp_ns=stamp_ns, method=resolution.method,
+            demand_flow_before=resolution.demand_flow_before,
+            demand_flow_after=(resolution.demand_flow_after if demand_flow_after is None
+                               else demand_flow_after),
+            q_f=q_f, q_max=q_max, q_leak=q_leak, k_n=resolution.flow_scale,
+            scale=resolution.scale, saturated=resolution.saturated,
+            compute_time=resolution.compute_time, manipulability=resolution.manipulability,
+            fallback=resolution.fallback, joint_names=tuple(joint_names),
+            joint_flows=resolution.joint_flows if joint_flows is None else joint_flows)
+
+    @classmethod
+    def idle(cls, *, stamp_ns: int, method: str, q_f: float, q_max: float, q_leak: float,
+             joint_names: Sequence[str], compute_time: float = 0.0) -> FlowEstimate:
+        """A step that commands no motion: every joint flow 0, the demand the leakage Q_l
+        (eq 17), no correction (k_n 1) and no endpoint motion (scale 0)."""
+        return cls(stamp_ns=stamp_ns, method=method, demand_flow_before=q_leak,
+                   demand_flow_after=q_leak, q_f=q_f, q_max=q_max, q_leak=q_leak, k_n=1.0,
+                   scale=0.0, saturated=False, compute_time=compute_time, manipulability=0.0,
+                   fallback=False, joint_names=tuple(joint_names),
+                   joint_flows=np.zeros(len(joint_names)))
 
     @classmethod
     def from_msg(cls, msg: DiagnosticArray, names: Sequence[str] | None = None) -> FlowEstimate:
@@ -692,14 +757,12 @@ class FlowEstimate(_Record):
         missing = [k for k in FLOW_ESTIMATE_KEYS if k not in values]
         if missing:
             raise ConversionError("missing_key", f"{what} has no keys {missing}")
-        def num(key: str) -> float:
-            return _float(values, key, what)
-
-        return cls(stamp, _get(values, "method", what), num("demand_flow_before"),
-                   num("demand_flow_after"), num("q_f"), num("q_max"), num("q_leak"), num("k_n"),
-                   num("scale"), _bool(values, "saturated", what), num("compute_time"),
-                   num("manipulability"), _bool(values, "fallback", what), joint_names,
-                   np.array(flow_values))
+        # every field by its key: the parser does not depend on the order of the fields
+        floats = {k: _float(values, k, what) for k in _FLOW_FLOATS}
+        return cls(stamp_ns=stamp, method=_get(values, "method", what),
+                   saturated=_bool(values, "saturated", what),
+                   fallback=_bool(values, "fallback", what), joint_names=joint_names,
+                   joint_flows=np.array(flow_values), **floats)
 
     def to_msg(self, name: str = "flow_estimate") -> DiagnosticArray:
         items: list[tuple[str, object]] = [(k, getattr(self, k)) for k in FLOW_ESTIMATE_KEYS]
@@ -748,7 +811,7 @@ class HpsState(_Record):
     @classmethod
     def from_msg(cls, msg: DiagnosticArray) -> HpsState:
         stamp, values = _one_status(msg, "hps_state")
-        return cls(stamp, *(_float(values, k, "hps_state") for k in HPS_STATE_KEYS))
+        return cls(stamp_ns=stamp, **{k: _float(values, k, "hps_state") for k in HPS_STATE_KEYS})
 
     def to_msg(self, name: str = "hps_state") -> DiagnosticArray:
         items = [(k, getattr(self, k)) for k in HPS_STATE_KEYS]
@@ -763,7 +826,7 @@ class HpsState(_Record):
     @classmethod
     def from_values_msg(cls, msg: Float64MultiArray) -> HpsState:
         values = named_values(msg, HPS_VALUES_LAYOUT, "hps_values")
-        return cls(values_stamp_ns(values), *(values[k] for k in HPS_STATE_KEYS))
+        return cls(stamp_ns=values_stamp_ns(values), **{k: values[k] for k in HPS_STATE_KEYS})
 
 
 @dataclass(frozen=True, eq=False)

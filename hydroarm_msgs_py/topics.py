@@ -115,10 +115,10 @@ ALL_TOPICS: tuple[Topic, ...] = (
 # strings, booleans "true"/"false"). SI units unless the key says otherwise.
 FLOW_ESTIMATE_KEYS = (
     "method",  # resolution method name
-    "demand_flow_before",  # Q_d of eq 17 before eqs 20-21 [m^3/s]
+    "demand_flow_before",  # Q_d of eq 17 before eqs 20-21 (optimal: eq 14's) [m^3/s]
     "demand_flow_after",  # Q_kn of eq 22 [m^3/s]
     "q_f", "q_max", "q_leak",  # eq 20 threshold, pump maximum, leakage [m^3/s]
-    "k_n",  # eq 20 correction applied (1 when none)
+    "k_n",  # Resolution.flow_scale: eq 20 correction applied (1 when none); optimal: the QP's s
     "scale",  # achieved / commanded endpoint velocity
     "saturated",  # "true" when the demand before correction exceeded Q_max
     "compute_time",  # wall time of the resolution step [s]

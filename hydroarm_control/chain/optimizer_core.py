@@ -202,7 +202,7 @@ class OptimizerCore:
             self._reseed = False
         result = self.resolver.step(q, command.linear, q_set)
         qdot = np.array(result.qdot, dtype=float)
-        if result.saturated or result.k_n < 1.0:
+        if result.saturated or result.flow_scale < 1.0:
             codes.add(Status.FLOW_SATURATED)
         if result.near_limit:
             codes.add(Status.JOINT_NEAR_LIMIT)
@@ -268,16 +268,15 @@ class OptimizerCore:
     def _estimate(self, t: int, result: Resolution, flows: np.ndarray, after: float
                   ) -> FlowEstimate:
         p = self.params
-        return FlowEstimate(
-            t, result.method, result.demand_flow_before, after, p.q_f, p.q_max, p.q_leak,
-            result.k_n, result.scale, result.saturated, result.compute_time,
-            result.manipulability, result.fallback, self.names, flows)
+        return FlowEstimate.from_resolution(
+            result, stamp_ns=t, q_f=p.q_f, q_max=p.q_max, q_leak=p.q_leak,
+            joint_names=self.names, joint_flows=flows, demand_flow_after=after)
 
     def _zero_estimate(self, t: int, compute_time: float = 0.0) -> FlowEstimate:
         p = self.params
-        return FlowEstimate(t, self.method, p.q_leak, p.q_leak, p.q_f, p.q_max, p.q_leak, 1.0,
-                            0.0, False, compute_time, 0.0, False, self.names,
-                            np.zeros(len(self.names)))
+        return FlowEstimate.idle(stamp_ns=t, method=self.method, q_f=p.q_f, q_max=p.q_max,
+                                 q_leak=p.q_leak, joint_names=self.names,
+                                 compute_time=compute_time)
 
     def _hold_output(self, t: int, q: np.ndarray, code: Status, codes: set[Status]
                      ) -> OptimizerOutput:

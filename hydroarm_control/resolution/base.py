@@ -9,6 +9,7 @@ parameter, experiments, bags) to methods.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 from hydroarm_base.typing import FloatArray
@@ -49,30 +50,57 @@ class ResolutionParams:
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Resolution:
-    """One resolved control step. Flows in m^3/s, velocities in rad/s, times in s."""
+    """One resolved control step. Flows in m^3/s, velocities in rad/s, times in s.
+
+    Keyword-only. Some fields mean different things per method (docs/resolution.md, "What a
+    Resolution says"):
+
+    - `flow_scale` (was `k_n`): pseudo_inverse, flow_optimization: 1 (no eq 20).
+      anti_saturation, anti_saturation_flow_optimization: eq 20's k_n = min(1, Q_f / (Q_d -
+      Q_l)) as applied, times the flow re-cap of the limit handling. optimal: the QP's task
+      scale s, which the flow budget and the joint boxes decide together, so it is not eq 20's
+      k_n and equals `scale` and `task_scale`. The wire key stays `k_n` (flow_estimate).
+    - `demand_flow_before`: the paper's methods: Q_d (eq 17) of the method's own velocity
+      (eq 14 or eq 34) before eqs 20-21 and the limits. optimal: Q_d of the pseudo-inverse
+      velocity of eq 14 (the QP has no "before"), for reference. Every method's `saturated`
+      compares this value with Q_max.
+    - `damped`: the paper's methods: the velocity came from damped least squares (sqrt(det(J
+      J^T)) below the threshold, `pinv`). optimal: always False; the QP uses J itself, not J+
+      (its damped J+ gives `demand_flow_before` only), so it does not say how close the arm
+      is to a singularity: `manipulability` does, for every method.
+    """
 
     method: str
     qdot: FloatArray  # joint velocities to command (7,)
     joint_flows: FloatArray  # eq 19 flows of `qdot` (7,)
-    demand_flow_before: float  # Q_d (eq 17) of the method's velocities before eqs 20-21
+    demand_flow_before: float  # Q_d (eq 17) before the correction (per method: above)
     demand_flow_after: float  # Q_kn (eq 22) of `qdot`
-    k_n: float  # eq 20 correction applied (1.0 when none)
+    flow_scale: float  # eq 20's k_n as applied (1.0 when none); optimal: its s (above)
     scale: float  # endpoint velocity actually achieved / commanded, J qdot = scale * xdot
-    saturated: bool  # demand before correction exceeded Q_max
+    saturated: bool  # demand_flow_before exceeded Q_max
     manipulability: float  # sqrt(det(J J^T)) [m^3]
-    damped: bool  # damped least squares was used (near a singularity)
+    damped: bool  # damped least squares gave the velocity (optimal: never, above)
     near_limit: bool  # some joint is within the joint-limit term's active zone
     compute_time: float  # wall time of the step [s]
     fallback: bool = False  # the method fell back to another for this step (optimal method)
     # Issue 11, joint limits: `limit_active` says the limits changed this step's q_dot (the
     # method's own q_dot would have broken one); `task_scale` is the share of the (flow-corrected)
-    # task kept by saturation in the null space, J q_dot = task_scale k_n xdot; `saturated_joints`
-    # how many joints were held at a bound; `limit_handling` whether limits were handled at all.
+    # task kept by saturation in the null space, J q_dot = task_scale flow_scale xdot (optimal:
+    # s, as `scale`); `saturated_joints` how many joints were held at a bound; `limit_handling`
+    # whether limits were handled at all.
     limit_active: bool = False
     task_scale: float = 1.0
     saturated_joints: int = 0
     limit_handling: bool = False
     task_error: float = 0.0  # |J q_dot - scale xdot| [m/s] the limits forced (braking at the
     # end of the reach, when no velocity within them keeps the direction); 0 otherwise
+
+    @property
+    def k_n(self) -> float:
+        """Deprecated name of `flow_scale` (for `optimal` it is not eq 20's k_n)."""
+        warnings.warn("Resolution.k_n is deprecated: use Resolution.flow_scale (for the optimal "
+                      "method it is the QP's task scale, not eq 20's k_n)", DeprecationWarning,
+                      stacklevel=2)
+        return self.flow_scale

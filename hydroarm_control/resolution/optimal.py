@@ -195,7 +195,7 @@ class OptimalMethod:
             joint_flows=flows,
             demand_flow_before=reference,
             demand_flow_after=float(flows.sum()) + params.q_leak,
-            k_n=scale,
+            flow_scale=scale,
             scale=scale,
             saturated=reference > params.q_max,
             manipulability=inv.manipulability,

@@ -17,7 +17,8 @@ Decisions shared by all four (docs/resolution.md):
 - |xdot| < `idle_speed` commands q_dot = 0 ("hold"): no null-space drift when a stick is released.
 - `saturated` means the demand flow before correction, Q_d (eq 17), exceeds Q_max.
 - `demand_flow_before` is Q_d of the method's velocity before eqs 20-21, `demand_flow_after` is
-  eq 22 of the velocity commanded; `scale` = k_n, so J q_dot = scale xdot (eq 24) above the
+  eq 22 of the velocity commanded; `flow_scale` is the k_n applied and `scale` = k_n times the
+  limits' `task_scale`, so J q_dot = scale xdot (eq 24) above the
   damping threshold.
 
 Inputs arrive validated (`registry.resolve`, `Resolver.step`); the hot path avoids re-checking.
@@ -138,7 +139,7 @@ class PaperMethod:
             joint_flows=flows,
             demand_flow_before=before,
             demand_flow_after=after,
-            k_n=k_n,
+            flow_scale=k_n,
             scale=k_n * task_scale,
             saturated=before > params.q_max,
             manipulability=inv.manipulability,

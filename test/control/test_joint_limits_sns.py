@@ -242,15 +242,28 @@ def test_where_no_limit_is_active_the_paper_methods_are_bit_identical(arm, param
         if inside:
             same += 1
             assert np.array_equal(held.qdot, paper.qdot)
-            assert held.scale == paper.scale and held.k_n == paper.k_n
+            assert held.scale == paper.scale and held.flow_scale == paper.flow_scale
     assert same > 50
 
 
 def test_resolution_fields_default_to_no_limit_handling() -> None:
-    res = Resolution("x", np.zeros(7), np.zeros(7), 0.0, 0.0, 1.0, 1.0, False, 1.0, False, False,
-                     0.0)
+    res = Resolution(method="x", qdot=np.zeros(7), joint_flows=np.zeros(7),
+                     demand_flow_before=0.0, demand_flow_after=0.0, flow_scale=0.5, scale=0.5,
+                     saturated=False, manipulability=1.0, damped=False, near_limit=False,
+                     compute_time=0.0)
     assert (res.limit_active, res.task_scale, res.saturated_joints, res.limit_handling) == \
         (False, 1.0, 0, False)
+
+
+def test_resolution_is_keyword_only_and_k_n_is_a_deprecated_name_of_flow_scale() -> None:
+    fields = dict(method="x", qdot=np.zeros(7), joint_flows=np.zeros(7), demand_flow_before=0.0,
+                  demand_flow_after=0.0, flow_scale=0.25, scale=0.5, saturated=False,
+                  manipulability=1.0, damped=False, near_limit=False, compute_time=0.0)
+    with pytest.raises(TypeError):
+        Resolution(*fields.values())  # type: ignore[misc]
+    res = Resolution(**fields)  # type: ignore[arg-type]
+    with pytest.deprecated_call(match="flow_scale"):
+        assert res.k_n == 0.25
 
 
 # ---- the circle (Section 4.2) ---------------------------------------------------------------

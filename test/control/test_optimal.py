@@ -230,7 +230,7 @@ def test_constraints_hold_task_cap_and_boxes(arm, params, q_f_lpm) -> None:
     for q, xdot, prev in random_states(arm, 500, seed=7, speed=(0.02, 1.0)):
         res = resolve(arm, q, xdot, "optimal", p, previous=prev)
         jac = arm.position_jacobian(q)
-        assert 0.0 <= res.scale <= 1.0 and res.k_n == res.scale
+        assert 0.0 <= res.scale <= 1.0 and res.flow_scale == res.scale
         if res.scale == 1.0:
             full += 1
             assert np.max(np.abs(jac @ res.qdot - xdot)) <= 1e-8

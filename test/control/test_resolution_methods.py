@@ -72,7 +72,7 @@ def test_every_method_tracks_or_scales_xdot_at_1000_random_states(arm, params, m
         achieved = arm.position_jacobian(q) @ res.qdot
         if method in NON_SCALING:
             np.testing.assert_allclose(achieved, xdot, rtol=0, atol=1e-9)
-            assert res.k_n == 1.0 and res.scale == 1.0
+            assert res.flow_scale == 1.0 and res.scale == 1.0
         else:
             np.testing.assert_allclose(achieved, res.scale * xdot, rtol=0, atol=1e-9)
 
@@ -143,7 +143,7 @@ def test_reported_flows_are_eq_19_and_22_of_the_commanded_velocity(arm, params) 
             assert res.demand_flow_after == pytest.approx(arm.demand_flow(q, res.qdot), rel=1e-12)
             assert np.all(res.joint_flows >= 0.0)
             # "before" is the uncorrected velocity: qdot / k_n.
-            before = arm.demand_flow(q, res.qdot / res.k_n)
+            before = arm.demand_flow(q, res.qdot / res.flow_scale)
             assert res.demand_flow_before == pytest.approx(before, rel=1e-9)
             assert res.saturated == (res.demand_flow_before > params.q_max)
             assert res.compute_time > 0.0 and res.method == method
@@ -164,11 +164,11 @@ def test_anti_saturation_caps_the_demand_for_any_xdot_however_large(arm, params,
             "anti_saturation", "pseudo_inverse"), p)
         if unscaled.demand_flow_after - p.q_leak > p.q_f:
             capped += 1
-            assert res.k_n == pytest.approx(p.q_f / (unscaled.demand_flow_after - p.q_leak))
+            assert res.flow_scale == pytest.approx(p.q_f / (unscaled.demand_flow_after - p.q_leak))
             assert res.demand_flow_after == pytest.approx(p.q_f + p.q_leak, rel=1e-12)
-            np.testing.assert_allclose(res.qdot, res.k_n * unscaled.qdot, rtol=1e-12)
+            np.testing.assert_allclose(res.qdot, res.flow_scale * unscaled.qdot, rtol=1e-12)
         else:
-            assert res.k_n == 1.0
+            assert res.flow_scale == 1.0
             np.testing.assert_array_equal(res.qdot, unscaled.qdot)
     assert capped > 500  # the sample really exercises the cap
 
@@ -182,7 +182,7 @@ def test_the_correction_starts_at_q_f_and_is_continuous_there(arm, params) -> No
     eps = 1e-7                                                      # linear along a ray)
     below = resolve(arm, q, s_star * (1 - eps) * direction, "anti_saturation", params)
     above = resolve(arm, q, s_star * (1 + eps) * direction, "anti_saturation", params)
-    assert below.k_n == 1.0 and above.k_n < 1.0
+    assert below.flow_scale == 1.0 and above.flow_scale < 1.0
     assert not above.saturated  # between Q_f + Q_l and Q_max: corrected, not saturated
     np.testing.assert_allclose(above.qdot, below.qdot, rtol=3 * eps)
 

@@ -238,10 +238,12 @@ def test_endpoint_velocity_round_trips_and_plain_twists_take_the_given_stamp() -
 
 
 def _flow_estimate(stamp: int) -> FlowEstimate:
-    return FlowEstimate(stamp, "flow_optimization", *RNG.uniform(0, 1e-3, 7),
-                        bool(RNG.integers(2)), float(RNG.uniform(0, 1e-3)),
-                        float(RNG.uniform(0, 2)), bool(RNG.integers(2)), NAMES,
-                        RNG.uniform(0, 1e-4, 7))
+    floats = dict(zip(("demand_flow_before", "demand_flow_after", "q_f", "q_max", "q_leak", "k_n",
+                       "scale"), RNG.uniform(0, 1e-3, 7), strict=True))
+    return FlowEstimate(stamp_ns=stamp, method="flow_optimization", **floats,
+                        saturated=bool(RNG.integers(2)), compute_time=float(RNG.uniform(0, 1e-3)),
+                        manipulability=float(RNG.uniform(0, 2)), fallback=bool(RNG.integers(2)),
+                        joint_names=NAMES, joint_flows=RNG.uniform(0, 1e-4, 7))
 
 
 def test_flow_estimate_round_trips_and_carries_every_contract_key() -> None:
@@ -257,6 +259,55 @@ def test_flow_estimate_round_trips_and_carries_every_contract_key() -> None:
         assert float(values["k_n"]) == fe.k_n  # repr(float) is exact
         assert FlowEstimate.from_msg(msg, NAMES) == fe
         assert FlowEstimate.from_msg(msg) == fe  # joint names from the keys
+
+
+def test_flow_estimate_parses_keys_in_any_order_and_is_keyword_only() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        fe = _flow_estimate(_stamp())
+        msg = fe.to_msg()
+        values = list(msg.status[0].values)
+        msg.status[0].values = [values[i] for i in rng.permutation(len(values))]
+        assert FlowEstimate.from_msg(msg, NAMES) == fe
+    with pytest.raises(TypeError):
+        FlowEstimate(1, "x", 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, False, 0.0, 0.0, False,  # type: ignore[misc]
+                     NAMES, np.zeros(7))
+
+
+def test_flow_estimate_from_a_resolution_carries_its_numbers_and_the_supply(arm) -> None:
+    from hydroarm_control.resolution import resolve
+
+    rng = np.random.default_rng(6)
+    distinct = 0  # steps whose k_n and scale differ, so the test tells the two apart
+    for method in ("anti_saturation_flow_optimization", "optimal", "pseudo_inverse") * 4:
+        q = arm.random_configuration(rng)
+        res = resolve(arm, q, rng.normal(0.0, 0.5, 3), method,
+                      previous=rng.normal(0.0, 0.1, 7))  # the acceleration box: task_scale < 1
+        distinct += res.flow_scale != res.scale
+        fe = FlowEstimate.from_resolution(res, stamp_ns=7, q_f=2e-4, q_max=3e-4, q_leak=1e-5,
+                                          joint_names=NAMES)
+        assert (fe.stamp_ns, fe.method, fe.q_f, fe.q_max, fe.q_leak) == (7, method, 2e-4, 3e-4,
+                                                                         1e-5)
+        assert fe.k_n == res.flow_scale and fe.scale == res.scale
+        assert fe.demand_flow_before == res.demand_flow_before
+        assert fe.demand_flow_after == res.demand_flow_after
+        assert (fe.saturated, fe.fallback) == (res.saturated, res.fallback)
+        assert fe.compute_time == res.compute_time
+        assert fe.manipulability == res.manipulability
+        np.testing.assert_array_equal(fe.joint_flows, res.joint_flows)
+        # a clipped command's own flows (eq 19) and demand (eq 17) replace the resolution's
+        clipped = np.clip(res.qdot, -0.01, 0.01)
+        flows = arm.joint_flows(q, clipped)
+        fc = FlowEstimate.from_resolution(res, stamp_ns=7, q_f=2e-4, q_max=3e-4, q_leak=1e-5,
+                                          joint_names=NAMES, joint_flows=flows,
+                                          demand_flow_after=float(flows.sum()) + 1e-5)
+        np.testing.assert_array_equal(fc.joint_flows, flows)
+        assert fc.demand_flow_after == float(flows.sum()) + 1e-5
+    assert distinct >= 4
+    idle = FlowEstimate.idle(stamp_ns=9, method="optimal", q_f=2e-4, q_max=3e-4, q_leak=1e-5,
+                             joint_names=NAMES)
+    assert idle.demand_flow_before == idle.demand_flow_after == 1e-5  # eq 17 at rest: Q_l
+    assert np.all(idle.joint_flows == 0.0) and idle.scale == 0.0 and idle.k_n == 1.0
 
 
 def test_flow_estimate_with_a_missing_key_or_bad_value_is_rejected() -> None:
@@ -283,6 +334,8 @@ def test_hps_state_round_trips_with_the_contract_keys() -> None:
         h = HpsState(_stamp(), *RNG.uniform(0, 2e7, 6))
         msg = h.to_msg()
         assert [kv.key for kv in msg.status[0].values] == list(topics.HPS_STATE_KEYS)
+        assert HpsState.from_msg(msg) == h
+        msg.status[0].values = msg.status[0].values[::-1]  # the parser reads keys by name
         assert HpsState.from_msg(msg) == h
     bad = HpsState(1, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0).to_msg()
     bad.status[0].values[0].value = "twelve"
