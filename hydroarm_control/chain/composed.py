@@ -47,7 +47,7 @@ from hydroarm_control.chain.planner_core import PlannerCore, PlannerOutput, Plan
 from hydroarm_control.chain.stamps import StampPolicy
 from hydroarm_control.chain.teleop import TeleopWindow
 from hydroarm_control.model import LPM, ArmModel, load_config
-from hydroarm_control.model.config import HydroarmConfig
+from hydroarm_control.model.config import HydroarmConfig, flow_threshold_problem
 from hydroarm_control.model.errors import ConfigError
 from hydroarm_control.resolution import ResolutionParams
 from hydroarm_control.valve_control import JointPid
@@ -150,9 +150,9 @@ def optimizer_core(model: ArmModel, p: ChainParameters) -> OptimizerCore:
     assert p.control_period_s is not None and p.method is not None
     assert p.k is not None and p.k_m is not None and p.optimal_time_budget_ms is not None
     q_f, q_max, q_leak = p.q_f_lpm * LPM, p.q_max_lpm * LPM, p.q_leak_lpm * LPM
-    if q_f + q_leak > q_max:
-        raise ConfigError("q_f_lpm", p.q_f_lpm, f"q_f_lpm + q_leak_lpm <= q_max_lpm "
-                          f"({p.q_max_lpm})", source="ChainParameters")
+    problem = flow_threshold_problem(p.q_f_lpm, p.q_leak_lpm, p.q_max_lpm)
+    if problem is not None:
+        raise ConfigError("q_f_lpm", p.q_f_lpm, problem, source="ChainParameters")
     optimal = replace(cfg.optimal, time_budget=p.optimal_time_budget_ms * 1e-3)
     params = replace(ResolutionParams.from_config(cfg), k=p.k, k_m=p.k_m, q_f=q_f, q_max=q_max,
                      q_leak=q_leak, dt=p.control_period_s, optimal=optimal,
