@@ -125,6 +125,17 @@ nodes:
       range: [0.001, 60.0]
       description: "Wall time [s] a step inside the target schedule waits for its target point
         (lock-step); then zero velocity, counted."
+    expect_targets:
+      default: false
+      description: "Lock-step: a target_generator belongs to this run. Until its latched
+        target_schedule has arrived every step waits for it, even before the generator's
+        publisher is discovered (the experiments set it; without it a slow discovery on a busy
+        machine lets the first steps go by as idle)."
+    schedule_wait_s:
+      default: 10.0
+      range: [0.001, 600.0]
+      description: "With expect_targets: wall time [s] a step waits for the target_schedule
+        before the targets are used as a stream (counted)."
     target_timeout_s:
       default: 0.0
       range: [0.0, 10.0]

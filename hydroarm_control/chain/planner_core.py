@@ -232,6 +232,11 @@ class PlannerCore:
         return self._finish(pending, np.zeros(3), "wait_timeout")
 
     @property
+    def waiting_for_schedule(self) -> bool:
+        """The pending step waits for the target schedule itself (not for a target point)."""
+        return self._pending is not None and self._waiting_for_schedule
+
+    @property
     def waiting(self) -> bool:
         return self._pending is not None
 

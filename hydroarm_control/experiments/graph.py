@@ -89,7 +89,9 @@ def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
             "radius_m": protocol.radius,
             "omega_rad_s": protocol.omega,
         },
-        "planner": {**common, "control_period_s": protocol.control_period},
+        # expect_targets: no step goes by before the target schedule is in (docs/lockstep.md)
+        "planner": {**common, "control_period_s": protocol.control_period,
+                    "expect_targets": True},
         # No CPU-time budget for the optimal method's QP in lock-step: sim time stands still
         # while the chain computes, and a load-dependent fallback would make the run depend on
         # how busy the machine is (the iteration cap still applies, deterministically).

@@ -13,6 +13,8 @@ zero within `planner.max_acceleration_m_s2` and says so once. docs/nodes.md, Tel
 
 from __future__ import annotations
 
+import time
+
 from collections.abc import Sequence
 from typing import Any
 
@@ -71,6 +73,9 @@ class PlannerNode(Node):
         self.names = model.joint_names
         self.frame_id: str = p["frame_id"]
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.expect_targets = bool(p["expect_targets"])
+        self.schedule_wait_ns = seconds_to_ns(p["schedule_wait_s"])
+        self._schedule_wait_since: int | None = None  # steady ns: the wait for the schedule
         target_timeout = p["target_timeout_s"] or 3.0 * p["control_period_s"]
         if p["teleop_stream_timeout_s"] > p["teleop_timeout_s"]:
             raise ParameterError(self.get_name(), "teleop_stream_timeout_s",
@@ -130,13 +135,15 @@ class PlannerNode(Node):
         """The step of one accepted joint state (control_chain calls it directly)."""
         # In lock-step a target publisher's schedule decides which steps wait for a target;
         # until it has arrived (latched, right after discovery) the step waits for it.
-        expected = self.sim_time and self.core.schedule is None and \
-            self.count_publishers(self.target_topic) > 0
+        expected = self.sim_time and self.core.schedule is None and (
+            self.expect_targets or self.count_publishers(self.target_topic) > 0)
         out = self.core.on_joint_state(sample, now, schedule_expected=expected)
         if out is not None:
             self.publish(out)
         elif self.core.waiting:
-            if self.count_publishers(self.target_topic) == 0:
+            if self.awaiting_expected_schedule():
+                self.wait_timer.reset()  # the generator is expected: not gone, still coming
+            elif self.count_publishers(self.target_topic) == 0:
                 self.core.forget_schedule()  # the target generator is gone
                 self.publish_or_none(self.core.on_wait_timeout())
             else:
@@ -233,8 +240,20 @@ class PlannerNode(Node):
         log_events(self, self.core.events)
         log_events(self, self.core.warnings, warn=True)
 
+    def awaiting_expected_schedule(self) -> bool:
+        """expect_targets and no schedule yet: the step keeps waiting, up to schedule_wait_s."""
+        if not (self.expect_targets and self.sim_time and self.core.schedule is None):
+            return False
+        now = time.monotonic_ns()
+        if self._schedule_wait_since is None:
+            self._schedule_wait_since = now
+        return now - self._schedule_wait_since < self.schedule_wait_ns
+
     def on_wait_timeout(self) -> None:
         self.wait_timer.cancel()
+        if self.core.waiting_for_schedule and self.awaiting_expected_schedule():
+            self.wait_timer.reset()
+            return
         self.publish_or_none(self.core.on_wait_timeout())
         log_events(self, self.core.events, warn=True)
 

@@ -35,7 +35,8 @@ def _run(arm: ArmModel, log_dir: Path, busy: bool) -> dict[int, JointSample]:
             # the composed chain (control_chain); test_control_chain.py shows the separate
             # node processes give the same bag
             procs.start("control_chain", {
-                **sim, "flow_optimizer:method": "anti_saturation_flow_optimization",
+                **sim, "planner:expect_targets": True,
+                "flow_optimizer:method": "anti_saturation_flow_optimization",
                 "flow_optimizer:q_max_lpm": 17.0, "flow_optimizer:q_f_lpm": 15.0})
             procs.start("sim_plant", {**sim, "duration_s": 2.0, "wait_for_subscribers": 2,
                                       "q_max_lpm": 17.0})
