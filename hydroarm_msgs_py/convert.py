@@ -62,8 +62,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int8, MultiArrayDimension
 
+from hydroarm_base.errors import HydroarmError
 from hydroarm_base.typing import FloatArray
-from hydroarm_control.model.errors import HydroarmError
+from hydroarm_base.units import NS_PER_S
 from hydroarm_msgs_py.status import Status
 from hydroarm_msgs_py.topics import (
     BASE_FRAME,
@@ -90,7 +91,6 @@ Reason = Literal[
 ]
 REASONS: tuple[str, ...] = get_args(Reason)
 
-NS_PER_S = 1_000_000_000
 VALVE_TOLERANCE = 1e-9  # openings within this of +-1 are accepted (and clipped to +-1)
 
 

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from hydroarm_control.model.config import LPM, MPA, N_JOINTS, Section, config_dir, read_yaml
+from hydroarm_base.units import LPM, MPA
+from hydroarm_control.model.config import N_JOINTS, Section, config_dir, read_yaml
 from hydroarm_sim.faults import Fault, parse_faults
 
 SpoolModel = Literal["first_order", "second_order"]

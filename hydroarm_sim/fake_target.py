@@ -44,6 +44,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from hydroarm_base.errors import HydroarmError
 from hydroarm_base.typing import FloatArray
 from hydroarm_control.bridge.config import (
     FakeTargetConfig,
@@ -54,7 +55,6 @@ from hydroarm_control.bridge.config import (
 from hydroarm_control.bridge.impair import ImpairedSender
 from hydroarm_control.bridge.link import NS, Accepted, InboundFilter
 from hydroarm_control.bridge.transport import UdpEndpoint
-from hydroarm_control.model.errors import HydroarmError
 from hydroarm_msgs_py.udp_codec import (
     N_JOINTS,
     SEQUENCE_MODULO,

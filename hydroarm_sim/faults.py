@@ -14,7 +14,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from hydroarm_control.model.config import LPM, Section
+from hydroarm_base.units import LPM
+from hydroarm_control.model.config import Section
 from hydroarm_control.model.errors import ConfigError
 
 FaultKind = Literal["pump_q_max", "stuck_valve", "dead_sensor", "raised_leakage"]

@@ -34,7 +34,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from hydroarm_control.chain.counters import Counters
+from hydroarm_base.counters import Counters
 from hydroarm_msgs_py.convert import (
     ChamberPressures,
     HpsState,

@@ -28,8 +28,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from hydroarm_control.model import LPM, MPA, HydroarmConfig, load_config
-from hydroarm_control.model.errors import HydroarmError
+from hydroarm_base.errors import HydroarmError
+from hydroarm_base.units import LPM, MPA
+from hydroarm_control.model import HydroarmConfig, load_config
 from hydroarm_control.nodes.common import (
     Health,
     ParameterError,

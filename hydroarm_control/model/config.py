@@ -21,15 +21,11 @@ from typing import Any, Literal, TypeVar, cast
 
 import yaml
 
+from hydroarm_base.units import CM, CM2, CM3_PER_DEG, LPM, MPA
 from hydroarm_control.model.circle import CircleTarget
 from hydroarm_control.model.errors import ConfigError
 
 N_JOINTS = 7
-LPM = 1.0e-3 / 60.0  # one litre per minute in m^3/s
-MPA = 1.0e6
-CM = 1.0e-2
-CM2 = 1.0e-4
-CM3_PER_DEG = 1.0e-6 * 180.0 / math.pi  # cm^3/deg in m^3/rad
 
 _MISSING = object()
 _S = TypeVar("_S", bound=str)

@@ -1,10 +1,11 @@
-"""Errors of the model layer. One root, so callers can catch everything hydroarm raises."""
+"""Errors of the model layer, under the one root `HydroarmError` (`hydroarm_base.errors`,
+re-exported here), so callers can catch everything hydroarm raises."""
 
 from __future__ import annotations
 
+from hydroarm_base.errors import HydroarmError
 
-class HydroarmError(Exception):
-    """Root of every error hydroarm raises on purpose."""
+__all__ = ["ConfigError", "HydroarmError", "InputError"]
 
 
 class ConfigError(HydroarmError):
