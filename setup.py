@@ -14,10 +14,10 @@ EXECUTABLES = {
     "flow_optimizer": "hydroarm_control.nodes.flow_optimizer:main",
     "valve_controller": "hydroarm_control.nodes.valve_controller:main",
     "control_chain": "hydroarm_control.nodes.control_chain:main",
-    "sim_plant": "hydroarm_sim.node:main",
+    "sim_plant": "hydroarm_control.nodes.sim_plant:main",
     "bag_recorder": "hydroarm_control.nodes.bag_recorder:main",
     "hardware_bridge": "hydroarm_control.nodes.hardware_bridge:main",
-    "fake_target": "hydroarm_sim.fake_target:main",
+    "fake_target": "hydroarm_sim.fake_target_main:main",
     "hydroarm-bag": "hydroarm_control.bags.cli:main",
     "hydroarm-experiments": "hydroarm_control.experiments.cli:main",
     "hydroarm-circle": "hydroarm_control.kinematic_loop:main",
@@ -45,8 +45,8 @@ EXTRAS_REQUIRE = {
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(include=["hydroarm_base*", "hydroarm_control*", "hydroarm_sim*",
-                                     "hydroarm_msgs_py*"]),
+    packages=find_packages(include=["hydroarm_base*", "hydroarm_control*", "hydroarm_link*",
+                                     "hydroarm_sim*", "hydroarm_msgs_py*"]),
     package_data={"": ["py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

@@ -32,10 +32,10 @@ from hydroarm_control.model import ArmModel  # noqa: E402
 from hydroarm_control.nodes.common import make_executor  # noqa: E402
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode  # noqa: E402
 from hydroarm_control.nodes.planner import PlannerNode  # noqa: E402
+from hydroarm_control.nodes.sim_plant import SimPlantNode  # noqa: E402
 from hydroarm_control.nodes.valve_controller import ValveControllerNode  # noqa: E402
 from hydroarm_msgs_py import qos, topics  # noqa: E402
 from hydroarm_msgs_py.convert import JointSample, clock_from_msg  # noqa: E402
-from hydroarm_sim.node import SimPlantNode  # noqa: E402
 
 S = 1e9
 

@@ -19,7 +19,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("hydroarm_base", "hydroarm_control", "hydroarm_sim", "hydroarm_msgs_py")
+PACKAGES = ("hydroarm_base", "hydroarm_control", "hydroarm_link", "hydroarm_sim",
+            "hydroarm_msgs_py")
 # pip distribution -> rosdep key where the key is not python3-<name> (ros/rosdistro
 # rosdep/python.yaml; pinocchio is a ROS package in jazzy/distribution.yaml).
 ROSDEP_KEYS = {"pyyaml": "python3-yaml", "pin": "pinocchio", "rosbags": "python3-rosbags-pip"}

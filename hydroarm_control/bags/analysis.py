@@ -363,10 +363,8 @@ BoundFn = Callable[[ArmModel, FloatArray, FloatArray, Any], float]
 
 
 def _bound_function() -> tuple[BoundFn | None, str]:
-    try:
-        from hydroarm_control.resolution.optimal import flow_lower_bound
-    except Exception as err:  # noqa: BLE001 (another engineer's module; optional)
-        return None, f"flow lower bound unavailable ({type(err).__name__}: {err})"
+    from hydroarm_control.resolution.optimal import flow_lower_bound  # a plain import (issue 16)
+
     return flow_lower_bound, ""
 
 

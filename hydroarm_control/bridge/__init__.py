@@ -1,7 +1,9 @@
 """The UDP hardware bridge, ROS-free: config, inbound filter, socket, command checks, the core.
 
 `hardware_bridge` (hydroarm_control/nodes/hardware_bridge.py) is the thin node over `BridgeCore`;
-`fake_target` (hydroarm_sim/fake_target.py) plays the real-time target with the same pieces.
+`fake_target` (hydroarm_sim/fake_target.py) plays the real-time target with the same link
+pieces, which live in `hydroarm_link` (settings, inbound filter, socket, impairments) and are
+re-exported here.
 The datagram format is `hydroarm_msgs_py.udp_codec` (docs/hardware_bridge.md).
 """
 
@@ -19,8 +21,8 @@ from hydroarm_control.bridge.config import (
 )
 from hydroarm_control.bridge.core import BridgeCore, BridgeStatus, SendResult, TimeoutEvents
 from hydroarm_control.bridge.errors import COMMAND_REJECT_REASONS, BridgeError, CommandRejected
-from hydroarm_control.bridge.impair import ImpairedSender
-from hydroarm_control.bridge.link import (
+from hydroarm_link.impair import ImpairedSender
+from hydroarm_link.link import (
     DROP_REASONS,
     Accepted,
     ClockOffset,
@@ -28,7 +30,7 @@ from hydroarm_control.bridge.link import (
     Dropped,
     InboundFilter,
 )
-from hydroarm_control.bridge.transport import UdpEndpoint
+from hydroarm_link.transport import UdpEndpoint
 
 __all__ = [
     "COMMAND_REJECT_REASONS", "DROP_REASONS", "Accepted", "BridgeConfig", "BridgeCore",

@@ -38,8 +38,6 @@ from typing import TypeVar
 from hydroarm_control.bridge.commands import CommandLimits, check_setpoint, check_valves
 from hydroarm_control.bridge.config import BridgeConfig
 from hydroarm_control.bridge.errors import COMMAND_REJECT_REASONS, CommandRejected
-from hydroarm_control.bridge.link import NS, Accepted, InboundFilter
-from hydroarm_control.bridge.transport import UdpEndpoint
 from hydroarm_control.safety import (
     EnvelopeLimits,
     EnvelopeViolation,
@@ -47,6 +45,8 @@ from hydroarm_control.safety import (
     StateCheck,
     ValveRateLimiter,
 )
+from hydroarm_link.link import NS, Accepted, InboundFilter
+from hydroarm_link.transport import UdpEndpoint
 from hydroarm_msgs_py.udp_codec import (
     SEQUENCE_MODULO,
     Message,

@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from hydroarm_control.model.errors import HydroarmError
+from hydroarm_link.errors import LinkError
 
 COMMAND_REJECT_REASONS: tuple[str, ...] = ("non_finite", "out_of_range", "length", "names",
                                            "stamp", "mode", "malformed")
 
 
-class BridgeError(HydroarmError):
-    """The link cannot be set up or used (bind failure, closed socket, ...)."""
+# The link cannot be set up or used (bind failure, closed socket, ...): the link's own error,
+# raised by hydroarm_link.transport, under this name for the bridge's callers.
+BridgeError = LinkError
 
 
 class CommandRejected(BridgeError, ValueError):

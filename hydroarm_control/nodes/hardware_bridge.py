@@ -58,7 +58,6 @@ from hydroarm_control.bridge import (
 )
 from hydroarm_control.bridge.config import bridge_parameter_defaults
 from hydroarm_control.bridge.errors import BridgeError
-from hydroarm_control.bridge.link import Accepted
 from hydroarm_control.bridge.measurements import EnergyMeter, hydraulic_torques
 from hydroarm_control.chain.stamps import StampGuard, StampPolicy
 from hydroarm_control.model.config import Section, load_config
@@ -73,6 +72,7 @@ from hydroarm_control.nodes.common import (
     steady_timer,
 )
 from hydroarm_control.nodes.parameters import ParamSpec, load_schema, validate_path
+from hydroarm_link.link import Accepted
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
     ChamberPressures,

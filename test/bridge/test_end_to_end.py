@@ -143,7 +143,7 @@ def run_through_bridge(tmp: Path, faults: list[str]) -> BridgeRun:
     stats = tmp / "fake_target.json"
     target_log = open(tmp / "fake_target.log", "wb")  # noqa: SIM115
     target = subprocess.Popen(
-        [sys.executable, "-m", "hydroarm_sim.fake_target", "--local-port", str(target_port),
+        [sys.executable, "-m", "hydroarm_sim.fake_target_main", "--local-port", str(target_port),
          "--peer-port", str(host_port), "--stats", str(stats), *faults],
         env=ch.env, stdout=target_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     target_log.close()

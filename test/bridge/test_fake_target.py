@@ -194,7 +194,7 @@ def test_the_executable_runs_plays_faults_and_writes_its_counters(tmp_path, peer
     stats = tmp_path / "stats.json"
     port = free_udp_port()
     proc = subprocess.run(
-        [sys.executable, "-m", "hydroarm_sim.fake_target", "--local-port", str(port),
+        [sys.executable, "-m", "hydroarm_sim.fake_target_main", "--local-port", str(port),
          "--peer-port", str(peer.port), "--duration", "1.5", "--drop", "0.5", "--seed", "3",
          "--stats", str(stats)],
         env=fresh_domain_environment(), capture_output=True, text=True, timeout=60)
@@ -211,7 +211,7 @@ def test_the_executable_runs_plays_faults_and_writes_its_counters(tmp_path, peer
 
 def test_the_executable_refuses_bad_options(tmp_path) -> None:
     for args in (["--drop", "1.5"], ["--local-address", "0.0.0.0"], ["--period", "0"]):
-        proc = subprocess.run([sys.executable, "-m", "hydroarm_sim.fake_target", *args],
+        proc = subprocess.run([sys.executable, "-m", "hydroarm_sim.fake_target_main", *args],
                               env=fresh_domain_environment(), capture_output=True, text=True,
                               timeout=60)
         assert proc.returncode == 1 and "ERROR" in proc.stderr, args

@@ -38,7 +38,7 @@ def test_the_real_arm_launch_runs_through_the_bridge_and_records(tmp_path: Path)
     bag = tmp_path / "bag"
     log = tmp_path / "launch.log"
     target = subprocess.Popen(
-        [sys.executable, "-m", "hydroarm_sim.fake_target", "--local-port", str(target_port),
+        [sys.executable, "-m", "hydroarm_sim.fake_target_main", "--local-port", str(target_port),
          "--peer-port", str(host)], env=env, stdout=subprocess.DEVNULL,
         stderr=open(tmp_path / "target.log", "wb"), stdin=subprocess.DEVNULL)  # noqa: SIM115
     with open(log, "wb") as out:

@@ -18,11 +18,11 @@ from sensor_msgs.msg import JointState
 from hydroarm_control.model import ArmModel
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
 from hydroarm_control.nodes.planner import PlannerNode
+from hydroarm_control.nodes.sim_plant import SimPlantNode
 from hydroarm_control.nodes.target_generator import TargetGeneratorNode
 from hydroarm_control.nodes.valve_controller import ValveControllerNode
 from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import clock_from_msg, health_values, ns_to_stamp
-from hydroarm_sim.node import SimPlantNode
 from test.nodes.harness import ros_session
 
 pytestmark = pytest.mark.ros

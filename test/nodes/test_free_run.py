@@ -11,11 +11,11 @@ from rosgraph_msgs.msg import Clock
 
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
 from hydroarm_control.nodes.planner import PlannerNode
+from hydroarm_control.nodes.sim_plant import SimPlantNode
 from hydroarm_control.nodes.target_generator import TargetGeneratorNode
 from hydroarm_control.nodes.valve_controller import ValveControllerNode
 from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import clock_from_msg
-from hydroarm_sim.node import SimPlantNode
 from test.nodes.harness import ros_session
 
 pytestmark = pytest.mark.ros

@@ -255,7 +255,7 @@ def test_parameters_are_declared_with_descriptions_and_ranges() -> None:
 def test_every_topic_and_service_moves_with_the_ros_namespace() -> None:
     """`-r __ns:=/robot2` (what `ros2 run ... --ros-args` and a launch file's namespace pass)
     moves every topic and the pause service; /diagnostics stays global."""
-    from hydroarm_sim.node import SimPlantNode
+    from hydroarm_control.nodes.sim_plant import SimPlantNode
 
     with ros_session() as ros:
         remap = ["--ros-args", "-r", "__ns:=/robot2"]

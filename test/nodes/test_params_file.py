@@ -11,9 +11,9 @@ import yaml
 
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
 from hydroarm_control.nodes.planner import PlannerNode
+from hydroarm_control.nodes.sim_plant import SimPlantNode
 from hydroarm_control.nodes.target_generator import TargetGeneratorNode
 from hydroarm_control.nodes.valve_controller import ValveControllerNode
-from hydroarm_sim.node import SimPlantNode
 from test.nodes.harness import ros_session
 
 pytestmark = pytest.mark.ros

@@ -21,10 +21,10 @@ from hydroarm_control.model import ArmModel
 from hydroarm_control.nodes.common import ParameterError
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
 from hydroarm_control.nodes.planner import PlannerNode
+from hydroarm_control.nodes.sim_plant import SimPlantNode
 from hydroarm_control.nodes.valve_controller import ValveControllerNode
 from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import EndpointVelocity, JointSample, clock_from_msg
-from hydroarm_sim.node import SimPlantNode
 from test.nodes.harness import Probe, ros_session
 from test.nodes.reference import dh_tool_position
 

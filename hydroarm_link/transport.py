@@ -12,7 +12,7 @@ import select
 import socket
 from types import TracebackType
 
-from hydroarm_control.bridge.errors import BridgeError
+from hydroarm_link.errors import LinkError
 from hydroarm_msgs_py.udp_codec import MAX_DATAGRAM_SIZE
 
 RECV_BUFFER = 4 * MAX_DATAGRAM_SIZE
@@ -30,7 +30,7 @@ class UdpEndpoint:
             sock.bind((str(local[0]), int(local[1])))
         except OSError as err:
             sock.close()
-            raise BridgeError(f"cannot bind UDP {local[0]}:{local[1]}: {err.strerror or err}") \
+            raise LinkError(f"cannot bind UDP {local[0]}:{local[1]}: {err.strerror or err}") \
                 from err
         sock.setblocking(False)
         self._sock = sock

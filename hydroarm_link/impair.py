@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from hydroarm_control.bridge.config import ImpairmentConfig
+from hydroarm_link.config import ImpairmentConfig
 
 Deliver = Callable[[bytes, Any], object]
 

@@ -34,7 +34,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hydroarm_control.bridge.config import LinkConfig
+from hydroarm_link.config import LinkConfig
 from hydroarm_msgs_py.udp_codec import (
     DECODE_REASONS,
     SEQUENCE_MODULO,
