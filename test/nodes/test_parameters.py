@@ -22,10 +22,10 @@ from hydroarm_control.nodes.parameters import (
     render_docs,
 )
 from hydroarm_control.nodes.planner import PlannerNode
+from hydroarm_control.nodes.sim_plant import SimPlantNode
 from hydroarm_control.nodes.target_generator import TargetGeneratorNode
 from hydroarm_control.nodes.valve_controller import ValveControllerNode
 from hydroarm_control.resolution import methods
-from hydroarm_sim.node import SimPlantNode
 from test.nodes.harness import ros_session
 
 ROOT = Path(__file__).resolve().parents[2]
