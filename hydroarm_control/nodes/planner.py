@@ -14,7 +14,6 @@ zero within `planner.max_acceleration_m_s2` and says so once. docs/nodes.md, Tel
 from __future__ import annotations
 
 import time
-
 from collections.abc import Sequence
 from typing import Any
 
