@@ -18,10 +18,21 @@ For each joint state of stamp t it produces one endpoint velocity stamped t:
 
 A repeat of the last joint-state stamp (the plant re-sending a step) returns the cached output.
 
-Teleop ramps: from the first teleop step until the output has caught up with the source it
-falls back to, the output changes by at most `max_acceleration` dt per step
-(`limit_acceleration`): ramp-ups, changes of the twist, the ramp to zero and the blend back to
-the eq 37 target stream. Once caught up, eq 37 is passed through unchanged (the paper's law).
+Ramps: from the first teleop step until the output has caught up with the source it falls
+back to, the output changes by at most `max_acceleration` dt per step (`limit_acceleration`):
+ramp-ups, changes of the twist, the ramp to zero and the blend back to the eq 37 target stream.
+The same limit engages on every interruption of the target stream (issue 12 item 6,
+`Interruptions`): the stream lost inside its schedule (target_generator stopped: a ramp to zero,
+not a step), the stream resumed (target_generator restarted: a blend from the output so far),
+and a fresh planner (restarted) whose first step lies inside a running schedule (without a
+schedule a restart cannot be told from a start: both start from rest, under the resolution's
+joint acceleration limits). A ramp that starts without a recent output of this core (a fresh
+core, a gap of more than `target_timeout` in the joint states, a new run) starts from zero: the
+arm has been stopped by null valves then (its measured velocity is the ringing of that stop,
+not a motion to continue), and the optimizer starts its joints from their measured velocities.
+Once caught up, eq 37 is passed through unchanged (the paper's law). Not ramped: the planned
+start of a schedule (the Section 4 runs start there from rest; the resolution's joint
+acceleration limits act) and its planned end.
 
 The first rejection of each (topic, reason) is said once (`warnings`) with a hint of what to send;
 every rejection is counted.
@@ -50,6 +61,7 @@ from hydroarm_msgs_py.convert import (
 )
 
 Source = Literal["teleop", "target", "idle", "wait_timeout"]
+RAMP_NOTICE = 1e-3  # [m/s] an interruption ramp that changes the output by more is counted
 
 
 @dataclass(frozen=True)
@@ -101,6 +113,7 @@ class PlannerCore:
         self._last_twist_ns: int | None = None  # receipt of the previous twist
         self._teleop_active = False
         self._ramping = False  # the acceleration limit is engaged (teleop and its blend out)
+        self._interruptions = Interruptions(settings.target_timeout_ns)
         self._pending: JointSample | None = None
         self._waiting_for_schedule = False  # the pending step waits for the schedule itself
         self._schedule_given_up = False  # a target source without a schedule: use it as a stream
@@ -281,7 +294,7 @@ class PlannerCore:
         if not np.all(np.isfinite(v)):  # cannot happen with validated inputs; never publish it
             self.counters.inc("non_finite_output")
             v, source = np.zeros(3), "idle"
-        v, ramped = self._ramp(sample.stamp_ns, v, source)
+        v, ramped = self._ramp(sample, v, source)
         out = PlannerOutput(EndpointVelocity(sample.stamp_ns, v, self.settings.frame_id),
                             source, target, ramped)
         self.counters.inc("steps")
@@ -291,25 +304,84 @@ class PlannerCore:
         self._last = out
         return out
 
-    def _ramp(self, stamp_ns: int, v: np.ndarray, source: Source) -> tuple[np.ndarray, bool]:
-        """The acceleration limit, engaged from the first teleop step until the output has
-        caught up with its source again (module docstring)."""
+    def _ramp(self, sample: JointSample, v: np.ndarray, source: Source
+              ) -> tuple[np.ndarray, bool]:
+        """The acceleration limit, engaged from the first teleop step or an interruption of the
+        target stream until the output has caught up with its source again (module
+        docstring)."""
         a_max = self.settings.max_acceleration
-        if math.isinf(a_max) or not (self._ramping or source == "teleop"):
-            return v, False
+        stamp_ns = sample.stamp_ns
         last = self._last
-        if last is None or stamp_ns < last.command.stamp_ns:  # first step, or a new run
+        fresh = last is None or stamp_ns < last.command.stamp_ns or \
+            stamp_ns - last.command.stamp_ns > self.settings.target_timeout_ns
+        interruption = self._interruptions.check(
+            stamp_ns, source, None if fresh or last is None else last.source, self.schedule)
+        if math.isinf(a_max) or not (self._ramping or source == "teleop" or interruption):
+            return v, False
+        if fresh:  # no recent output of ours: start from rest (module docstring)
             previous, dt = np.zeros(3), 0.0
         else:
+            assert last is not None
             previous = np.array(last.command.linear)
             dt = ns_to_seconds(stamp_ns - last.command.stamp_ns)
         out = limit_acceleration(previous, v, a_max, dt)
         ramped = bool(np.any(out != v))
+        if interruption and not self._ramping and source != "teleop" and \
+                float(np.linalg.norm(out - v)) > RAMP_NOTICE:
+            if self.counters.inc("resume_ramps") == 1:
+                self.events.append(
+                    f"{interruption}: endpoint velocity ramped at <= {a_max:g} m/s^2 "
+                    "(each such ramp counted as resume_ramps on /diagnostics)")
         was = self._ramping
         self._ramping = ramped or source == "teleop"
         if was and not self._ramping:
-            self.events.append(f"teleop ramp finished: following the {source} source again")
+            self.events.append(f"ramp finished: following the {source} source again")
         return out, ramped
+
+
+@dataclass
+class Interruptions:
+    """Which steps interrupt the target stream (issue 12 item 6; module docstring, Ramps).
+
+    `check(stamp, source, previous_source, schedule)` names the interruption, or "" for none.
+    `previous_source` is None for a step without a recent output (a fresh or restarted core).
+    The planned start and end of a schedule are no interruption: the Section 4 runs start and
+    end there exactly as the paper's eq 37 gives them. A start is planned when the previous step
+    lay before the schedule's start (or, for a fresh core, when this step is within `grace_ns`
+    of it: the plant's first stamp at or after a start that is no multiple of the period).
+    """
+
+    grace_ns: int
+    followed: bool = False  # this core has followed a target
+    _last_ns: int | None = None
+
+    def check(self, stamp_ns: int, source: Source, previous: Source | None,
+              schedule: TargetSchedule | None) -> str:
+        was_following, self.followed = self.followed, self.followed or source == "target"
+        last_ns, self._last_ns = self._last_ns, stamp_ns
+        if source == "teleop" or previous == "teleop":
+            return ""  # teleop has its own ramps
+        if schedule is None:
+            planned = False
+        elif previous is None or last_ns is None:
+            planned = schedule.start_ns <= stamp_ns <= schedule.start_ns + self.grace_ns
+        else:
+            planned = last_ns < schedule.start_ns <= stamp_ns
+        if previous is None:  # a fresh core: restarted into a running schedule?
+            if source == "target":
+                # Without a schedule a start cannot be told from a restart: both start from
+                # rest, and the resolution's joint acceleration limits act, as at a start.
+                return "" if planned or schedule is None else \
+                    "planner started into a running target schedule"
+            return "planner started"
+        if previous == "target" and source != "target":
+            if schedule is None or schedule.contains(stamp_ns):
+                return "target stream lost"
+            return ""  # the schedule's planned end
+        if previous != "target" and source == "target":
+            if was_following or not planned:
+                return "target stream resumed"
+        return ""
 
 
 def _hint(reason: str, settings: PlannerSettings) -> str:

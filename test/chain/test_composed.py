@@ -139,12 +139,17 @@ def test_a_scheduled_step_waits_for_its_target_and_the_target_completes_it(arm: 
         step.ee_velocity_cmd.linear,
         eq37(cfg.planner.k_v, cfg.planner.max_speed, target, dh_tool_position(cfg, q)),
         atol=1e-9)
-    # a wait that times out commands zero velocity: the setpoint holds still
+    # a wait that times out commands zero velocity, reached at the planner's acceleration
+    # limit (the target stream is lost inside its schedule: a ramp, issue 12 item 6)
     assert chain.on_joint_state(_sample(arm, T, q), T) is None
     late = chain.on_wait_timeout(T)
     assert late is not None and late.stamp_ns == T
-    np.testing.assert_array_equal(late.ee_velocity_cmd.linear, np.zeros(3))
+    before = np.array(step.ee_velocity_cmd.linear)
+    step_size = cfg.planner.max_acceleration * 0.01
+    np.testing.assert_allclose(late.ee_velocity_cmd.linear,
+                               before * (1.0 - step_size / np.linalg.norm(before)), atol=1e-12)
     assert chain.planner.counters["target_wait_timeouts"] == 1
+    assert chain.planner.counters["resume_ramps"] == 1
 
 
 def test_a_resent_stamp_is_answered_from_the_caches_without_stepping_again(arm: ArmModel

@@ -168,3 +168,78 @@ def test_a_target_source_without_a_schedule_is_waited_for_once_then_used_as_a_st
     assert core.counters["schedule_wait_timeouts"] == 1 and core.events
     # From then on no more waiting for a schedule.
     assert core.on_joint_state(_js(arm, 3 * T), 3 * T, schedule_expected=True) is not None
+
+
+# ---- issue 12 item 6: interruptions of the target stream are ramped ------------------------
+
+A_MAX = 1.0  # [m/s^2]
+
+
+def _ramping_core(arm: ArmModel) -> PlannerCore:
+    return PlannerCore(arm, PlannerSettings(
+        k_v=1.5, max_speed=0.8, teleop_timeout_ns=200 * MS, target_timeout_ns=30 * MS,
+        stamps=StampPolicy(500 * MS, 1000 * MS), max_acceleration=A_MAX))
+
+
+def _run(core: PlannerCore, arm: ArmModel, steps: range, target_at) -> dict[int, np.ndarray]:
+    """One step per stamp k T; target_at(k) -> target position or None (no target point)."""
+    out: dict[int, np.ndarray] = {}
+    for k in steps:
+        t = k * T
+        x = target_at(k)
+        if x is not None:
+            core.on_target(TargetPoint(t, x), t)
+        step = core.on_joint_state(_js(arm, t), t)
+        if step is None:  # waits for its scheduled target: none comes
+            step = core.on_wait_timeout()
+        assert step is not None
+        out[k] = np.array(step.command.linear)
+    return out
+
+
+def test_a_lost_and_resumed_target_stream_ramps_but_the_planned_start_does_not(
+        arm: ArmModel) -> None:
+    core = _ramping_core(arm)
+    core.on_schedule(TargetSchedule(0, 10 * T, None))
+    x_c = dh_tool_position(arm.config, np.array(arm.config.planner.start_joints))
+    far = x_c + np.array([0.0, 0.5, 0.0])  # eq 37: 0.75 m/s, a jump from rest
+    out = _run(core, arm, range(0, 120), lambda k: far if 10 <= k < 20 or k >= 100 else None)
+    want = eq37(1.5, 0.8, far, x_c)
+    # before the schedule: zero; its planned start: eq 37 at once (the Section 4 runs)
+    np.testing.assert_array_equal(out[9], np.zeros(3))
+    np.testing.assert_allclose(out[10], want, atol=1e-12)
+    # stream lost inside the schedule (steps 20..99 have no target): a ramp to zero, a_max dt
+    # per step, on the segment to zero (direction kept)
+    speeds = [float(np.linalg.norm(out[k])) for k in range(19, 100)]
+    for a, b in zip(speeds, speeds[1:], strict=False):
+        assert b == pytest.approx(max(a - A_MAX * 0.01, 0.0), abs=1e-12)
+    np.testing.assert_allclose(np.cross(out[40], want), np.zeros(3), atol=1e-12)
+    assert speeds[-1] == 0.0
+    # resumed at step 100: a blend from zero at a_max until eq 37 is reached, then eq 37
+    for k in range(100, 120):
+        step = float(np.linalg.norm(out[k] - out[k - 1]))
+        assert step <= A_MAX * 0.01 + 1e-12
+    assert float(np.linalg.norm(out[100])) == pytest.approx(A_MAX * 0.01)
+    assert core.counters["resume_ramps"] == 2
+    assert sum("target stream lost" in e for e in core.events) == 1
+    assert sum("target stream resumed" in e for e in core.events) == 0  # said once for all
+
+
+def test_a_planner_started_into_a_running_schedule_ramps_from_rest(arm: ArmModel) -> None:
+    x_c = dh_tool_position(arm.config, np.array(arm.config.planner.start_joints))
+    far = x_c + np.array([0.0, 0.0, -0.5])
+    want = eq37(1.5, 0.8, far, x_c)
+    restarted = _ramping_core(arm)  # a new planner, the schedule started long ago
+    restarted.on_schedule(TargetSchedule(0, 10 * T, None))
+    out = _run(restarted, arm, range(200, 300), lambda k: far)
+    np.testing.assert_array_equal(out[200], np.zeros(3))
+    for k in range(201, 300):
+        assert float(np.linalg.norm(out[k] - out[k - 1])) <= A_MAX * 0.01 + 1e-12
+    np.testing.assert_allclose(out[299], want, atol=1e-12)  # caught up: eq 37 unchanged
+    assert any("planner started into a running target schedule" in e for e in restarted.events)
+    # a planner that starts at the schedule's start follows eq 37 at once
+    fresh = _ramping_core(arm)
+    fresh.on_schedule(TargetSchedule(0, 200 * T, None))
+    np.testing.assert_allclose(_run(fresh, arm, range(200, 201), lambda k: far)[200], want,
+                               atol=1e-12)
+    assert fresh.counters["resume_ramps"] == 0
