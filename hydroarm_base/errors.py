@@ -9,3 +9,16 @@ from __future__ import annotations
 
 class HydroarmError(Exception):
     """Root of every error hydroarm raises on purpose."""
+
+
+class InputRejected(HydroarmError, ValueError):
+    """An input refused with a countable `reason` (`rejected/<topic>/<reason>` on /diagnostics)
+    and a `detail` for the log. Each layer has its own: a message that breaks the topic
+    contract (hydroarm_msgs_py.convert.ConversionError), a stamp outside its window
+    (hydroarm_control.chain.errors.StampError), a value outside the safety envelope
+    (hydroarm_control.safety.EnvelopeViolation). A receiver catches this one class."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        self.reason = reason
+        self.detail = detail
+        super().__init__(f"{reason}: {detail}")

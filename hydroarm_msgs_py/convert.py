@@ -62,7 +62,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int8, MultiArrayDimension
 
-from hydroarm_base.errors import HydroarmError
+from hydroarm_base.errors import InputRejected
 from hydroarm_base.typing import FloatArray
 from hydroarm_base.units import NS_PER_S
 from hydroarm_msgs_py.status import Status
@@ -86,21 +86,19 @@ Reason = Literal[
     "wrong_frame",  # header frame_id is neither the expected frame nor empty
     "missing_key",  # a DiagnosticArray key of the contract is absent
     "bad_value",  # a value that does not parse or is not allowed
-    "stamp_past",  # older than the last accepted stamp, or than the receiver's age limit
-    "stamp_future",  # later than the receiver's clock allows (hydroarm_control.chain.stamps)
-]
+]  # (a stamp outside the receiver's window is hydroarm_control.chain.errors.StampError)
 REASONS: tuple[str, ...] = get_args(Reason)
 
 VALVE_TOLERANCE = 1e-9  # openings within this of +-1 are accepted (and clipped to +-1)
 
 
-class ConversionError(HydroarmError, ValueError):
+class ConversionError(InputRejected):
     """A message or record value violates the contract; `reason` is one of `REASONS`."""
 
+    reason: Reason
+
     def __init__(self, reason: Reason, detail: str) -> None:
-        self.reason: Reason = reason
-        self.detail = detail
-        super().__init__(f"{reason}: {detail}")
+        super().__init__(reason, detail)
 
 
 # ------------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ from typing import Protocol
 
 import numpy as np
 
+from hydroarm_base.errors import InputRejected
 from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.stamps import StampPairer, StampPolicy
 from hydroarm_control.safety import (
@@ -38,7 +39,6 @@ from hydroarm_control.safety import (
     ValveRateLimiter,
 )
 from hydroarm_msgs_py.convert import (
-    ConversionError,
     JointSample,
     JointSetpoint,
     ValveCommand,
@@ -102,7 +102,7 @@ class ControllerCore:
         self._valves = ValveRateLimiter(len(self.names), envelope.valve_rate)
         self._logged: set[str] = set()
 
-    def reject(self, topic: str, err: ConversionError) -> None:
+    def reject(self, topic: str, err: InputRejected) -> None:
         self.counters.reject(topic, err.reason)
         key = f"{topic}/{err.reason}"
         if key in self._logged:
@@ -120,7 +120,7 @@ class ControllerCore:
             self._state_check.check(sample.stamp_ns, sample.position, sample.velocity)
             if self._pairs.state_seen(sample.stamp_ns, now_ns):
                 return None
-        except ConversionError as err:
+        except InputRejected as err:
             self.reject("joint_states", err)
             return None
         self._state_check.commit(sample.stamp_ns, sample.position)
@@ -139,7 +139,7 @@ class ControllerCore:
                     None if measured is None else (measured[0], measured[1].position),
                     self.settings.period)
             repeat = self._pairs.input_seen(setpoint.stamp_ns, now_ns)
-        except ConversionError as err:
+        except InputRejected as err:
             self.reject("joint_setpoint", err)
             return None
         if setpoint.hold:

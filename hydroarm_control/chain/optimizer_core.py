@@ -32,13 +32,14 @@ from typing import Any
 
 import numpy as np
 
+from hydroarm_base.errors import InputRejected
 from hydroarm_control.chain.counters import Counters
+from hydroarm_control.chain.errors import SettingsError
 from hydroarm_control.chain.stamps import StampPairer, StampPolicy
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.resolution import Resolution, ResolutionParams, Resolver
 from hydroarm_control.resolution.joint_limits import joint_velocity_bounds
 from hydroarm_msgs_py.convert import (
-    ConversionError,
     EndpointVelocity,
     FlowEstimate,
     JointSample,
@@ -83,7 +84,7 @@ class OptimizerCore:
     def __init__(self, model: ArmModel, method: str, params: ResolutionParams,
                  settings: OptimizerSettings) -> None:
         if not settings.period > 0.0:
-            raise ValueError(f"period must be > 0, got {settings.period}")
+            raise SettingsError("period", settings.period, "> 0 [s]")
         self.model = model
         self.names = model.joint_names
         # The setpoint's limit margin is the one the resolution holds (one value, the node's).
@@ -142,7 +143,7 @@ class OptimizerCore:
 
     # ---- inputs ---------------------------------------------------------------------------
 
-    def reject(self, topic: str, err: ConversionError) -> None:
+    def reject(self, topic: str, err: InputRejected) -> None:
         self.counters.reject(topic, err.reason)
         self._rejected_since_step = True
 
@@ -150,7 +151,7 @@ class OptimizerCore:
         try:
             if self._pairs.state_seen(sample.stamp_ns, now_ns):
                 return None  # a re-sent step: the command for it answers from the cache
-        except ConversionError as err:
+        except InputRejected as err:
             self.reject("joint_states", err)
             return None
         command = self._pairs.add_state(sample.stamp_ns, sample)
@@ -160,7 +161,7 @@ class OptimizerCore:
                    ) -> OptimizerOutput | None:
         try:
             repeat = self._pairs.input_seen(command.stamp_ns, now_ns)
-        except ConversionError as err:
+        except InputRejected as err:
             self.reject("ee_velocity_cmd", err)
             return None
         self._last_command_ns = now_ns

@@ -46,6 +46,7 @@ from typing import Literal
 
 import numpy as np
 
+from hydroarm_base.errors import InputRejected
 from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
 from hydroarm_control.chain.teleop import TeleopHold, TeleopWindow, limit_acceleration
@@ -121,7 +122,7 @@ class PlannerCore:
 
     # ---- inputs ---------------------------------------------------------------------------
 
-    def reject(self, topic: str, err: ConversionError, hint: str | None = None) -> None:
+    def reject(self, topic: str, err: InputRejected, hint: str | None = None) -> None:
         """Count a rejected input; the first of each (topic, reason) is also said once."""
         if self.counters.reject(topic, err.reason) == 1:
             self.warnings.append(
@@ -149,7 +150,7 @@ class PlannerCore:
         if stamped:
             try:
                 self.teleop_window.accept(command.stamp_ns, now_ns)
-            except ConversionError as err:
+            except InputRejected as err:
                 self.reject(topic, err, self.teleop_window.hint())
                 return
         if command.frame_id != self.settings.frame_id:
@@ -169,7 +170,7 @@ class PlannerCore:
         """Store a target point; completes a step waiting for exactly this stamp."""
         try:
             self._target_guard.check(target.stamp_ns, now_ns)
-        except ConversionError as err:
+        except InputRejected as err:
             self.reject("target_point", err)
             return None
         self._targets.put(target.stamp_ns, target)
@@ -189,7 +190,7 @@ class PlannerCore:
         """
         try:
             repeat = self._js_guard.check(sample.stamp_ns, now_ns)
-        except ConversionError as err:
+        except InputRejected as err:
             self.reject("joint_states", err)
             return None
         if repeat:

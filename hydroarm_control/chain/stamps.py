@@ -31,7 +31,8 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Generic, TypeVar
 
-from hydroarm_msgs_py.convert import ConversionError, ns_to_seconds
+from hydroarm_control.chain.errors import SettingsError, StampError
+from hydroarm_msgs_py.convert import ns_to_seconds
 
 if TYPE_CHECKING:
     from hydroarm_control.chain.counters import Counters
@@ -71,7 +72,7 @@ class StampGuard:
         self.floor_ns = None
 
     def check(self, stamp_ns: int, now_ns: int | None) -> bool:
-        """Raise ConversionError("stamp_past"/"stamp_future") or return True for a repeat of
+        """Raise StampError("stamp_past"/"stamp_future") or return True for a repeat of
         the last accepted stamp and False for a new one (which becomes the last accepted).
 
         `now_ns` None means the receiver has no time yet (sim time before the first /clock):
@@ -83,23 +84,23 @@ class StampGuard:
                 self.reset()  # the clock went back: a new run
             self._last_now = now_ns
             if stamp_ns > now_ns + p.max_future_ns:
-                raise ConversionError(
+                raise StampError(
                     "stamp_future", f"stamp {ns_to_seconds(stamp_ns):.6f} s is "
                     f"{ns_to_seconds(stamp_ns - now_ns):.3f} s ahead of the clock")
             if p.reject_ahead and p.max_lead_ns is not None and \
                     stamp_ns > now_ns + p.max_lead_ns:
-                raise ConversionError(
+                raise StampError(
                     "stamp_future", f"stamp {ns_to_seconds(stamp_ns):.6f} s is "
                     f"{ns_to_seconds(stamp_ns - now_ns):.3f} s ahead of the step clock (more "
                     f"than {ns_to_seconds(p.max_lead_ns):.3f} s: not a current message)")
             if p.max_age_ns and stamp_ns < now_ns - p.max_age_ns:
-                raise ConversionError(
+                raise StampError(
                     "stamp_past", f"stamp {ns_to_seconds(stamp_ns):.6f} s is "
                     f"{ns_to_seconds(now_ns - stamp_ns):.3f} s old")
         if self.last_ns is not None and stamp_ns == self.last_ns:
             return True
         if self.floor_ns is not None and stamp_ns < self.floor_ns:
-            raise ConversionError(
+            raise StampError(
                 "stamp_past", f"stamp {ns_to_seconds(stamp_ns):.6f} s is older than the "
                 f"stream's accepted {ns_to_seconds(self.floor_ns):.6f} s")
         self.last_ns = stamp_ns
@@ -115,7 +116,7 @@ class StampBuffer(Generic[T]):
 
     def __init__(self, capacity: int = 64) -> None:
         if capacity < 1:
-            raise ValueError(f"capacity must be >= 1, got {capacity}")
+            raise SettingsError("capacity", capacity, ">= 1")
         self.capacity = capacity
         self._items: OrderedDict[int, T] = OrderedDict()
 
@@ -160,7 +161,7 @@ class StampBuffer(Generic[T]):
 class StampPairer(Generic[S, D, R]):
     """Pairs each input stamped t with the joint state stamped t (module docstring).
 
-    A core calls, for a joint state, `state_seen` (raises ConversionError for a stamp its guard
+    A core calls, for a joint state, `state_seen` (raises StampError for a stamp its guard
     rejects; True for a repeat, which needs nothing) and then `add_state`, which returns the
     input waiting for that state, if any; for an input, `input_seen` and then, unless it is a
     repeat (answer it with `answer_for`), `add_input`, which returns its joint state if that is
@@ -179,7 +180,8 @@ class StampPairer(Generic[S, D, R]):
         self._answer: tuple[int, R] | None = None  # (stamp, answer) of the last step
 
     def state_seen(self, stamp_ns: int, now_ns: int | None) -> bool:
-        """The joint-state stream's stamp check (`StampGuard.check`): True for a repeat."""
+        """The joint-state stream's stamp check (`StampGuard.check`, StampError): True for a
+        repeat."""
         return self.state_guard.check(stamp_ns, now_ns)
 
     def add_state(self, stamp_ns: int, state: S) -> D | None:

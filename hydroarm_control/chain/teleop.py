@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hydroarm_base.typing import FloatArray
-from hydroarm_msgs_py.convert import ConversionError, ns_to_seconds
+from hydroarm_control.chain.errors import SettingsError, StampError
+from hydroarm_msgs_py.convert import ns_to_seconds
 
 
 @dataclass(frozen=True)
@@ -39,15 +40,15 @@ class TeleopWindow:
                 "(sim time under use_sim_time: run the teleop node with the same use_sim_time)")
 
     def accept(self, stamp_ns: int, now_ns: int) -> int:
-        """The effective stamp (`now_ns` for a zero stamp); ConversionError outside the window."""
+        """The effective stamp (`now_ns` for a zero stamp); StampError outside the window."""
         if stamp_ns == 0:
             return now_ns
         if stamp_ns > now_ns + self.max_future_ns:
-            raise ConversionError(
+            raise StampError(
                 "stamp_future", f"stamp {ns_to_seconds(stamp_ns):.9f} s is "
                 f"{ns_to_seconds(stamp_ns - now_ns):.3f} s ahead of the clock")
         if self.max_age_ns and stamp_ns < now_ns - self.max_age_ns:
-            raise ConversionError(
+            raise StampError(
                 "stamp_past", f"stamp {ns_to_seconds(stamp_ns):.9f} s is "
                 f"{ns_to_seconds(now_ns - stamp_ns):.3f} s old")
         return stamp_ns
@@ -62,8 +63,8 @@ class TeleopHold:
 
     def __post_init__(self) -> None:
         if self.stream_timeout_ns > self.timeout_ns:
-            raise ValueError(f"stream timeout {self.stream_timeout_ns} ns exceeds the timeout "
-                             f"{self.timeout_ns} ns")
+            raise SettingsError("stream_timeout_ns", self.stream_timeout_ns,
+                                f"at most timeout_ns ({self.timeout_ns})")
 
     def hold_ns(self, gap_ns: int | None) -> int:
         """Hold of a twist that came `gap_ns` after the previous one (None: the first)."""

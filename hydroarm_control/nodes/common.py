@@ -40,8 +40,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 
+from hydroarm_base.errors import HydroarmError, InputRejected
 from hydroarm_control.chain.stamps import StampPolicy
-from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.nodes.parameters import (
     InvalidParameterValue,
     ParameterError,
@@ -49,7 +49,7 @@ from hydroarm_control.nodes.parameters import (
 )
 from hydroarm_control.safety import EnvelopeLimits, EnvelopeViolation, StateCheck
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import ConversionError, JointSample, health_msg, seconds_to_ns
+from hydroarm_msgs_py.convert import JointSample, health_msg, seconds_to_ns
 
 # A stamp this far [s] from the node clock means the clocks disagree (use_sim_time mismatch).
 CLOCK_MISMATCH_S = 1000.0
@@ -305,18 +305,19 @@ class ClockMismatchWarner:
                 "Run every node with the same use_sim_time (true with sim_plant).")
 
 
-Reject = Callable[[str, ConversionError], None]  # (topic, why): count (and log) a rejection
+Reject = Callable[[str, InputRejected], None]  # (topic, why): count (and log) a rejection
 T = TypeVar("T")
 
 
 def receive(reject: Reject, topic: str, convert: Callable[..., T], *args: Any) -> T | None:
     """The receipt of one message: `convert(*args)` (a converter of hydroarm_msgs_py.convert,
-    perhaps with checks), or None once a ConversionError has gone to `reject(topic, err)`
+    perhaps with checks), or None once an InputRejected (a ConversionError, a StampError, an
+    EnvelopeViolation) has gone to `reject(topic, err)`
     (a core's `reject`: counted as rejected/<topic>/<reason>). Every subscription callback of
     the nodes starts with it, so a bad message never goes further than its receipt."""
     try:
         return convert(*args)
-    except ConversionError as err:
+    except InputRejected as err:
         reject(topic, err)
         return None
 
@@ -361,7 +362,7 @@ class JointStateReceipt:
             self._state_check.check(sample.stamp_ns, sample.position, sample.velocity)
         return sample
 
-    def _rejected(self, topic: str, err: ConversionError) -> None:
+    def _rejected(self, topic: str, err: InputRejected) -> None:
         self._reject(topic, err)
         if isinstance(err, EnvelopeViolation) and err.reason not in self._logged:
             self._logged.add(err.reason)

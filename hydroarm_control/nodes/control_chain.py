@@ -45,6 +45,7 @@ import numpy as np
 from geometry_msgs.msg import TwistStamped
 from sensor_msgs.msg import JointState
 
+from hydroarm_base.errors import InputRejected
 from hydroarm_control.chain.composed import ComposedChain
 from hydroarm_control.chain.planner_core import PlannerOutput
 from hydroarm_control.nodes.common import (
@@ -136,7 +137,7 @@ class _Rejections:
     def __init__(self, *cores: Any) -> None:
         self.cores = cores
 
-    def reject(self, topic: str, err: ConversionError) -> None:
+    def reject(self, topic: str, err: InputRejected) -> None:
         for core in self.cores:
             core.reject(topic, err)
 

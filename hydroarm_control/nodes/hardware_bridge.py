@@ -48,6 +48,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from hydroarm_base.errors import InputRejected
 from hydroarm_control.bridge import (
     BridgeConfig,
     BridgeCore,
@@ -87,7 +88,7 @@ from hydroarm_msgs_py.udp_codec import TargetState
 NODE_NAME = "hardware_bridge"
 RCLError = _rclpy.RCLError
 
-# ConversionError reasons (hydroarm_msgs_py.convert, chain.stamps) -> the core's reject reasons.
+# InputRejected reasons (hydroarm_msgs_py.convert, chain.stamps) -> the core's reject reasons.
 _REASON = {
     "non_finite": "non_finite", "wrong_length": "length", "unknown_joint": "names",
     "duplicate_joint": "names", "missing_joint": "names", "out_of_range": "out_of_range",
@@ -356,7 +357,7 @@ class HardwareBridgeNode(LifecycleNode):
         with self._guard_lock:
             self._guard.check(stamp_ns, self._now_ns())
 
-    def _reject(self, topic: str, err: ConversionError) -> None:
+    def _reject(self, topic: str, err: InputRejected) -> None:
         self.core.reject(_REASON.get(err.reason, "malformed"))
 
     def _checked(self, record: Any) -> Any:

@@ -28,7 +28,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from hydroarm_base.errors import HydroarmError
+from hydroarm_base.errors import HydroarmError, InputRejected
 from hydroarm_base.units import LPM, MPA
 from hydroarm_control.model import HydroarmConfig, load_config
 from hydroarm_control.nodes.common import (
@@ -37,13 +37,14 @@ from hydroarm_control.nodes.common import (
     declare_parameters,
     in_default_namespace,
     log_events,
+    receive,
     run_node,
     steady_now,
     steady_timer,
 )
 from hydroarm_control.nodes.parameters import ParamSpec, node_specs
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import ConversionError, ValveCommand, clock_msg, seconds_to_ns
+from hydroarm_msgs_py.convert import ValveCommand, clock_msg, seconds_to_ns
 from hydroarm_sim.lockstep import LockstepSettings, PlantStepper, StepOutputs
 from hydroarm_sim.pacing import RealTimePacer
 
@@ -148,11 +149,12 @@ class SimPlantNode(Node):
 
     # ---- lock-step ------------------------------------------------------------------------
 
+    def reject(self, topic: str, err: InputRejected) -> None:
+        self.stepper.counters.reject(topic, err.reason)
+
     def on_valve_command(self, msg: JointState) -> None:
-        try:
-            command = ValveCommand.from_msg(msg, self.names)
-        except ConversionError as err:
-            self.stepper.counters.reject("valve_command", err.reason)
+        command = receive(self.reject, "valve_command", ValveCommand.from_msg, msg, self.names)
+        if command is None:
             return
         if not self.started:
             return

@@ -21,6 +21,7 @@ from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from hydroarm_base.errors import InputRejected
 from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.target_core import TargetCore, TargetSettings
 from hydroarm_control.model import HydroarmConfig, load_config
@@ -35,7 +36,7 @@ from hydroarm_control.nodes.common import (
 from hydroarm_control.nodes.parameters import ParamSpec, node_specs
 from hydroarm_control.planning.planner import CircleTarget
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import ConversionError, clock_from_msg, seconds_to_ns
+from hydroarm_msgs_py.convert import clock_from_msg, seconds_to_ns
 
 
 def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
@@ -88,7 +89,7 @@ class TargetGeneratorNode(Node):
         self._last_clock = t
         self.emit(t)
 
-    def reject(self, topic: str, err: ConversionError) -> None:
+    def reject(self, topic: str, err: InputRejected) -> None:
         self.counters.reject(topic, err.reason)
 
     def on_timer(self) -> None:

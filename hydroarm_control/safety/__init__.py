@@ -4,11 +4,11 @@ from hydroarm_control.safety.envelope import (
     SETPOINT_REASONS,
     STATE_REASONS,
     EnvelopeLimits,
-    EnvelopeViolation,
     SetpointCheck,
     StateCheck,
     ValveRateLimiter,
 )
+from hydroarm_control.safety.errors import EnvelopeSettingsError, EnvelopeViolation, SafetyError
 
-__all__ = ["SETPOINT_REASONS", "STATE_REASONS", "EnvelopeLimits", "EnvelopeViolation",
-           "SetpointCheck", "StateCheck", "ValveRateLimiter"]
+__all__ = ["SETPOINT_REASONS", "STATE_REASONS", "EnvelopeLimits", "EnvelopeSettingsError",
+           "EnvelopeViolation", "SafetyError", "SetpointCheck", "StateCheck", "ValveRateLimiter"]

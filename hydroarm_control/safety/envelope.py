@@ -19,7 +19,7 @@ config/hydroarm.yaml (`SafetyConfig`) and the arm's joint limits (Table 1) and v
 - `ValveRateLimiter`: a valve command moves each opening by at most `valve_rate` x dt from the
   previous command; null (all zero, the closed-centre hold) always passes at once.
 
-A check that fails raises `EnvelopeViolation` (a `ConversionError`, so the nodes count it as a
+A check that fails raises `EnvelopeViolation` (an `InputRejected`, so the nodes count it as a
 rejection by its reason) and leaves the check's memory untouched: a rejected input never becomes
 the baseline the next one is judged against. The memory expires after `baseline_timeout` of stamp
 time (a restart, a hold), so a stream that legitimately starts elsewhere is judged on the limits
@@ -35,18 +35,11 @@ from numpy.typing import ArrayLike
 
 from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.config import HydroarmConfig
-from hydroarm_msgs_py.convert import ConversionError
+from hydroarm_control.safety.errors import EnvelopeSettingsError, EnvelopeViolation
 
 # The reasons an input leaves the envelope (counted per reason by the cores).
 STATE_REASONS = ("state_position", "state_velocity", "state_jump")
 SETPOINT_REASONS = ("setpoint_position", "setpoint_velocity", "setpoint_rate")
-
-
-class EnvelopeViolation(ConversionError):
-    """An input outside the safety envelope; `reason` is one of *_REASONS."""
-
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(reason, detail)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -225,7 +218,7 @@ class ValveRateLimiter:
 
     def __init__(self, n: int, valve_rate: float) -> None:
         if not valve_rate > 0.0:
-            raise ValueError(f"valve_rate = {valve_rate}: expected > 0")
+            raise EnvelopeSettingsError("valve_rate", valve_rate, "> 0")
         self.rate = valve_rate
         self._prev = np.zeros(n)
         self.limited = 0  # commands changed by the limit

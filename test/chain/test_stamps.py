@@ -8,7 +8,9 @@ import random
 
 import pytest
 
+from hydroarm_base.errors import HydroarmError, InputRejected
 from hydroarm_control.chain.counters import Counters
+from hydroarm_control.chain.errors import StampError
 from hydroarm_control.chain.stamps import StampPairer, StampPolicy
 from hydroarm_msgs_py.convert import ConversionError
 
@@ -118,9 +120,18 @@ def test_the_two_streams_have_their_own_guards() -> None:
     pairer, _ = _pairer()
     assert pairer.state_seen(20 * MS, 20 * MS) is False
     assert pairer.input_seen(10 * MS, 20 * MS) is False  # the input stream is its own
-    with pytest.raises(ConversionError) as err:
+    with pytest.raises(StampError) as err:
         pairer.state_seen(10 * MS, 20 * MS)
     assert err.value.reason == "stamp_past"
-    with pytest.raises(ConversionError) as err:
+    with pytest.raises(StampError) as err:
         pairer.input_seen(30 * MS + 600 * MS, 20 * MS)
     assert err.value.reason == "stamp_future"
+
+
+def test_a_stamp_error_is_a_rejected_input_under_the_root_but_not_a_conversion_error() -> None:
+    pairer, _ = _pairer()
+    pairer.state_seen(20 * MS, 20 * MS)
+    with pytest.raises(InputRejected) as err:  # what the cores and the receipt catch
+        pairer.state_seen(10 * MS, 20 * MS)
+    assert isinstance(err.value, StampError) and isinstance(err.value, HydroarmError)
+    assert not isinstance(err.value, ConversionError)  # the message kept the contract

@@ -6,9 +6,9 @@ import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
 from hydroarm_control.chain.counters import Counters
+from hydroarm_control.chain.errors import StampError
 from hydroarm_control.chain.stamps import StampBuffer, StampGuard, StampPolicy
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import ConversionError
 
 MS = 1_000_000
 
@@ -46,7 +46,7 @@ def test_stamp_guard_accepts_new_and_repeated_stamps_and_rejects_older_ones() ->
     assert g.check(10 * MS, 10 * MS) is False
     assert g.check(10 * MS, 11 * MS) is True  # a re-sent step
     assert g.check(20 * MS, 20 * MS) is False
-    with pytest.raises(ConversionError) as e:
+    with pytest.raises(StampError) as e:
         g.check(15 * MS, 21 * MS)
     assert e.value.reason == "stamp_past"
     assert g.last_ns == 20 * MS  # a rejected stamp changes nothing
@@ -54,12 +54,12 @@ def test_stamp_guard_accepts_new_and_repeated_stamps_and_rejects_older_ones() ->
 
 def test_stamp_guard_rejects_stamps_too_far_in_the_future_or_too_old_by_the_clock() -> None:
     g = _guard(future_ms=500, age_ms=1000)
-    with pytest.raises(ConversionError) as e:
+    with pytest.raises(StampError) as e:
         g.check(2000 * MS, 1000 * MS)
     assert e.value.reason == "stamp_future"
     assert g.check(1499 * MS, 1000 * MS) is False  # inside the tolerance
     g2 = _guard()
-    with pytest.raises(ConversionError) as e:
+    with pytest.raises(StampError) as e:
         g2.check(100 * MS, 5000 * MS)
     assert e.value.reason == "stamp_past"
     off = StampGuard(StampPolicy(500 * MS, 0))  # age check off
@@ -69,7 +69,7 @@ def test_stamp_guard_rejects_stamps_too_far_in_the_future_or_too_old_by_the_cloc
 def test_stamp_guard_without_a_clock_only_orders_and_forgets_after_a_clock_rewind() -> None:
     g = _guard()
     assert g.check(10**12, None) is False  # no time yet: no future/age judgement
-    with pytest.raises(ConversionError):
+    with pytest.raises(StampError):
         g.check(10**11, None)
     g2 = _guard()
     g2.check(30_000 * MS, 30_000 * MS)

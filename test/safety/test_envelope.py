@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from hydroarm_control.chain.controller_core import ControllerCore, ControllerSettings
+from hydroarm_control.chain.errors import StampError
 from hydroarm_control.chain.stamps import StampGuard, StampPolicy
 from hydroarm_control.model import ArmModel, load_config
 from hydroarm_control.safety import (
@@ -184,18 +185,18 @@ def test_an_early_stamp_cannot_make_the_real_stream_look_old() -> None:
     assert guard.check(9 * T + 400 * MS, 9 * T) is False  # accepted (wall time: skew allowed)
     for k in range(10, 60):  # ... but the real stream goes on at once: recovery in 0 periods
         assert guard.check(k * T, k * T) is False
-    with pytest.raises(ConversionError, match="stamp_past"):
+    with pytest.raises(StampError, match="stamp_past"):
         guard.check(5 * T, 60 * T)
     sim = StampGuard(replace(policy, reject_ahead=True))
     sim.check(T, T)
-    with pytest.raises(ConversionError, match="stamp_future"):
+    with pytest.raises(StampError, match="stamp_future"):
         sim.check(T + 400 * MS, T)  # on the step clock it is not a current message
     assert sim.check(2 * T, T) is False  # one period ahead of the clock is (lock-step race)
     # Without the lead bound (today's newest-wins) the real stream is refused for 0.4 s:
     old = StampGuard(StampPolicy(500 * MS, 1000 * MS, max_lead_ns=None))
     old.check(T, T)
     old.check(T + 400 * MS, T)
-    with pytest.raises(ConversionError, match="stamp_past"):
+    with pytest.raises(StampError, match="stamp_past"):
         old.check(2 * T, 2 * T)
 
 
