@@ -5,6 +5,8 @@ public rclpy API; a run-time set is validated on-set and applied post-set."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -35,9 +37,22 @@ NODES = {"target_generator": TargetGeneratorNode, "planner": PlannerNode,
 
 
 def test_docs_parameter_tables_are_the_ones_the_schema_generates() -> None:
+    # In a fresh process: the tables list the registered methods, and tests here register more.
+    done = subprocess.run([sys.executable, "scripts/node_parameters_doc.py", "--check"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr + done.stdout
+
+
+def test_rendering_replaces_exactly_the_marked_tables() -> None:
     text = (ROOT / "docs" / "nodes.md").read_text()
-    assert render_docs(text, load_schema()) == text, \
-        "docs/nodes.md's parameter tables differ from config/parameters.yaml: make params-doc"
+    schema = load_schema()
+    stale = text.replace("| `k_v` | (cfg planner.k_v) |", "| `k_v` | 2.0 |")
+    assert stale != text
+    fresh = render_docs(stale, schema)
+    assert "| `k_v` | 2.0 |" not in fresh and "| `k_v` | (cfg planner.k_v) |" in fresh
+    assert render_docs(fresh, schema) == fresh  # idempotent
+    with pytest.raises(ConfigError, match="planner"):
+        render_docs(text.replace("<!-- parameters: planner", "<!-- planner"), schema)
 
 
 def test_the_schema_covers_exactly_the_documented_nodes() -> None:
