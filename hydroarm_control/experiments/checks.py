@@ -17,6 +17,7 @@ sanity   checks that hold by construction of the setup and so prove no effect: t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -102,6 +103,13 @@ def _check(out: list[Check], protocol: str, claim: str, passed: bool, detail: st
 
 # ---- claims of the protocol file ----------------------------------------------------------
 
+
+
+# What a claim may compare: a registered figure of RunMetrics, or one of the shares across runs.
+CROSS_RUN_CLAIMS = ("bound_share_own", "speed_won_back")
+CLAIM_METRICS: frozenset[str] = frozenset(
+    {f.name for f in dataclasses.fields(RunMetrics) if f.name in EXPERIMENT_METRICS}
+    | set(CROSS_RUN_CLAIMS))
 
 
 def claim_value(spec_metric: str, run: RunMetrics, runs: Mapping[str, RunMetrics]) -> float:

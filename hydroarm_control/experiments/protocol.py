@@ -313,6 +313,12 @@ def _parse_claim(row: Section, runs: list[str]) -> ClaimSpec:
         raise row.error("margin_pct", "<missing>", "a tolerance in percent")
     if kind == "within" and limit is None:
         raise row.error("limit_mm", "<missing>", "a limit (limit_<unit>)")
+    # Lazily: the metric registry brings in the bag analysis and the arm model.
+    from hydroarm_control.experiments.checks import CLAIM_METRICS
+
+    if row.string("metric") not in CLAIM_METRICS:
+        raise row.error("metric", row.string("metric"),
+                        f"a registered run metric ({', '.join(sorted(CLAIM_METRICS))})")
     return ClaimSpec(
         claim=row.string("claim"), kind=kind, run=run,
         metric=row.string("metric"), source=row.string("source"), against=against,

@@ -127,6 +127,15 @@ def figure(protocol: str, run: str, metric: str) -> PaperFigure | None:
     return None
 
 
+def change(protocol: str, run: str, baseline: str, metric: str) -> float | None:
+    """The percent change of `metric` the paper states for `run` against `baseline`, or None."""
+    base = base_protocol_name(protocol)
+    for proto, r, b, key, pct, _ in PAPER_CHANGES:
+        if (proto, r, b, key) == (base, run, baseline, metric):
+            return pct
+    return None
+
+
 def base_protocol_name(name: str) -> str:
     """`section_4_3_quick` -> `section_4_3` (quick variants compare with the same figures)."""
     return name[: -len("_quick")] if name.endswith("_quick") else name

@@ -24,7 +24,15 @@ from hydroarm_control.experiments.checks import (
 )
 from hydroarm_control.experiments.metrics import EXPERIMENT_METRICS, RunMetrics
 from hydroarm_control.experiments.protocol import Protocol
-from hydroarm_control.experiments.reference import PAPER_CHANGES, PaperFigure, figures_for
+from hydroarm_control.experiments.reference import (
+    PAPER_CHANGES,
+    S42,
+    S43,
+    PaperFigure,
+    change,
+    figure,
+    figures_for,
+)
 from hydroarm_control.experiments.tuning import TUNING_RECORD, value_of
 from hydroarm_control.model.config import LPM
 
@@ -35,7 +43,12 @@ def _metric(key: str) -> Metric[Any]:
 
 
 # Why our magnitudes differ from the rig's, by kind of figure. The directions are checked
-# separately; these are the known modelling differences behind the sizes.
+# separately; these are the known modelling differences behind the sizes. The paper's numbers
+# quoted here come from reference.py (Section 4.2's reductions, Section 4.3's time step).
+_THEORY_CUT = change(S42, "flow_optimization", "pseudo_inverse", "mean_theoretical_flow")
+_MEASURED_CUT = change(S42, "flow_optimization", "pseudo_inverse", "mean_system_flow")
+_STEP = figure(S43, "anti_saturation_flow_optimization", "mean_compute_time")
+assert _THEORY_CUT is not None and _MEASURED_CUT is not None and _STEP is not None
 CAUSES: Mapping[str, str] = {
     "flow": (
         "Absolute flows and energy scale with how fast the endpoint actually moves "
@@ -45,8 +58,9 @@ CAUSES: Mapping[str, str] = {
         "depends on the eq 30 gain k and the eq 34 gain k_m, which the paper does not give "
         "(ours were chosen once on the kinematic circle loop, see the parameters below), and on "
         "the assumed joint speed limits. The rig's measured system flow also "
-        "carries pump and valve dynamics the paper itself blames for the gap between its 12.12 % "
-        "theoretical and 9.50 % measured reduction; our plant's valves are ideal critical-centre "
+        "carries pump and valve dynamics the paper itself blames for the gap between its "
+        f"{abs(_THEORY_CUT):.2f} % theoretical and {abs(_MEASURED_CUT):.2f} % measured "
+        "reduction; our plant's valves are ideal critical-centre "
         "orifices with an assumed 40 Hz spool, so measured and theoretical flow stay closer."),
     "speed": (
         "The endpoint speed is set by eq 37 with an assumed k_v and speed cap, and under "
@@ -59,7 +73,8 @@ CAUSES: Mapping[str, str] = {
         "sets the loads. The paper measures against the same normal trajectory as we do (its "
         "Section 4.2 pseudo-inverse run) but on a real arm with sensor noise and backlash."),
     "compute": (
-        "The paper's 3 ms is Simulink on an Intel Core i7 at 2.6 GHz including its I/O; ours is "
+        f"The paper's {_STEP.value:g} {_STEP.unit} is Simulink on an Intel Core i7 at 2.6 GHz "
+        "including its I/O; ours is "
         "the resolution step alone in Python with Pinocchio on this machine (2 cores, shared)."),
     "joints": (
         "Which joint takes the motion depends on the eq 30/34 gains k and k_m (not in the paper) "

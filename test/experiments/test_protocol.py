@@ -94,6 +94,7 @@ def _write(tmp_path: Path, text: str) -> Path:
      "protocol.analysis_window_s"),
     ("path_window_s: [15.0, 39.5]=>path_window_s: [5.0, 39.5]", "protocol.path_window_s"),
     ("motion_filter_s: 0.3=>motion_filter_s: 0", "protocol.motion_filter_s"),
+    ("metric: mean_system_flow=>metric: avg_system_flow_lpm", "protocol.claims[6].metric"),
 ])
 def test_bad_protocol_files_name_the_key(tmp_path: Path, edit: str, key: str) -> None:
     path = _write(tmp_path, edit)
