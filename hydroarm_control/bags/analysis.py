@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hydroarm_base.typing import FloatArray
+from hydroarm_base.units import LPM
 from hydroarm_control.bags import metrics as m
 from hydroarm_control.bags.errors import BagError
 from hydroarm_control.bags.reader import (
@@ -77,7 +78,6 @@ from hydroarm_control.bags.registry import (
     UnknownMetricError,
 )
 from hydroarm_control.model.arm import ArmModel
-from hydroarm_control.model.config import LPM
 from hydroarm_msgs_py import topics as contract
 
 PLANE = (1, 2)  # the x = 0 plane of Figure 11: (y, z) columns

@@ -20,8 +20,8 @@ from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
+from hydroarm_base.units import LPM
 from hydroarm_control.bags.errors import BagError
-from hydroarm_control.model.config import LPM
 
 C = TypeVar("C")  # the context a metric's function reads (the decoded run and its options)
 

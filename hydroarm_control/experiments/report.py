@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hydroarm_base.units import LPM
 from hydroarm_control.bags.registry import Metric
 from hydroarm_control.experiments.assumptions import Assumption
 from hydroarm_control.experiments.checks import (
@@ -34,7 +35,6 @@ from hydroarm_control.experiments.reference import (
     figures_for,
 )
 from hydroarm_control.experiments.tuning import TUNING_RECORD, value_of
-from hydroarm_control.model.config import LPM
 
 
 def _metric(key: str) -> Metric[Any]:
