@@ -9,6 +9,7 @@ literal definitions, and eq 38's energy against the plant's own running energy c
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -148,3 +149,26 @@ def test_the_registry_has_one_name_per_figure_and_fails_clearly_on_others(run) -
     assert len(extra) == len(METRICS) + 1
     with pytest.raises(UnknownMetricError, match="SI keys"):
         a.with_si(avg_system_flow_lpm=1.0)
+
+
+def _documented_keys(text: str) -> set[str]:
+    """Backticked names of a markdown text, with `avg/peak_x` expanded to avg_x and peak_x."""
+    out = set()
+    for token in re.findall(r"`([\w/]+)`", text):
+        if "/" not in token:
+            out.add(token)
+            continue
+        left, right = token.split("/", 1)
+        prefix, _, alt1 = left.rpartition("_")
+        alt2, _, suffix = right.partition("_")
+        prefix = prefix + "_" if prefix else ""
+        out |= {f"{prefix}{alt1}_{suffix}", f"{prefix}{alt2}_{suffix}"}
+    return out
+
+
+def test_docs_list_every_registered_metric_by_both_keys() -> None:
+    docs = (REFERENCE.parents[1] / "docs" / "bags.md").read_text(encoding="utf-8")
+    section = docs[docs.index("## The metrics"):docs.index("## Python API")]
+    documented = _documented_keys(section)
+    missing = [k for m in METRICS for k in (m.key, m.display_key) if k and k not in documented]
+    assert missing == []
