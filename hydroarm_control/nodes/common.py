@@ -42,6 +42,7 @@ from rclpy.timer import Timer
 
 from hydroarm_base.errors import HydroarmError, InputRejected
 from hydroarm_control.chain.stamps import StampPolicy
+from hydroarm_control.model.config import HydroarmConfig
 from hydroarm_control.nodes.parameters import (
     InvalidParameterValue,
     ParameterError,
@@ -326,23 +327,22 @@ class JointStateReceipt:
     """joint_states for a chain core: converted (`JointSample.from_msg`), a rejection given to
     `reject` (the core's), and the stamp compared with the node clock (`ClockMismatchWarner`).
 
-    With `plausible` (planner, flow_optimizer) every joint state also passes the safety
-    envelope's plausibility check (hydroarm_control.safety.StateCheck) before the core sees it:
+    Given `plausible`, the node's loaded config (planner, flow_optimizer), every joint state also
+    passes that config's safety envelope plausibility check (hydroarm_control.safety.StateCheck)
+    before the core sees it:
     an implausible one is counted on the core as rejected/joint_states/<reason>, logged once per
     reason and never reaches the core, so it cannot take the stamp of the real one."""
 
-    def __init__(self, node: Node, reject: Reject, plausible: bool = False) -> None:
+    def __init__(self, node: Node, reject: Reject,
+                 plausible: HydroarmConfig | None = None) -> None:
         self._node = node
         self._reject = reject
         self.clock = ClockMismatchWarner(node)
         self._state_check: StateCheck | None = None
         self._logged: set[str] = set()
-        if plausible:
-            from hydroarm_control.model.config import load_config
-
-            cfg = load_config()
-            period = cfg.planner.control_period
-            self._state_check = StateCheck(EnvelopeLimits.from_config(cfg),
+        if plausible is not None:
+            period = plausible.planner.control_period
+            self._state_check = StateCheck(EnvelopeLimits.from_config(plausible),
                                            seconds_to_ns(5.0 * period), period)
 
     def receive(self, msg: Any, names: Sequence[str], now_ns: int | None

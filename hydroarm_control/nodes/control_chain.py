@@ -263,7 +263,8 @@ class ControlChainNode(_Composed, PlannerNode):
                                       self.controller_node.core)
         # The nodes' own joint-state receipt (conversion, checks, clock warning); a rejection
         # is counted by each node, as three subscribers would count it.
-        self.receipt = JointStateReceipt(self, self._all_cores.reject, plausible=True)
+        self.receipt = JointStateReceipt(self, self._all_cores.reject,
+                                         plausible=self.core.model.config)
         period = float(self.get_parameter("control_period_s").value)
         counters = self.controller_node.core.counters
         self.deadline = DeadlineMonitor(counters, seconds_to_ns(period))

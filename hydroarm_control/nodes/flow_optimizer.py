@@ -110,7 +110,7 @@ class FlowOptimizerNode(Node):
         # check) and applied after it.
         self.add_post_set_parameters_callback(self.on_parameters_set)
         self.status_timer = steady_timer(self, 0.1, self.on_status_timer)
-        self.receipt = JointStateReceipt(self, self.core.reject, plausible=True)
+        self.receipt = JointStateReceipt(self, self.core.reject, plausible=cfg)
         self.health = Health(self, self.health_values, self.health_level)
         self.get_logger().info(
             f"flow_optimizer up: method {p['method']}, Q_f {p['q_f_lpm']} L/min, Q_max "

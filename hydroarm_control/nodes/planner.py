@@ -112,7 +112,7 @@ class PlannerNode(Node):
         self.cmd_vel_timer = steady_timer(self, CMD_VEL_CHECK_S, self.check_cmd_vel_type)
         self.wait_timer = steady_timer(self, p["target_wait_s"], self.on_wait_timeout)
         self.wait_timer.cancel()
-        self.receipt = JointStateReceipt(self, self.core.reject, plausible=True)
+        self.receipt = JointStateReceipt(self, self.core.reject, plausible=cfg)
         self.health = Health(self, self.core.counters.snapshot, self.health_level)
         self.get_logger().info(
             f"planner up: eq 37 k_v={p['k_v']} 1/s, max {p['max_speed_m_s']} m/s, "

@@ -36,6 +36,7 @@ from hydroarm_control.nodes.common import (
     stamp_policy,
 )
 from hydroarm_control.nodes.parameters import ParamSpec, node_specs
+from hydroarm_control.safety import EnvelopeLimits
 from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import JointSetpoint, ValveCommand, seconds_to_ns
@@ -60,7 +61,8 @@ class ValveControllerNode(Node):
             period=period, max_gap=p["max_gap_s"] or 5.0 * period,
             stale_timeout_ns=seconds_to_ns(p["stale_timeout_s"]),
             setpoint_timeout_ns=seconds_to_ns(p["setpoint_timeout_s"]),
-            stamps=stamp_policy(p, sim_time_of(self))))
+            stamps=stamp_policy(p, sim_time_of(self)),
+            envelope=EnvelopeLimits.from_config(cfg)))  # the node's config, not a second load
         self.pub = self.create_publisher(JointState, topics.VALVE_COMMAND.name,
                                          qos.profile(topics.VALVE_COMMAND))
         self.create_subscription(JointState, topics.JOINT_STATES.name,

@@ -161,3 +161,25 @@ def test_a_method_change_is_validated_on_set_and_applied_post_set() -> None:
                                 load_config().hydraulics.q_f * 60_000.0)
         finally:
             node.destroy_node()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("cls", [FlowOptimizerNode, PlannerNode, ValveControllerNode,
+                                 TargetGeneratorNode])
+def test_a_node_reads_config_hydroarm_yaml_once(cls, monkeypatch) -> None:
+    """Once for the parameters' defaults, the model and the envelope (sim_plant's plant
+    builds its own model from its sim config: not counted here)."""
+    import hydroarm_control.model.config as config
+
+    reads: list[str] = []
+    real = config.read_yaml
+
+    def counting(path):
+        reads.append(str(path))
+        return real(path)
+
+    monkeypatch.setattr(config, "read_yaml", counting)
+    with ros_session() as ros:
+        node = cls(**ros.kwargs())
+        node.destroy_node()
+    assert sum(p.endswith("hydroarm.yaml") for p in reads) == 1, reads
