@@ -205,3 +205,22 @@ def test_only_the_programs_and_the_qos_module_import_rclpy() -> None:
                      [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             bad += [f"{path}:{node.lineno}" for n in names if n.split(".")[0] == "rclpy"]
     assert not bad, f"rclpy imported outside the node shells: {bad}"
+
+
+def test_no_import_is_wrapped_in_a_broad_except() -> None:
+    """An import that fails is a broken install or a bug, not an optional feature: only
+    ImportError (and narrower) may be caught around an import, never Exception (issue 16 item 3:
+    bags/analysis.py once hid resolution.optimal this way)."""
+    broad = {"Exception", "BaseException"}
+    bad = []
+    for _module, (path, text) in sorted(_sources().items()):
+        for node in ast.walk(ast.parse(text, path)):
+            if not isinstance(node, ast.Try) or not any(
+                    isinstance(b, (ast.Import, ast.ImportFrom)) for b in node.body):
+                continue
+            for handler in node.handlers:
+                caught = [] if handler.type is None else (
+                    handler.type.elts if isinstance(handler.type, ast.Tuple) else [handler.type])
+                if handler.type is None or any(ast.unparse(c) in broad for c in caught):
+                    bad.append(f"{path}:{handler.lineno}")
+    assert not bad, f"imports wrapped in a broad except: {bad}"

@@ -55,11 +55,8 @@ def own_states_flows(data: RunData, model: ArmModel, window: Window, *,
     Judging the method against Q_pi and Q_bound of the same x_a means a method cannot earn a
     share by slowing down, and the bound follows the method's own poses, not the baseline's
     (issue 13). NaN when the bound is unavailable or no step can be sampled."""
-    try:
-        from hydroarm_control.resolution.optimal import flow_lower_bound
-    except Exception:  # noqa: BLE001 (optional solver)
-        return math.nan, math.nan, math.nan
     from hydroarm_control.resolution.base import ResolutionParams
+    from hydroarm_control.resolution.optimal import flow_lower_bound  # a plain import (issue 16)
 
     params = ResolutionParams.from_config(model.config)
     idx = np.flatnonzero(window.mask(data.t_setpoint))
