@@ -308,3 +308,89 @@ nodes:
       default: ""
       validate: path
       description: "Simulator config file (empty: the shipped config/sim.yaml)."
+
+  # Defaults {bridge: key}: config/bridge.yaml's hardware_bridge section (the file the node and
+  # fake_target share; docs/hardware_bridge.md).
+  hardware_bridge:
+    prefix: {shared: prefix}
+    autostart:
+      default: {bridge: autostart}
+      range_doc: "true, false"
+      description: "true: configure and activate at start-up; false: a managed node that waits
+        for `ros2 lifecycle set ... configure` / `activate`"
+    peer_check_timeout_s:
+      default: {bridge: peer_check_timeout_s}
+      range: [0.0, 60.0]
+      description: "configure fails unless a valid target state arrives within this [s] (0: do
+        not wait)"
+    mode:
+      default: {bridge: mode}
+      choices: [valve, setpoint]
+      description: "valve: forward valve_command; setpoint: forward joint_setpoint"
+    local_address:
+      default: {bridge: local_address}
+      description: "this host's IPv4 address on the link (bind address, never 0.0.0.0)"
+    local_port:
+      default: {bridge: local_port}
+      range: [0, 65535]
+      description: "this host's UDP port (0: any free port)"
+    peer_address:
+      default: {bridge: peer_address}
+      description: "the target's IPv4 address; datagrams from elsewhere are dropped"
+    peer_port:
+      default: {bridge: peer_port}
+      range: [1, 65535]
+      description: "the target's UDP port; datagrams from other ports are dropped"
+    state_timeout_s:
+      default: {bridge: state_timeout_s}
+      range: [1.0e-3, 10.0]
+      description: "no valid state for this long: stale status [s]"
+    command_timeout_s:
+      default: {bridge: command_timeout_s}
+      range: [1.0e-3, 10.0]
+      description: "no valid ROS command for this long: WARN; oldest command stamp accepted [s]"
+    command_deadline_s:
+      default: {bridge: command_deadline_s}
+      range: [1.0e-3, 10.0]
+      description: "no valid ROS command this long after the previous one (a missed command):
+        null valves at once [s]"
+    max_state_age_s:
+      default: {bridge: max_state_age_s}
+      range: [1.0e-3, 10.0]
+      description: "states older than this (sender stamp) are stale [s]"
+    clock:
+      default: {bridge: clock}
+      choices: [relative, synchronized]
+      description: "relative: learn the target clock offset; synchronized: PTP/NTP clocks"
+    clock_window_s:
+      default: {bridge: clock_window_s}
+      range: [1.0e-3, 3600.0]
+      description: "window of the clock-offset estimate [s]"
+    resync_after_s:
+      default: {bridge: resync_after_s}
+      range: [1.0e-3, 3600.0]
+      description: "silence after which a new session needs a fresh handshake [s]"
+    null_period_s:
+      default: {bridge: null_period_s}
+      range: [1.0e-4, 1.0]
+      description: "period of null valve commands while holding [s]"
+    setpoint_position_margin_deg:
+      default: {bridge: setpoint_position_margin_deg}
+      range: [0.0, 30.0]
+      description: "setpoints beyond the joint limits +- this are rejected [deg]"
+    setpoint_velocity_scale:
+      default: {bridge: setpoint_velocity_scale}
+      range: [1.0e-3, 10.0]
+      description: "setpoint |velocity| beyond scale * limit is rejected"
+    watchdog_period_s:
+      default: {bridge: watchdog_period_s}
+      range: [1.0e-4, 0.1]
+      description: "how often the timeouts are checked [s]"
+    diagnostics_period_s:
+      default: {bridge: diagnostics_period_s}
+      range: [0.01, 60.0]
+      description: "period of /diagnostics [s]"
+    arm_config:
+      default: ""
+      validate: path
+      description: "path of hydroarm.yaml (empty: the shipped config)"

@@ -72,7 +72,7 @@ from hydroarm_control.nodes.common import (
     run_node,
     steady_timer,
 )
-from hydroarm_control.nodes.parameters import ParamSpec, load_schema, validate_path
+from hydroarm_control.nodes.parameters import ParamSpec, node_specs
 from hydroarm_link.link import Accepted
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import (
@@ -94,53 +94,13 @@ _REASON = {
     "duplicate_joint": "names", "missing_joint": "names", "out_of_range": "out_of_range",
     "bad_stamp": "stamp", "stamp_past": "stamp", "stamp_future": "stamp",
 }
-# Parameters: (description, range); defaults and types come from the shipped config/bridge.yaml.
-_PARAMETERS: dict[str, tuple[str, tuple[float, float] | None]] = {
-    "autostart": ("true: configure and activate at start-up; false: a managed node that waits "
-                  "for `ros2 lifecycle set ... configure` / `activate`", None),
-    "peer_check_timeout_s": ("configure fails unless a valid target state arrives within this "
-                             "[s] (0: do not wait)", (0.0, 60.0)),
-    "mode": ("valve: forward valve_command; setpoint: forward joint_setpoint", None),
-    "local_address": ("this host's IPv4 address on the link (bind address, never 0.0.0.0)",
-                      None),
-    "local_port": ("this host's UDP port (0: any free port)", (0, 65535)),
-    "peer_address": ("the target's IPv4 address; datagrams from elsewhere are dropped", None),
-    "peer_port": ("the target's UDP port; datagrams from other ports are dropped", (1, 65535)),
-    "state_timeout_s": ("no valid state for this long: stale status [s]", (1e-3, 10.0)),
-    "command_timeout_s": ("no valid ROS command for this long: WARN; oldest command stamp "
-                          "accepted [s]", (1e-3, 10.0)),
-    "command_deadline_s": ("no valid ROS command this long after the previous one (a missed "
-                           "command): null valves at once [s]", (1e-3, 10.0)),
-    "max_state_age_s": ("states older than this (sender stamp) are stale [s]", (1e-3, 10.0)),
-    "clock": ("relative: learn the target clock offset; synchronized: PTP/NTP clocks", None),
-    "clock_window_s": ("window of the clock-offset estimate [s]", (1e-3, 3600.0)),
-    "resync_after_s": ("silence after which a new session needs a fresh handshake [s]",
-                       (1e-3, 3600.0)),
-    "null_period_s": ("period of null valve commands while holding [s]", (1e-4, 1.0)),
-    "setpoint_position_margin_deg": ("setpoints beyond the joint limits +- this are rejected "
-                                     "[deg]", (0.0, 30.0)),
-    "setpoint_velocity_scale": ("setpoint |velocity| beyond scale * limit is rejected",
-                                (1e-3, 10.0)),
-    "watchdog_period_s": ("how often the timeouts are checked [s]", (1e-4, 0.1)),
-    "diagnostics_period_s": ("period of /diagnostics [s]", (0.01, 60.0)),
-}
 _NODE_ONLY = frozenset({"prefix", "autostart", "peer_check_timeout_s", "arm_config"})
-_CHOICES = {"mode": ("valve", "setpoint"), "clock": ("relative", "synchronized")}
 
 
 def parameter_specs() -> list[ParamSpec]:
-    """The node's parameters, defaults from config/bridge.yaml (section hardware_bridge)."""
-    defaults = bridge_parameter_defaults()
-    specs = [load_schema().shared_spec("prefix")]
-    for name, (text, span) in _PARAMETERS.items():
-        default = defaults[name]
-        if span is not None and isinstance(span[0], float) and isinstance(default, int):
-            default = float(default)
-        specs.append(ParamSpec(name, default, text, lo=None if span is None else span[0],
-                               hi=None if span is None else span[1], choices=_CHOICES.get(name)))
-    specs.append(ParamSpec("arm_config", "", "path of hydroarm.yaml (empty: the shipped config)",
-                           validate=validate_path))
-    return specs
+    """The node's parameters (config/parameters.yaml, `hardware_bridge`), defaults from
+    config/bridge.yaml (section hardware_bridge)."""
+    return node_specs(NODE_NAME, None, bridge_parameter_defaults())
 
 
 class HardwareBridgeNode(LifecycleNode):

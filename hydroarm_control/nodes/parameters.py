@@ -286,9 +286,10 @@ def _entry(name: str, raw: Any, where: str, shared: str | None = None) -> Entry:
     if "default" not in raw or not isinstance(raw.get("description"), str):
         raise ConfigError(where, dict(raw), "a default and a description", source=SCHEMA_NAME)
     default = raw["default"]
-    if isinstance(default, Mapping) and not (set(default) <= {"cfg", "inverse"}
-                                             and isinstance(default.get("cfg"), str)):
-        raise ConfigError(f"{where}.default", default, "a value or {cfg: key}",
+    if isinstance(default, Mapping) and not (
+            (set(default) <= {"cfg", "inverse"} and isinstance(default.get("cfg"), str))
+            or (set(default) == {"bridge"} and isinstance(default.get("bridge"), str))):
+        raise ConfigError(f"{where}.default", default, "a value, {cfg: key} or {bridge: key}",
                           source=SCHEMA_NAME)
     span = raw.get("range")
     if span is not None and not (isinstance(span, list) and len(span) == 2
@@ -335,9 +336,11 @@ class Schema:
             raise ConfigError("nodes", node, f"one of {', '.join(self.nodes)}",
                               source=self.source) from None
 
-    def specs(self, node: str, cfg: HydroarmConfig) -> list[ParamSpec]:
-        """The node's ParamSpecs, defaults taken from `cfg` (the node's loaded config)."""
-        return [self.spec(e, cfg) for e in self.entries(node)]
+    def specs(self, node: str, cfg: HydroarmConfig | None,
+              bridge: Mapping[str, Any] | None = None) -> list[ParamSpec]:
+        """The node's ParamSpecs, defaults taken from `cfg` (the node's loaded config) and, for
+        `{bridge: key}`, from `bridge` (config/bridge.yaml's hardware_bridge section)."""
+        return [self.spec(e, cfg, bridge) for e in self.entries(node)]
 
     def shared_spec(self, name: str, cfg: HydroarmConfig | None = None) -> ParamSpec:
         """A `shared` entry's ParamSpec, for a node whose other parameters come elsewhere."""
@@ -347,9 +350,18 @@ class Schema:
                               source=self.source)
         return self.spec(entry, cfg)
 
-    def spec(self, e: Entry, cfg: HydroarmConfig | None) -> ParamSpec:
+    def spec(self, e: Entry, cfg: HydroarmConfig | None,
+             bridge: Mapping[str, Any] | None = None) -> ParamSpec:
         default = e.default
-        if isinstance(default, Mapping):
+        if isinstance(default, Mapping) and "bridge" in default:
+            if bridge is None or default["bridge"] not in bridge:
+                raise ConfigError(e.name, default, "a key of config/bridge.yaml's "
+                                  "hardware_bridge section", source=self.source)
+            default = bridge[default["bridge"]]
+            if e.range is not None and isinstance(e.range[0], float) and \
+                    isinstance(default, int) and not isinstance(default, bool):
+                default = float(default)  # a float parameter written 2 in the file
+        elif isinstance(default, Mapping):
             if cfg is None:
                 raise ConfigError(e.name, default, "a config to take the default from",
                                   source=self.source)
@@ -386,6 +398,7 @@ class Schema:
                 meaning = f"See {first}."
             else:
                 meaning = e.description + (f" {e.doc}" if e.doc else "")
+            meaning = meaning.replace("|", "\\|")  # a cell's own bars (|v|) are not columns
             rows.append(f"| `{e.name}` | {_default_doc(e)} | {_range_doc(e)} | {meaning} |")
         return "\n".join(rows)
 
@@ -400,6 +413,8 @@ def _number_doc(x: float) -> str:
 
 def _default_doc(e: Entry) -> str:
     d = e.default
+    if isinstance(d, Mapping) and "bridge" in d:
+        return f"(bridge {d['bridge']})"
     if isinstance(d, Mapping):
         text = f"(cfg {d['cfg']})"
         return f"1 / {text}" if d.get("inverse") else text
@@ -471,9 +486,10 @@ def load_schema(path: str | Path | None = None) -> Schema:
     return parse_schema(data, str(p))
 
 
-def node_specs(node: str, cfg: HydroarmConfig) -> list[ParamSpec]:
-    """The ParamSpecs of `node` from the shipped schema, defaults from `cfg`."""
-    return load_schema().specs(node, cfg)
+def node_specs(node: str, cfg: HydroarmConfig | None,
+               bridge: Mapping[str, Any] | None = None) -> list[ParamSpec]:
+    """The ParamSpecs of `node` from the shipped schema, defaults from `cfg` (and `bridge`)."""
+    return load_schema().specs(node, cfg, bridge)
 
 
 # ------------------------------------------------------------------------------------------

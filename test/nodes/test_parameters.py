@@ -17,6 +17,7 @@ from rclpy.parameter import Parameter
 from hydroarm_control.model import load_config
 from hydroarm_control.model.errors import ConfigError
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
+from hydroarm_control.nodes.hardware_bridge import HardwareBridgeNode
 from hydroarm_control.nodes.parameters import (
     config_value,
     load_schema,
@@ -33,7 +34,7 @@ from test.nodes.harness import ros_session
 ROOT = Path(__file__).resolve().parents[2]
 NODES = {"target_generator": TargetGeneratorNode, "planner": PlannerNode,
          "flow_optimizer": FlowOptimizerNode, "valve_controller": ValveControllerNode,
-         "sim_plant": SimPlantNode}
+         "sim_plant": SimPlantNode, "hardware_bridge": HardwareBridgeNode}
 
 
 def test_docs_parameter_tables_are_the_ones_the_schema_generates() -> None:
@@ -67,7 +68,7 @@ def test_config_defaults_are_the_raw_yaml_values_in_the_keys_units() -> None:
     checked = 0
     for entries in schema.nodes.values():
         for e in entries:
-            if not isinstance(e.default, dict):
+            if not isinstance(e.default, dict) or "cfg" not in e.default:
                 continue
             key = e.default["cfg"]
             node = raw
@@ -84,6 +85,20 @@ def test_config_defaults_are_the_raw_yaml_values_in_the_keys_units() -> None:
     assert checked >= 15
 
 
+def test_bridge_defaults_are_config_bridge_yaml_values() -> None:
+    raw = yaml.safe_load((ROOT / "config" / "bridge.yaml").read_text())
+    section = raw["/**/hardware_bridge"]["ros__parameters"]
+    from hydroarm_control.nodes.hardware_bridge import parameter_specs
+
+    specs = {s.name: s for s in parameter_specs()}
+    assert set(section) <= set(specs)
+    for key, value in section.items():
+        assert specs[key].default == value, key
+        assert type(specs[key].default) is (float if specs[key].lo is not None and
+                                              isinstance(specs[key].lo, float) else
+                                              type(value)), key
+
+
 def test_a_malformed_schema_is_refused_naming_the_key() -> None:
     good = {"default": 1.0, "description": "x"}
     with pytest.raises(ConfigError, match=r"nodes\.n\.p"):
@@ -98,13 +113,15 @@ def test_a_malformed_schema_is_refused_naming_the_key() -> None:
 
 @pytest.mark.ros
 def test_every_node_declares_exactly_its_schema_entries_with_their_descriptors() -> None:
+    from hydroarm_control.bridge.config import bridge_parameter_defaults
+
     cfg = load_config()
     schema = load_schema()
     with ros_session() as ros:
         for name, cls in NODES.items():
             node = cls(**ros.kwargs())
             try:
-                specs = schema.specs(name, cfg)
+                specs = schema.specs(name, cfg, bridge_parameter_defaults())
                 rclpy_own = {"use_sim_time", "start_type_description_service"}
                 declared = set(node.get_parameters_by_prefix("")) - rclpy_own
                 assert declared == {s.name for s in specs}, name
