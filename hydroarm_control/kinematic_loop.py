@@ -31,6 +31,7 @@ from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.planning.planner import CircleTarget, PotentialFieldPlanner
 from hydroarm_control.resolution import ResolutionParams, Resolver, get_method
 from hydroarm_control.resolution.paper import PAPER_METHODS
+from hydroarm_control.resolution.preview import Preview, path_points
 
 if TYPE_CHECKING:
     from hydroarm_control.experiments.tasks import TargetPath
@@ -105,7 +106,8 @@ class CircleRun:
 def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None = None,
                duration: float = 30.0, config: HydroarmConfig | None = None,
                target: TargetPath | None = None,
-               start_joints: Sequence[float] | None = None) -> CircleRun:
+               start_joints: Sequence[float] | None = None,
+               preview_horizon: float = 1.0) -> CircleRun:
     """Run the Section 4.2 circle task (eqs 36-37) kinematically with `method`.
 
     Planner, circle, start joints and step come from `config` (default the model's), its
@@ -123,6 +125,7 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
     circle: TargetPath = target if target is not None else CircleTarget.from_config(cfg.planner)
     planner = PotentialFieldPlanner.from_config(cfg.planner)
     resolver = Resolver(model, method, p)
+    preview_steps = int(math.ceil(preview_horizon / dt))
 
     n = model.n
     q = np.empty((steps + 1, n))
@@ -142,7 +145,12 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
     for k in range(steps):
         points[k] = circle.point(float(t[k]))
         xdot[k] = planner.velocity(points[k], pos[k])
-        res = resolver.step(q[k], xdot[k])
+        ahead = None
+        if resolver.uses_preview:  # the circle's future is known: eq 37 rolled forward
+            times = dt * np.arange(1, preview_steps + 1)
+            ahead = Preview(times=times, positions=planner.predict(
+                path_points(circle, t[k] + times - dt), pos[k], dt))
+        res = resolver.step(q[k], xdot[k], preview=ahead)
         qdot[k] = res.qdot
         demand[k] = res.demand_flow_after
         before[k] = res.demand_flow_before

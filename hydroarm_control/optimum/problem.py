@@ -94,6 +94,7 @@ class OptimumSettings:
     max_iterations: int = 3000
     min_step_fraction: float = 0.05  # free timing: dt_k >= this x the path's dt
     max_step_fraction: float = 20.0  # free timing: dt_k <= this x the path's dt
+    fixed_start: bool = False  # q_0 = q_guess[0] (a receding-horizon step from a known state)
 
 
 @dataclass(frozen=True)
@@ -181,6 +182,9 @@ def _solve(model: FlowKinematics, path: TaskPath, settings: OptimumSettings, obj
     variables = [ca.vec(qs), ca.vec(up), ca.vec(um)]
     lower = [np.tile(model.lower + settings.limit_margin, m), np.zeros(2 * n * steps)]
     upper = [np.tile(model.upper - settings.limit_margin, m), np.tile(vmax, 2 * steps)]
+    if settings.fixed_start:
+        lower[0][:n] = path.q_guess[0]
+        upper[0][:n] = path.q_guess[0]
     guess_q = path.q_guess[:m].T
     guess_qdot = np.diff(path.q_guess, axis=0).T / path.dt
     guess = [guess_q.T.ravel(), np.maximum(guess_qdot, 0.0).T.ravel(),

@@ -39,3 +39,16 @@ class PotentialFieldPlanner:
     def velocity(self, target: FloatArray, current: FloatArray) -> FloatArray:
         v = self.k_v * (np.asarray(target, dtype=float) - np.asarray(current, dtype=float))
         return clip_speed(v, self.max_speed)
+
+    def predict(self, targets: FloatArray, current: FloatArray, dt: float) -> FloatArray:
+        """The endpoint path eq 37 commands ahead, under perfect tracking (the preview).
+
+        `targets` (K, 3) are x_t at now, now + dt, ...; returns x_c at now + dt .. now + K dt:
+        x_(k+1) = x_k + dt v(x_t,k, x_k), v this planner's (capped) eq 37 velocity [m].
+        """
+        out = np.empty((targets.shape[0], 3))
+        x = np.asarray(current, dtype=float)
+        for k in range(targets.shape[0]):
+            x = x + dt * self.velocity(targets[k], x)
+            out[k] = x
+        return out

@@ -7,6 +7,7 @@
 # Method modules register themselves on import; keep this list in sync with the method files.
 import hydroarm_control.resolution.optimal  # noqa: F401  (issue 7: the optimal method)
 import hydroarm_control.resolution.paper  # noqa: F401  (the paper's four methods)
+import hydroarm_control.resolution.preview  # noqa: F401  (issue 17: receding horizon)
 from hydroarm_control.resolution.base import Resolution, ResolutionParams
 from hydroarm_control.resolution.registry import (
     Method,

@@ -7,7 +7,7 @@ bags. Method modules register themselves on import (see `hydroarm_control.resolu
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -96,6 +96,8 @@ class Resolver:
         self._method = get_method(method)
         self.previous: FloatArray | None = None
         self.fallback_count = 0  # steps whose method fell back (Resolution.fallback), for nodes
+        # What a receding-horizon method (`preview`) carries between steps; created on demand.
+        self.memory: Any = None
 
     @property
     def method(self) -> str:
@@ -104,15 +106,31 @@ class Resolver:
     @method.setter
     def method(self, name: str) -> None:
         self._method = get_method(name)
+        self.memory = None
+
+    @property
+    def uses_preview(self) -> bool:
+        """The method looks ahead along a `Preview` of the path when one is given."""
+        return bool(getattr(self._method, "uses_preview", False))
 
     def reset(self) -> None:
         self.previous = None
+        self.memory = None
 
-    def step(self, q: object, xdot: object, limit_q: object | None = None) -> Resolution:
-        """One step at measured `q`; `limit_q` (default q) is where the joint limits are held."""
+    def step(self, q: object, xdot: object, limit_q: object | None = None,
+             preview: Any = None) -> Resolution:
+        """One step at measured `q`; `limit_q` (default q) is where the joint limits are held.
+        `preview` (a `resolution.preview.Preview`, the predicted path ahead) is used by methods
+        that look ahead and ignored by the others."""
         qv, xv = _validated(self.model, q, xdot)
         lq = None if limit_q is None else as_vector(limit_q, self.model.n, "limit_q")
-        result = self._method.solve(self.model, qv, xv, self.params, self.previous, lq)
+        if self.uses_preview:
+            if self.memory is None:
+                self.memory = self._method.new_memory()  # type: ignore[attr-defined]
+            result = self._method.solve_ahead(  # type: ignore[attr-defined]
+                self.model, qv, xv, self.params, self.previous, preview, self.memory, lq)
+        else:
+            result = self._method.solve(self.model, qv, xv, self.params, self.previous, lq)
         self.previous = np.array(result.qdot, copy=True)
         if result.fallback:
             self.fallback_count += 1
