@@ -173,6 +173,24 @@ optimal:
   solver: daqp                     # QP backend, chosen by benchmark (docs/optimal.md)
   max_iterations: 200              # solver iteration cap; hitting it also falls back
 
+# The `preview` method (issue 17, docs/preview.md): a receding-horizon QP along the known future
+# of the target (knots at dt, dt + h, .., dt + (H - 1) h), the first step applied, re-solved
+# every step; without a preview it is `optimal`.
+preview:
+  # H and h: TUNED on the Section 4.2 circle only (kinematic, one lap after 5 s, share of the
+  # whole-task cut, scripts/preview_diagnosis.py sweep): a 1 s horizon kept 76 %, 2 s 94 %,
+  # 3 s 98 % (20 x 0.15 s and 30 x 0.1 s alike); 20 knots is the cheaper QP. Not tuned on the
+  # held-out tasks (docs/preview.md has them).
+  knots: 20
+  knot_spacing_s: 0.15
+  smoothness_weight_s2_rad2: 118.0   # rho, optimal's value (not tuned), along the whole plan
+  terminal_weight: 0.0               # extra weight of the last interval's flow (off: no gain)
+  path_weight_1_m2: 1.0e+6           # mu on the path slack of the knots ahead
+  trust_region_deg: 10.0             # |dq| per knot and step
+  step_weight_1_rad2: 10.0           # proximal term on dq
+  sqp_iterations: 1                  # real-time iteration; 3 gave the same lap (diagnosis)
+  solver: piqp                       # sparse interior point through qpsolvers (bench preview)
+
 # Safety envelope (issue 12; docs/nodes.md, "Safety envelope"): the last check before the valves,
 # applied by valve_controller, by hardware_bridge and by sim_plant's command input. What fails is
 # rejected, counted, logged once and never used (the step then gets null valves, never motion).

@@ -31,7 +31,7 @@ from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.planning.planner import CircleTarget, PotentialFieldPlanner
 from hydroarm_control.resolution import ResolutionParams, Resolver, get_method
 from hydroarm_control.resolution.paper import PAPER_METHODS
-from hydroarm_control.resolution.preview import Preview, path_points
+from hydroarm_control.resolution.preview import Preview, path_points, preview_reach
 
 if TYPE_CHECKING:
     from hydroarm_control.experiments.tasks import TargetPath
@@ -107,13 +107,15 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
                duration: float = 30.0, config: HydroarmConfig | None = None,
                target: TargetPath | None = None,
                start_joints: Sequence[float] | None = None,
-               preview_horizon: float = 1.0) -> CircleRun:
+               preview_horizon: float | None = None) -> CircleRun:
     """Run the Section 4.2 circle task (eqs 36-37) kinematically with `method`.
 
     Planner, circle, start joints and step come from `config` (default the model's), its
     `planner` section; `params` default to the config's resolution gains and hydraulics.
     `target` (any object with `point(t)`, e.g. a held-out path of `experiments.tasks`) and
-    `start_joints` [rad] replace the config's circle and start pose.
+    `start_joints` [rad] replace the config's circle and start pose. A method that looks ahead
+    (`preview`) gets the eq 37 endpoint path predicted `preview_horizon` seconds ahead (default:
+    the whole horizon of its settings; 0: no preview, the method is then `optimal`).
     """
     cfg = config if config is not None else model.config
     dt = cfg.planner.control_period
@@ -125,7 +127,9 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
     circle: TargetPath = target if target is not None else CircleTarget.from_config(cfg.planner)
     planner = PotentialFieldPlanner.from_config(cfg.planner)
     resolver = Resolver(model, method, p)
-    preview_steps = int(math.ceil(preview_horizon / dt))
+    if preview_horizon is None:  # what the method needs: its whole horizon
+        preview_horizon = preview_reach(model, dt)
+    preview_steps = int(math.ceil(preview_horizon / dt - 1e-9))
 
     n = model.n
     q = np.empty((steps + 1, n))
@@ -146,7 +150,7 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
         points[k] = circle.point(float(t[k]))
         xdot[k] = planner.velocity(points[k], pos[k])
         ahead = None
-        if resolver.uses_preview:  # the circle's future is known: eq 37 rolled forward
+        if resolver.uses_preview and preview_steps > 0:  # the target's future: eq 37 ahead
             times = dt * np.arange(1, preview_steps + 1)
             ahead = Preview(times=times, positions=planner.predict(
                 path_points(circle, t[k] + times - dt), pos[k], dt))

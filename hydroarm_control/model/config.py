@@ -351,6 +351,21 @@ class OptimalConfig:
 
 
 @dataclass(frozen=True)
+class PreviewConfig:
+    """The `preview` method's receding-horizon QP (issue 17, docs/preview.md) in SI."""
+
+    knots: int  # H intervals after the first control step
+    knot_spacing: float  # h between knots [s]; the horizon is dt + H h
+    smoothness_weight: float  # rho of (rho/2)||q_dot_0 - q_dot_prev||^2 [s^2/rad^2]
+    terminal_weight: float  # extra weight of the last interval's flow [1]
+    path_weight: float  # mu on the path slack [1/m^2]
+    trust_region: float  # |dq| per knot per SQP step [rad]
+    step_weight: float  # proximal weight on dq [1/rad^2]
+    sqp_iterations: int  # QPs per control step (1: real-time iteration)
+    solver: str  # qpsolvers backend
+
+
+@dataclass(frozen=True)
 class HydroarmConfig:
     """Everything in `config/hydroarm.yaml`, validated and in SI."""
 
@@ -366,6 +381,7 @@ class HydroarmConfig:
     optimal: OptimalConfig
     safety: SafetyConfig
     source: str = field(default="", compare=False)
+    preview: PreviewConfig | None = None  # None: resolution.preview's built-in defaults
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -418,6 +434,7 @@ def parse_config(root: Section) -> HydroarmConfig:
         optimal=_parse_optimal(root.section("optimal")),
         safety=_parse_safety(root.section("safety")),
         source=root.source,
+        preview=_parse_preview(root.section("preview")) if root.has("preview") else None,
     )
 
 
@@ -573,6 +590,23 @@ def _parse_optimal(sec: Section) -> OptimalConfig:
         solver=sec.string("solver", choices=tuple(OPTIMAL_SOLVERS)),
         max_iterations=sec.integer("max_iterations", lo=1),
         smoothness_turn_rate=sec.number("smoothness_turn_rate_rad_s", 0.0, lo=0.0),
+    )
+
+
+PREVIEW_SOLVERS = ("piqp",)  # qpsolvers backends pinned in requirements.txt
+
+
+def _parse_preview(sec: Section) -> PreviewConfig:
+    return PreviewConfig(
+        knots=sec.integer("knots", lo=1, hi=200),
+        knot_spacing=sec.number("knot_spacing_s", lo=0.0, lo_open=True, hi=10.0),
+        smoothness_weight=sec.number("smoothness_weight_s2_rad2", lo=0.0),
+        terminal_weight=sec.number("terminal_weight", lo=0.0),
+        path_weight=sec.number("path_weight_1_m2", lo=0.0, lo_open=True),
+        trust_region=math.radians(sec.number("trust_region_deg", lo=0.0, lo_open=True, hi=90.0)),
+        step_weight=sec.number("step_weight_1_rad2", lo=0.0),
+        sqp_iterations=sec.integer("sqp_iterations", lo=1, hi=50),
+        solver=sec.string("solver", choices=PREVIEW_SOLVERS),
     )
 
 

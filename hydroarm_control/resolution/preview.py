@@ -40,9 +40,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.model.config import PreviewConfig
 from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionParams
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import near_limit
+from hydroarm_control.resolution.optimal import step_problem, turn_scaled_smoothness
 from hydroarm_control.resolution.paper import task_jacobian
 from hydroarm_control.resolution.registry import get_method, register
 
@@ -70,18 +72,47 @@ class Preview:
         return float(self.times[-1]) if self.times.shape[0] else 0.0
 
 
+def path_points(path: object, times: FloatArray) -> FloatArray:
+    """(K, 3) target points of `path` at `times` [s]: its vectorised `points(t)` where it has
+    one (the eq 36 circle), else `point(t)` at each time (any `experiments.tasks` path)."""
+    ts = np.asarray(times, dtype=float)
+    many = getattr(path, "points", None)
+    if callable(many):
+        return np.asarray(many(ts), dtype=float).reshape(ts.shape[0], 3)
+    one = getattr(path, "point")
+    return np.array([one(float(t)) for t in ts], dtype=float).reshape(ts.shape[0], 3)
+
+
 @dataclass(frozen=True)
 class PreviewSettings:
-    """The preview QP's knobs (config/hydroarm.yaml `preview:`), SI."""
+    """The preview QP's knobs (config/hydroarm.yaml `preview:`, docs/preview.md), SI."""
 
-    knots: int = 20  # H intervals
-    knot_spacing: float = 0.05  # h [s] between knots after the first step
+    knots: int = 20  # H intervals after the first step
+    knot_spacing: float = 0.15  # h [s] between knots after the first step
+    smoothness_weight: float = 118.0  # rho [s^2/rad^2] on q_dot_0 - q_dot_prev, optimal's
+    terminal_weight: float = 0.0  # extra weight of the last interval's flow
     path_weight: float = 1.0e6  # mu [1/m^2] on the path slack
-    terminal_weight: float = 4.0  # extra weight of the last interval's flow
     trust_region: float = math.radians(10.0)  # r [rad] on dq per knot
     step_weight: float = 10.0  # [1/rad^2] on dq: the SQP step's proximal term
-    regularisation: float = 1.0e-8  # eps on every variable (strict convexity)
+    sqp_iterations: int = 1  # QPs per control step (1: real-time iteration, re-linearised
+    # about the last answer shifted by one step)
     solver: str = "piqp"  # qpsolvers backend
+    regularisation: float = 1.0e-8  # eps on every variable (strict convexity)
+
+    @classmethod
+    def from_config(cls, cfg: PreviewConfig | None) -> PreviewSettings:
+        if cfg is None:
+            return cls()
+        return cls(knots=cfg.knots, knot_spacing=cfg.knot_spacing,
+                   smoothness_weight=cfg.smoothness_weight, terminal_weight=cfg.terminal_weight,
+                   path_weight=cfg.path_weight, trust_region=cfg.trust_region,
+                   step_weight=cfg.step_weight, sqp_iterations=cfg.sqp_iterations,
+                   solver=cfg.solver)
+
+    def horizon(self, dt: float) -> float:
+        """How far ahead [s] the preview must reach for the whole horizon: the knots are at
+        dt, dt + h, .., dt + (H - 1) h."""
+        return dt + (self.knots - 1) * self.knot_spacing
 
 
 @dataclass
@@ -92,6 +123,8 @@ class PreviewMemory:
     knot_q: FloatArray | None = None  # q_j of the last answer (H+1, n) [rad]
     solves: int = 0
     fallbacks: int = 0
+    rollouts: int = 0  # plans started afresh (no plan yet, or the arm left the last one)
+    failures: list[str] = field(default_factory=list)  # the last few QP failures, for logs
 
     def clear(self) -> None:
         self.knot_times = None
@@ -103,8 +136,12 @@ class PreviewMethod:
     """The registered `preview` method (module docstring)."""
 
     name: str = "preview"
-    settings: PreviewSettings = field(default_factory=PreviewSettings)
+    settings: PreviewSettings | None = None  # None: the model's config (`preview:` section)
     uses_preview: bool = True
+
+    def settings_for(self, model: ArmModel) -> PreviewSettings:
+        return self.settings if self.settings is not None else \
+            PreviewSettings.from_config(model.config.preview)
 
     def new_memory(self) -> PreviewMemory:
         return PreviewMemory()
@@ -118,25 +155,29 @@ class PreviewMethod:
 
     def solve_ahead(self, model: ArmModel, q: FloatArray, xdot: FloatArray,
                     params: ResolutionParams, previous: FloatArray | None,
-                    preview: Preview | None, memory: PreviewMemory) -> Resolution:
+                    preview: Preview | None, memory: PreviewMemory,
+                    limit_q: FloatArray | None = None) -> Resolution:
         start = time.perf_counter()
-        cfg = self.settings
+        cfg = self.settings_for(model)
         dt = params.dt
         speed = float(np.linalg.norm(xdot))
         if preview is None or preview.horizon < dt + cfg.knot_spacing or \
                 speed < params.idle_speed:
             memory.clear()
-            return self.solve(model, q, xdot, params, previous)
-        horizon = min(cfg.knots, int((preview.horizon - dt) / cfg.knot_spacing) + 1)
+            return self.solve(model, q, xdot, params, previous, limit_q)
+        horizon = min(cfg.knots, int((preview.horizon - dt) / cfg.knot_spacing + 1e-9) + 1)
         tau = np.concatenate([[0.0], dt + cfg.knot_spacing * np.arange(horizon)])
-        qbar = self._warm(model, q, tau, preview, memory)
+        qbar = self._warm(model, q, tau, preview, memory, cfg)
         try:
-            qdot, scale, knot_q = self._solve_qp(model, q, xdot, params, previous, preview,
-                                                 tau, qbar)
-        except _QPFailure:
+            for _ in range(max(1, cfg.sqp_iterations)):  # 1: real-time iteration
+                qdot, scale, knot_q = self._solve_qp(model, q, xdot, params, previous, preview,
+                                                     tau, qbar, cfg, limit_q)
+                qbar = knot_q
+        except _QPFailure as err:
             memory.clear()
             memory.fallbacks += 1
-            result = get_method("optimal").solve(model, q, xdot, params, previous)
+            memory.failures = (memory.failures + [str(err)])[-5:]
+            result = get_method("optimal").solve(model, q, xdot, params, previous, limit_q)
             return replace(result, method=self.name, fallback=True,
                            compute_time=time.perf_counter() - start)
         memory.knot_times, memory.knot_q = tau, knot_q
@@ -158,7 +199,7 @@ class PreviewMethod:
     # ---- the linearisation point ----------------------------------------------------------
 
     def _warm(self, model: ArmModel, q: FloatArray, tau: FloatArray, preview: Preview,
-              memory: PreviewMemory) -> FloatArray:
+              memory: PreviewMemory, cfg: PreviewSettings) -> FloatArray:
         """qbar_j: the last answer one step on, or a pseudo-inverse rollout along the path."""
         h = tau.shape[0]
         qbar = np.empty((h, model.n))
@@ -172,10 +213,11 @@ class PreviewMethod:
                 qbar[1:, c] = np.interp(t_new, old_t, old_q[:, c])
             beyond = t_new > old_t[-1]
             qbar[1:][beyond] = old_q[-1] + np.outer(t_new[beyond] - old_t[-1], last_v)
-            if float(np.max(np.abs(qbar[1] - q))) > 2.0 * self.settings.trust_region:
+            if float(np.max(np.abs(qbar[1] - q))) > 2.0 * cfg.trust_region:
                 memory.clear()  # the arm is not where the plan was: roll out afresh
-                return self._warm(model, q, tau, preview, memory)
+                return self._warm(model, q, tau, preview, memory, cfg)
         else:
+            memory.rollouts += 1
             targets = preview.at(tau[1:])
             for j in range(1, h):
                 jac = task_jacobian(model, qbar[j - 1])
@@ -187,8 +229,8 @@ class PreviewMethod:
 
     def _solve_qp(self, model: ArmModel, q: FloatArray, xdot: FloatArray,
                   params: ResolutionParams, previous: FloatArray | None, preview: Preview,
-                  tau: FloatArray, qbar: FloatArray) -> tuple[FloatArray, float, FloatArray]:
-        cfg = self.settings
+                  tau: FloatArray, qbar: FloatArray, cfg: PreviewSettings,
+                  limit_q: FloatArray | None = None) -> tuple[FloatArray, float, FloatArray]:
         opt = params.optimal if params.optimal is not None else model.config.optimal
         n, hh = model.n, tau.shape[0] - 1  # joints, intervals
         delta = np.diff(tau)
@@ -216,7 +258,10 @@ class PreviewMethod:
         # what the motion after it costs (knot 0 is the measured state, not a variable).
         c[o_dq:o_dq + (hh - 1) * n] = (weights[1:, None] * slope[1:]).ravel() / q_ref
         c[o_s] = -opt.scale_weight
-        rho = opt.smoothness_weight
+        jac0 = task_jacobian(model, q)
+        # optimal's turn-rate scaling of rho (resolution.optimal.turn_scaled_smoothness)
+        rho = turn_scaled_smoothness(cfg.smoothness_weight, xdot, jac0, previous, params.dt,
+                                     opt.smoothness_turn_rate)
         prev = np.zeros(n) if previous is None else previous
         c[o_up:o_up + n] -= rho * prev
         c[o_um:o_um + n] += rho * prev
@@ -230,6 +275,23 @@ class PreviewMethod:
         p_cols = np.concatenate([np.arange(nv), o_um + ar, o_up + ar])
         p_vals = np.concatenate([diag, np.full(2 * n, -rho)])
         hess = sp.csc_matrix((p_vals, (p_rows, p_cols)), shape=(nv, nv))
+        if rho > 0.0 and hh > 1:
+            # The same smoothness along the plan: (rho/2) dt/c_j ||u_j - u_(j-1)||^2, c_j the
+            # time between the interval centres, which is what the per-step term sums to over
+            # c_j at a constant acceleration. Without it the plan is rough and the step now, held
+            # to the previous command alone, lags the plan it belongs to.
+            jd = np.repeat(np.arange(1, hh), n)
+            idn = np.tile(ar, hh - 1)
+            rd = np.arange((hh - 1) * n)
+            cur, before = jd * n + idn, (jd - 1) * n + idn
+            d_mat = sp.csc_matrix((
+                np.concatenate([np.ones(rd.size), -np.ones(rd.size), -np.ones(rd.size),
+                                np.ones(rd.size)]),
+                (np.tile(rd, 4), np.concatenate([o_up + cur, o_um + cur, o_up + before,
+                                                 o_um + before]))), shape=(rd.size, nv))
+            centre = 0.5 * (delta[1:] + delta[:-1])
+            w_d = np.repeat(rho * delta[0] / centre, n)
+            hess = (hess + d_mat.T @ sp.diags(w_d) @ d_mat).tocsc()
 
         # Equalities: motion (hh n rows), the step now (3), the path ahead (3 (hh - 1)).
         jm = np.repeat(np.arange(hh), n)
@@ -240,7 +302,6 @@ class PreviewMethod:
         vals = [np.ones(hh * n), -delta[jm], delta[jm], -np.ones((hh - 1) * n)]
         rhs = [(qbar[:-1] - qbar[1:]).ravel()]
         r0 = hh * n
-        jac0 = task_jacobian(model, q)
         kk, ii = np.repeat(np.arange(3), n), np.tile(ar, 3)
         rows += [r0 + kk, r0 + kk, r0 + np.arange(3)]
         cols += [o_up + ii, o_um + ii, np.full(3, o_s)]
@@ -249,13 +310,15 @@ class PreviewMethod:
         r1 = r0 + 3
         targets = preview.at(tau[2:])
         jacs = [task_jacobian(model, qbar[j]) for j in range(2, hh + 1)]
-        gaps = targets - np.array([model.tool_position(qbar[j]) for j in range(2, hh + 1)])
+        gaps = targets - np.array([model.tool_position(qbar[j])
+                                   for j in range(2, hh + 1)]).reshape(hh - 1, 3)
         jp = np.repeat(np.arange(hh - 1), 3 * n)  # path row block j - 2
         kp = np.tile(np.repeat(np.arange(3), n), hh - 1)
         ip = np.tile(ar, 3 * (hh - 1))
         rows += [r1 + jp * 3 + kp, r1 + np.arange(3 * (hh - 1))]
         cols += [o_dq + (jp + 1) * n + ip, o_e + np.arange(3 * (hh - 1))]
-        vals += [np.concatenate([jc.ravel() for jc in jacs]), -np.ones(3 * (hh - 1))]
+        vals += [np.concatenate([jc.ravel() for jc in jacs] + [np.empty(0)]),
+                 -np.ones(3 * (hh - 1))]
         rhs.append(gaps.ravel())
         a_eq = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                              shape=(r1 + 3 * (hh - 1), nv))
@@ -280,9 +343,17 @@ class PreviewMethod:
         ub[o_dq:o_s] = dq_hi.ravel()
         lb[o_s], ub[o_s] = 0.0, 1.0
         lb[o_e:], ub[o_e:] = -10.0, 10.0
-        # The step now also keeps q + q_dot dt inside the limits, as `optimal`'s does.
-        ub[o_up:o_up + n] = np.maximum(np.minimum(vmax, (hi_q - q) / delta[0]), 0.0)
-        ub[o_um:o_um + n] = np.maximum(np.minimum(vmax, (q - lo_q) / delta[0]), 0.0)
+        # The step now has exactly `optimal`'s boxes (optimal.step_problem): speed, the
+        # braking-consistent position limits at limit_q and, with limit handling (issue 11),
+        # valve flow and the acceleration limits from the previous command. lo <= u+ - u- <= hi
+        # as bounds on the split (a box that excludes 0 fixes the direction; both directions
+        # cost flow, so nothing is lost).
+        box = step_problem(model, q, xdot, params, previous, jacobian=jac0, limit_q=limit_q)
+        lo_v, hi_v = box.lower, box.upper
+        lb[o_up:o_up + n] = np.maximum(lo_v, 0.0)
+        ub[o_up:o_up + n] = np.maximum(hi_v, 0.0)
+        lb[o_um:o_um + n] = np.maximum(-hi_v, 0.0)
+        ub[o_um:o_um + n] = np.maximum(-lo_v, 0.0)
 
         if _qpsolvers is None:
             raise _QPFailure("qpsolvers is not installed")
@@ -299,6 +370,11 @@ class PreviewMethod:
         knot_q[1:] += x[o_dq:o_s].reshape(hh, n)
         knot_q[1] = q + qdot * delta[0]
         return qdot, scale, knot_q
+
+
+def preview_reach(model: ArmModel, dt: float) -> float:
+    """How far ahead [s] a preview for the model's `preview` settings must reach."""
+    return PreviewSettings.from_config(model.config.preview).horizon(dt)
 
 
 class _QPFailure(Exception):
