@@ -289,14 +289,62 @@ def cmd_openloop(arm: ArmModel, judge: Judge, args: argparse.Namespace) -> None:
                        mem.knot_q)
 
 
+def cmd_heldout(arm: ArmModel, judge: Judge | None, args: argparse.Namespace) -> None:
+    """The held-out suite kinematically (its free supply), nothing tuned on it: each method's
+    mean flow over the task's window and its share of the whole-task cut along the
+    pseudo-inverse's path over that window (an open path: both ends free)."""
+    from hydroarm_control.experiments.tasks import load_suite
+    suite = load_suite()
+    cfg = arm.config.with_hydraulics(q_max=suite.free_q_max, q_f=suite.free_q_f)
+    model = ArmModel(cfg)
+    dt = cfg.planner.control_period
+    kin = FlowKinematics.of(model)
+    settings = OptimumSettings(q_leak=cfg.hydraulics.q_leak)
+    names = args.tasks.split(",") if args.tasks else [t.name for t in suite.tasks]
+    print(f"{'task':26s} {'method':16s} {'Q L/min':>8s} {'share':>7s} {'dev mm':>7s} "
+          f"{'dqd deg/s':>9s} {'margin':>7s}")
+    for name in names:
+        task = suite.task(name)
+        w0 = int(round(task.settle / dt))
+        w1 = int(round(task.duration / dt))
+        runs = {m: run_circle(model, m, duration=task.duration, target=task.path,
+                              start_joints=task.start_joints)
+                for m in ("pseudo_inverse", "optimal", "preview")}
+        pi = runs["pseudo_inverse"]
+        path = TaskPath(positions=pi.position[w0:w1 + 1].copy(), dt=dt,
+                        q_guess=pi.q[w0:w1 + 1].copy())
+        best = None
+        for g in (pi.q, runs["optimal"].q):
+            try:
+                o = min_mean_flow(kin, dataclasses.replace(path, q_guess=g[w0:w1 + 1].copy()),
+                                  settings)
+            except Exception as err:  # noqa: BLE001 - report and go on
+                print(f"  optimum from a start failed: {err}")
+                continue
+            if best is None or o.mean_flow < best.mean_flow:
+                best = o
+        q_pi = float(np.mean(pi.demand_flow[w0:w1]))
+        q_opt = best.mean_flow if best is not None else float("nan")
+        for m, r in runs.items():
+            q = float(np.mean(r.demand_flow[w0:w1]))
+            dev = float(np.max(np.linalg.norm(r.position[w0:w1 + 1] - path.positions, axis=1)))
+            rough = float(np.max(np.abs(np.diff(r.qdot[w0:w1], axis=0))))
+            print(f"{name:26s} {m:16s} {q / LPM:8.3f} "
+                  f"{(q_pi - q) / (q_pi - q_opt) * 100:6.1f}% {dev * 1e3:7.1f} "
+                  f"{math.degrees(rough):9.2f} {math.degrees(r.worst_limit_margin):7.2f}",
+                  flush=True)
+        print(f"{name:26s} {'whole-task opt.':16s} {q_opt / LPM:8.3f}", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser()
-    p.add_argument("what", choices=["sweep", "nlp", "openloop"])
+    p.add_argument("what", choices=["sweep", "nlp", "openloop", "heldout"])
     p.add_argument("--nlp", default="100:0", help="steps:terminal_weight,...")
     p.add_argument("--start", type=float, default=3.0, help="rh_nlp: optimal before this [s]")
     p.add_argument("--grid", default="1:0.05,5:0.05,10:0.05,20:0.05,20:0.1")
     p.add_argument("--no-baselines", action="store_true")
     p.add_argument("--rho", type=float)
+    p.add_argument("--tasks", default="", help="heldout: task names (default: all)")
     p.add_argument("--path-weight", type=float, default=1e6)
     p.add_argument("--step-weight", type=float, default=10.0)
     p.add_argument("--terminal-weight", type=float, default=4.0)
@@ -307,8 +355,8 @@ def main(argv: list[str] | None = None) -> int:
     global RHO
     RHO = args.rho
     arm = ArmModel.from_config()
-    judge = Judge(arm)
-    {"sweep": cmd_sweep, "nlp": cmd_nlp, "openloop": cmd_openloop}[args.what](arm, judge, args)
+    judge = Judge(arm) if args.what != "heldout" else None
+    {"sweep": cmd_sweep, "nlp": cmd_nlp, "openloop": cmd_openloop, "heldout": cmd_heldout}[args.what](arm, judge, args)
     return 0
 
 
