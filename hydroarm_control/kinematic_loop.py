@@ -151,7 +151,7 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
         xdot[k] = planner.velocity(points[k], pos[k])
         ahead = None
         if resolver.uses_preview and preview_steps > 0:  # the target's future: eq 37 ahead
-            times = dt * np.arange(1, preview_steps + 1)
+            times = np.asarray(dt * np.arange(1, preview_steps + 1), dtype=np.float64)
             ahead = Preview(times=times, positions=planner.predict(
                 path_points(circle, t[k] + times - dt), pos[k], dt))
         res = resolver.step(q[k], xdot[k], preview=ahead)

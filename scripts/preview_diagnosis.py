@@ -7,9 +7,12 @@ whole-task achievable cut (Q_PI - Q) / (Q_PI - Q_opt), Q_opt the whole-task opti
 pseudo-inverse's lap (hydroarm_control.optimum, IPOPT).
 
     python scripts/preview_diagnosis.py sweep          # SQP preview: knots x spacing
-    python scripts/preview_diagnosis.py iterations     # 1 vs several SQP iterations per step
+    python scripts/preview_diagnosis.py sweep --grid 20:0.05:3   # 3 SQP iterations per step
     python scripts/preview_diagnosis.py nlp            # closed-loop receding horizon by IPOPT
-    python scripts/preview_diagnosis.py terminal       # terminal cost towards the lap optimum
+    python scripts/preview_diagnosis.py nlp --nlp 100:10  # ... with a terminal cost to the optimum
+    python scripts/preview_diagnosis.py openloop       # converged QP plan vs the horizon NLP
+    python scripts/preview_diagnosis.py heldout        # the held-out suite (nothing tuned there)
+    python scripts/preview_diagnosis.py final          # the shipped settings, and ablated
 """
 
 from __future__ import annotations
@@ -336,9 +339,18 @@ def cmd_heldout(arm: ArmModel, judge: Judge | None, args: argparse.Namespace) ->
         print(f"{name:26s} {'whole-task opt.':16s} {q_opt / LPM:8.3f}", flush=True)
 
 
+def cmd_final(arm: ArmModel, judge: Judge, args: argparse.Namespace) -> None:
+    """The shipped settings (config/hydroarm.yaml preview:) against optimal, and ablated."""
+    print(judge.header())
+    for m in ("pseudo_inverse", "optimal", "preview"):
+        print(judge.row(m, run_circle(arm, m, duration=duration(arm))), flush=True)
+    print(judge.row("preview, preview ablated (horizon 0)",
+                    run_circle(arm, "preview", duration=duration(arm), preview_horizon=0.0)))
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser()
-    p.add_argument("what", choices=["sweep", "nlp", "openloop", "heldout"])
+    p.add_argument("what", choices=["sweep", "nlp", "openloop", "heldout", "final"])
     p.add_argument("--nlp", default="100:0", help="steps:terminal_weight,...")
     p.add_argument("--start", type=float, default=3.0, help="rh_nlp: optimal before this [s]")
     p.add_argument("--grid", default="1:0.05,5:0.05,10:0.05,20:0.05,20:0.1")
@@ -347,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tasks", default="", help="heldout: task names (default: all)")
     p.add_argument("--path-weight", type=float, default=1e6)
     p.add_argument("--step-weight", type=float, default=10.0)
-    p.add_argument("--terminal-weight", type=float, default=4.0)
+    p.add_argument("--terminal-weight", type=float, default=0.0)
     args = p.parse_args(argv)
     args.grid = [(int(g.split(":")[0]), float(g.split(":")[1]),
                   int(g.split(":")[2]) if g.count(":") > 1 else 1) for g in args.grid.split(",")]
@@ -356,7 +368,9 @@ def main(argv: list[str] | None = None) -> int:
     RHO = args.rho
     arm = ArmModel.from_config()
     judge = Judge(arm) if args.what != "heldout" else None
-    {"sweep": cmd_sweep, "nlp": cmd_nlp, "openloop": cmd_openloop, "heldout": cmd_heldout}[args.what](arm, judge, args)
+    commands = {"sweep": cmd_sweep, "nlp": cmd_nlp, "openloop": cmd_openloop,
+                "heldout": cmd_heldout, "final": cmd_final}
+    commands[args.what](arm, judge, args)  # type: ignore[arg-type]
     return 0
 
 

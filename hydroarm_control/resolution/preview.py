@@ -35,8 +35,10 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
+import qpsolvers as _qpsolvers  # the QP boundary, as optimal (requirements.txt)
 import scipy.sparse as sp
 
 from hydroarm_control.model.arm import ArmModel
@@ -47,11 +49,6 @@ from hydroarm_control.resolution.joint_limits import near_limit
 from hydroarm_control.resolution.optimal import step_problem, turn_scaled_smoothness
 from hydroarm_control.resolution.paper import task_jacobian
 from hydroarm_control.resolution.registry import get_method, register
-
-try:
-    import qpsolvers as _qpsolvers
-except ImportError:  # pragma: no cover - only on a broken install; every step falls back
-    _qpsolvers = None
 
 
 @dataclass(frozen=True)
@@ -72,15 +69,20 @@ class Preview:
         return float(self.times[-1]) if self.times.shape[0] else 0.0
 
 
-def path_points(path: object, times: FloatArray) -> FloatArray:
+class PointPath(Protocol):
+    """A target path: `point(t)` [m] at algorithm time t [s] (`experiments.tasks.TargetPath`)."""
+
+    def point(self, t: float) -> FloatArray: ...
+
+
+def path_points(path: PointPath, times: FloatArray) -> FloatArray:
     """(K, 3) target points of `path` at `times` [s]: its vectorised `points(t)` where it has
     one (the eq 36 circle), else `point(t)` at each time (any `experiments.tasks` path)."""
     ts = np.asarray(times, dtype=float)
     many = getattr(path, "points", None)
     if callable(many):
         return np.asarray(many(ts), dtype=float).reshape(ts.shape[0], 3)
-    one = getattr(path, "point")
-    return np.array([one(float(t)) for t in ts], dtype=float).reshape(ts.shape[0], 3)
+    return np.array([path.point(float(t)) for t in ts], dtype=float).reshape(ts.shape[0], 3)
 
 
 @dataclass(frozen=True)
@@ -170,8 +172,8 @@ class PreviewMethod:
         qbar = self._warm(model, q, tau, preview, memory, cfg)
         try:
             for _ in range(max(1, cfg.sqp_iterations)):  # 1: real-time iteration
-                qdot, scale, knot_q = self._solve_qp(model, q, xdot, params, previous, preview,
-                                                     tau, qbar, cfg, limit_q)
+                qdot, scale, knot_q, at_bound = self._solve_qp(
+                    model, q, xdot, params, previous, preview, tau, qbar, cfg, limit_q)
                 qbar = knot_q
         except _QPFailure as err:
             memory.clear()
@@ -188,13 +190,14 @@ class PreviewMethod:
                                             @ xdot).sum()) + params.q_leak
         return Resolution(
             method=self.name, qdot=qdot, joint_flows=flows, demand_flow_before=reference,
-            demand_flow_after=float(flows.sum()) + params.q_leak, k_n=scale, scale=scale,
+            demand_flow_after=float(flows.sum()) + params.q_leak, flow_scale=scale, scale=scale,
             saturated=reference > params.q_max,
             manipulability=float(math.sqrt(max(0.0, np.linalg.det(
                 task_jacobian(model, q) @ task_jacobian(model, q).T)))),
             damped=False,
             near_limit=near_limit(q, model.lower, model.upper, params.near_limit_fraction),
-            compute_time=time.perf_counter() - start)
+            compute_time=time.perf_counter() - start,
+            limit_active=at_bound, task_scale=scale, limit_handling=params.limit_handling)
 
     # ---- the linearisation point ----------------------------------------------------------
 
@@ -230,7 +233,8 @@ class PreviewMethod:
     def _solve_qp(self, model: ArmModel, q: FloatArray, xdot: FloatArray,
                   params: ResolutionParams, previous: FloatArray | None, preview: Preview,
                   tau: FloatArray, qbar: FloatArray, cfg: PreviewSettings,
-                  limit_q: FloatArray | None = None) -> tuple[FloatArray, float, FloatArray]:
+                  limit_q: FloatArray | None = None
+                  ) -> tuple[FloatArray, float, FloatArray, bool]:
         opt = params.optimal if params.optimal is not None else model.config.optimal
         n, hh = model.n, tau.shape[0] - 1  # joints, intervals
         delta = np.diff(tau)
@@ -355,8 +359,6 @@ class PreviewMethod:
         lb[o_um:o_um + n] = np.maximum(-hi_v, 0.0)
         ub[o_um:o_um + n] = np.maximum(-lo_v, 0.0)
 
-        if _qpsolvers is None:
-            raise _QPFailure("qpsolvers is not installed")
         try:
             x = _qpsolvers.solve_qp(hess, c, g_ineq, h_ineq, a_eq, b_eq, lb, ub,
                                     solver=cfg.solver)
@@ -369,7 +371,9 @@ class PreviewMethod:
         knot_q = qbar.copy()
         knot_q[1:] += x[o_dq:o_s].reshape(hh, n)
         knot_q[1] = q + qdot * delta[0]
-        return qdot, scale, knot_q
+        # a joint on its box: the limits shape this step (as optimal's `limit_active`)
+        at_bound = bool(np.any(qdot >= hi_v - 1e-9) or np.any(qdot <= lo_v + 1e-9))
+        return qdot, scale, knot_q, at_bound
 
 
 def preview_reach(model: ArmModel, dt: float) -> float:
