@@ -158,7 +158,7 @@ def test_foresight_gain_on_the_circle_and_its_ablation(arm: ArmModel) -> None:
     ablated = run_circle(arm, "preview", duration=10.0, preview_horizon=0.0)
     q_opt = float(np.mean(opt.demand_flow[window]))
     q_pv = float(np.mean(pv.demand_flow[window]))
-    assert q_pv < 0.92 * q_opt  # measured: 12.5 % less (docs/preview.md)
+    assert q_pv < 0.92 * q_opt  # measured: 12.1 % less (docs/preview.md)
     # not by leaving the path or slowing down: the pseudo-inverse's path and speed
     pi = run_circle(arm, "pseudo_inverse", duration=10.0)
     dev = np.linalg.norm(pv.position[500:996] - pi.position[500:996], axis=1)
