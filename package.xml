@@ -35,7 +35,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>  <!-- pip: rosbags -->
   <exec_depend>casadi-pip</exec_depend>  <!-- pip: casadi -->
-  <!-- pip only (no rosdep key in rosdistro): mcap, daqp, qpsolvers. Install them with
+  <!-- pip only (no rosdep key in rosdistro): mcap, daqp, qpsolvers, piqp. Install them with
        `pip install -r requirements.txt` (or `pip install .`), as for a PyPI-only setup. -->
 
   <test_depend>python3-pytest</test_depend>
