@@ -18,7 +18,8 @@
 #   description  the descriptor's text (`ros2 param describe`) and the table's meaning
 #   doc          more text for the docs table only
 #   range_doc    the docs table's range column, where the generated one says too little
-# `shared` holds parameters several nodes declare; a node lists them as {shared: <name>}. The
+# `shared` holds parameters several nodes declare; a node lists them as {shared: <name>} (and
+# wait_for_observers, which control_chain declares beside its planner node's own). The
 # docs show a shared parameter's text at its first node and "See <that node>." after it.
 
 shared:
@@ -41,6 +42,12 @@ shared:
     range: [0.0, 3600.0]
     description: "Under use_sim_time inputs stamped further than this [s] ahead of the node
       clock are rejected (docs/lockstep.md, recovery rule)."
+  wait_for_observers:
+    default: 0
+    range: [0, 1000]
+    description: "control_chain (on its planner node): hold the first answer until every
+      topic the chain publishes is matched to this many subscriptions (valve_command to one
+      more: its consumer); 0: off. The experiments set 1 (the recorder)."
 
 nodes:
   target_generator:

@@ -26,8 +26,11 @@ def chain_nodes(form: str) -> tuple[NodeSpec, ...]:
         return (NodeSpec("planner", SIM), NodeSpec("flow_optimizer", {**SIM, **OPTIMIZER}),
                 NodeSpec("valve_controller", SIM))
     if form == "composed":
-        return (NodeSpec("control_chain", {**SIM, **{f"flow_optimizer:{k}": v
-                                                      for k, v in OPTIMIZER.items()}}),)
+        # the recorder is matched to every output before the first answer (as in the
+        # experiments: hydroarm_control.experiments.graph.OBSERVERS)
+        return (NodeSpec("control_chain", {**SIM, "planner:wait_for_observers": 1,
+                                           **{f"flow_optimizer:{k}": v
+                                              for k, v in OPTIMIZER.items()}}),)
     raise ValueError(form)
 
 

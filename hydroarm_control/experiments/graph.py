@@ -31,19 +31,17 @@ COMPOSED_NODES = ("planner", "flow_optimizer", "valve_controller")
 SEPARATE_RUN = ("section_4_2", "pseudo_inverse")
 
 
-COMPOSED_BY_DEFAULT = False
+# Observers control_chain waits for before its first answer (`wait_for_observers`): the
+# recorder. Without it a composed run, about 3x real time, outran the recorder's matching of
+# control_chain's publishers (2.7 s late: the last 104 of a quick run's 921 valve commands).
+OBSERVERS = 1
+COMPOSED_BY_DEFAULT = True  # False: every run on the separate node processes
 
 
 def chain_form(protocol: Protocol, run: RunSpec) -> str:
-    """The chain form of a run: "separate" for every run for now.
-
-    The composed chain makes a lock-step run about 3x faster than real time, and then the
-    recorder's subscriptions are matched to control_chain's publishers too late: on a quiet
-    machine a 9.2 s quick run recorded only the last 104 of 921 valve commands (the plant only
-    waits for its own joint_states subscribers). Until the plant (or the chain) waits for the
-    recorder to be matched to every publisher, the experiments use the separate nodes, whose
-    start-up is slow enough. `launch_plan(..., form="composed")` still runs the composed form.
-    """
+    """The chain form of a run: "composed" (one control_chain process), but "separate" for
+    `SEPARATE_RUN` (the cross-check), or for every run with COMPOSED_BY_DEFAULT off.
+    `launch_plan(..., form=...)` runs either form for any run."""
     if not COMPOSED_BY_DEFAULT:
         return "separate"
     return "separate" if (protocol.base_name, run.name) == SEPARATE_RUN else "composed"
@@ -116,8 +114,9 @@ def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
 
 def composed_parameters(params: dict[str, dict[str, ParamValue]]) -> dict[str, ParamValue]:
     """control_chain's command-line parameters: use_sim_time for all three nodes, the rest
-    addressed to its node (`node:name`)."""
-    out: dict[str, ParamValue] = {}
+    addressed to its node (`node:name`), and control_chain's own on its planner node: hold the
+    first answer until the recorder is matched to every output (`wait_for_observers`)."""
+    out: dict[str, ParamValue] = {"planner:wait_for_observers": OBSERVERS}
     for node in COMPOSED_NODES:
         for key, value in params[node].items():
             if key == "use_sim_time":

@@ -24,6 +24,17 @@ Node-specific parameters take the node's name on the command line (`-p planner:k
 a parameter file with one section per node; global ones (`-p use_sim_time:=true`) reach all
 three.
 
+Observers (`wait_for_observers`, N, default 0 = off; on the planner node, `-p
+wait_for_observers:=1`): the first answer (the first valve command and the step's other
+outputs) is held until every topic this process publishes is matched to N subscriptions, and
+valve_command to one more, its consumer (the plant or hardware_bridge; not counted with
+`--bridge`, whose valves go out by a direct call). A subscription matched after a message went
+out never gets it (volatile QoS), and in lock-step the composed chain runs so fast that a
+recorder whose discovery of this process ends late misses the start of the run; the plant does
+not step until the chain answers, so holding the first answer loses nothing. The experiments
+set N = 1 (the recorder). Polled every 10 ms of wall time; said on stderr after 3 s of waiting,
+with the topics still short.
+
 Deadline: each valve command's latency (from the joint state's arrival in the process, and in
 real time also from its stamp by the node clock, whichever is later) is checked against the
 control period; one later than the period counts as a deadline miss on valve_controller's
@@ -47,15 +58,21 @@ from sensor_msgs.msg import JointState
 
 from hydroarm_base.errors import InputRejected
 from hydroarm_control.chain.composed import ComposedChain
+from hydroarm_control.chain.controller_core import ControllerOutput
+from hydroarm_control.chain.optimizer_core import OptimizerOutput
 from hydroarm_control.chain.planner_core import PlannerOutput
 from hydroarm_control.nodes.common import (
     JointStateReceipt,
+    declare_parameters,
     log_events,
     receive,
     ros_now_ns,
     run_node,
+    steady_now,
+    steady_timer,
 )
 from hydroarm_control.nodes.flow_optimizer import FlowOptimizerNode
+from hydroarm_control.nodes.parameters import ParamSpec, load_schema
 from hydroarm_control.nodes.planner import PlannerNode
 from hydroarm_control.nodes.valve_controller import ValveControllerNode
 from hydroarm_msgs_py import topics
@@ -74,6 +91,61 @@ _HANDOFF = {
     "flow_optimizer": (topics.JOINT_STATES.name, topics.EE_VELOCITY_CMD.name),
     "valve_controller": (topics.JOINT_STATES.name, topics.JOINT_SETPOINT.name),
 }
+
+
+OBSERVER_CHECK_S = 0.01  # [s] wall time between checks while the first answer is held
+OBSERVER_WARN_S = 3.0  # [s] held this long: say which topics still lack observers
+OBSERVER_WARN_REPEAT_S = 30.0  # [s] and again this often
+OBSERVER_ACK_S = 0.5  # [s] at close: wait this long for the observers to acknowledge
+_NOT_OBSERVED = ("/parameter_events",)  # rclpy's own publisher: nobody records it
+
+
+def chain_parameter_specs() -> list[ParamSpec]:
+    """control_chain's own parameters (config/parameters.yaml, `shared`), declared on its
+    planner node beside the planner's."""
+    return [load_schema().shared_spec("wait_for_observers")]
+
+
+class ObserverGate:
+    """Holds the chain's first answer until its observers are matched (`wait_for_observers`).
+
+    `needs` gives, at each check, (publisher, subscriptions needed) for every publisher of the
+    process; `ready` compares them with the publishers' matched subscriptions
+    (`get_subscription_count`). Once open it stays open: only the first answer waits.
+    """
+
+    def __init__(self, observers: int) -> None:
+        self.observers = observers
+        self.open = observers <= 0
+        self.held: tuple[Any, ...] | None = None  # the withheld answer
+        self.since: float | None = None  # wall time the first answer was held [s]
+        self._next_warning = OBSERVER_WARN_S
+
+    @staticmethod
+    def short(needs: Sequence[tuple[Any, int]]) -> list[str]:
+        """`topic matched/needed` for every publisher still short of its subscriptions."""
+        out = []
+        for pub, need in needs:
+            got = pub.get_subscription_count()
+            if got < need:
+                out.append(f"{pub.topic_name} {got}/{need}")
+        return out
+
+    def hold(self, answer: tuple[Any, ...], now_s: float) -> None:
+        self.held = answer
+        if self.since is None:
+            self.since = now_s
+
+    def warning(self, short: Sequence[str], now_s: float) -> str | None:
+        """The line to say while held (after OBSERVER_WARN_S, then every
+        OBSERVER_WARN_REPEAT_S), or None."""
+        waited = now_s - (self.since if self.since is not None else now_s)
+        if waited < self._next_warning:
+            return None
+        self._next_warning = waited + OBSERVER_WARN_REPEAT_S
+        return (f"control_chain: first answer held {waited:.0f} s for wait_for_observers="
+                f"{self.observers}; not yet matched: {', '.join(short)} (is the recorder "
+                "running in this namespace and ROS_DOMAIN_ID?)")
 
 
 class _Composed:
@@ -272,6 +344,10 @@ class ControlChainNode(_Composed, PlannerNode):
         self.messages = _Messages(self.names, self.frame_id)
         self._arrived_ns: dict[int, int] = {}  # joint-state stamp -> arrival (perf counter)
         self._now: int | None = None  # the node clock read at this callback's start
+        own = declare_parameters(self, chain_parameter_specs())
+        self.observers = ObserverGate(own["wait_for_observers"])
+        self.observer_timer = steady_timer(self, OBSERVER_CHECK_S, self._on_observer_check)
+        self.observer_timer.cancel()
         self.get_logger().info("control_chain: planner, flow_optimizer and valve_controller "
                                "in one process, handing off by direct calls")
 
@@ -321,6 +397,47 @@ class ControlChainNode(_Composed, PlannerNode):
         """The planner's output: down the chain, valve command out first, then the rest."""
         now = self._now if self._now is not None else ros_now_ns(self)
         opt, ctl = self.chain.hand_off(out, now)
+        gate = self.observers
+        if not gate.open and (gate.held is not None or gate.short(self.observer_needs())):
+            # Held for the observers (a re-sent step 0 replaces it: the same answer, from the
+            # cores' caches). Not a deadline miss: it waits on purpose.
+            self._arrived_ns.pop(out.command.stamp_ns, None)
+            self.wait_timer.cancel()
+            gate.hold((out, opt, ctl), steady_now())
+            self.observer_timer.reset()
+            return
+        gate.open = True
+        self._emit(out, opt, ctl)
+
+    def observer_needs(self) -> list[tuple[Any, int]]:
+        """(publisher, subscriptions needed) for every topic this process publishes."""
+        n = self.observers.observers
+        valve = self.controller_node.pub
+        return [(pub, n + 1 if pub is valve and self.valve_sink is None else n)
+                for node in (self, *self.companions) for pub in node.publishers
+                if pub.topic_name not in _NOT_OBSERVED]
+
+    def _on_observer_check(self) -> None:
+        gate = self.observers
+        short = gate.short(self.observer_needs())
+        now = steady_now()
+        if short:
+            line = gate.warning(short, now)
+            if line is not None:
+                self.get_logger().warning(line)
+            return
+        self.observer_timer.cancel()
+        gate.open = True
+        held, gate.held = gate.held, None
+        waited = now - (gate.since if gate.since is not None else now)
+        self.get_logger().info(f"control_chain: every output matched to its "
+                               f"{gate.observers} observer(s) after holding the first answer "
+                               f"{waited:.2f} s")
+        if held is not None:
+            self._emit(*held)
+
+    def _emit(self, out: PlannerOutput, opt: OptimizerOutput | None,
+              ctl: ControllerOutput | None) -> None:
         if ctl is not None:
             if self.valve_sink is not None:  # the composed bridge: UDP out before anything
                 self.valve_sink(ctl.command)
@@ -357,6 +474,13 @@ class ControlChainNode(_Composed, PlannerNode):
         if bridge is not None:  # stop the UDP thread before the chain goes
             bridge.close()
         self.gc.close()
+        if self.observers.observers > 0 and self.context.ok():
+            # the observers (a recorder) get the last steps too, as sim_plant's close does
+            from rclpy.duration import Duration
+
+            deadline = steady_now() + OBSERVER_ACK_S
+            for pub, _ in self.observer_needs():
+                pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - steady_now())))
 
 
 # ---- the hardware bridge in the chain's process ---------------------------------------------

@@ -67,6 +67,7 @@ def test_the_run_parameters_carry_the_protocol(tmp_path: Path) -> None:
 
 def test_the_chain_is_composed_but_for_one_cross_check_run(tmp_path: Path) -> None:
     from hydroarm_control.experiments.graph import COMPOSED, COMPOSED_NODES, chain_form
+    from hydroarm_control.nodes.control_chain import chain_parameter_specs
 
     forms = {}
     for protocol in load_protocols() + load_protocols(quick=True):
@@ -86,7 +87,11 @@ def test_the_chain_is_composed_but_for_one_cross_check_run(tmp_path: Path) -> No
             # every composed parameter is addressed to a node that declares it, with the
             # value the separate node would get
             separate = node_parameters(protocol, run, tmp_path / "bag")
-            for key, value in plan.nodes[2].parameters.items():
+            composed = dict(plan.nodes[2].parameters)
+            # control_chain's own: the first answer waits for the recorder (one observer)
+            assert composed.pop("planner:wait_for_observers") == 1
+            assert "wait_for_observers" in {s.name for s in chain_parameter_specs()}
+            for key, value in composed.items():
                 if key == "use_sim_time":
                     continue
                 node, name = key.split(":")
@@ -94,11 +99,9 @@ def test_the_chain_is_composed_but_for_one_cross_check_run(tmp_path: Path) -> No
                 assert separate[node][name] == value
     from hydroarm_control.experiments import graph
 
-    if graph.COMPOSED_BY_DEFAULT:
-        assert sorted(k for k, f in forms.items() if f == "separate") == [
-            ("section_4_2", "pseudo_inverse"), ("section_4_2_quick", "pseudo_inverse")]
-    else:  # the recorder-matching race of the composed form (graph.chain_form)
-        assert set(forms.values()) == {"separate"}
+    assert graph.COMPOSED_BY_DEFAULT
+    assert sorted(k for k, f in forms.items() if f == "separate") == [
+        ("section_4_2", "pseudo_inverse"), ("section_4_2_quick", "pseudo_inverse")]
 
 
 def test_the_composed_form_is_still_planned_when_asked_for(tmp_path: Path) -> None:
