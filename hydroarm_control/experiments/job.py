@@ -94,7 +94,11 @@ def run_job(planned: Sequence[PlannedRun], *, jobs: int = 1,
         pr.bag_dir.parent.mkdir(parents=True, exist_ok=True)
         plan = launch_plan(pr.protocol, pr.run, pr.bag_dir, pr.log_dir, timeout=timeout)
         t0 = time.monotonic()
-        result: LaunchResult = launch(plan, domain_id=domain, bin_dir=bin_dir)
+        try:
+            result: LaunchResult = launch(plan, domain_id=domain, bin_dir=bin_dir)
+        finally:
+            with lock:
+                domains.release(domain)
         if not pr.bag_dir.exists():
             raise RunFailed(f"{pr.label}: the recorder left no bag at {pr.bag_dir}",
                             node="bag_recorder")

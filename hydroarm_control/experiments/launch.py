@@ -15,11 +15,13 @@ This module starts processes only; which parameters each node gets is `graph.py`
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -115,15 +117,28 @@ def check_executables(names: Sequence[str], bin_dir: Path) -> None:
 
 
 class DomainAllocator:
-    """Hands out ROS_DOMAIN_IDs in 1..100, a fresh one per run, avoiding the caller's own."""
+    """Hands out ROS_DOMAIN_IDs in 1..100, a fresh one per run, avoiding the caller's own and
+    those another job on this machine holds.
 
-    def __init__(self, seed: int | None = None, avoid: Sequence[int] = ()) -> None:
+    A run's domain is reserved machine-wide by an exclusive flock on `lock_dir`/<id>.lock
+    (default: the temp dir's hydroarm-ros-domains), held until `release` or until this process
+    ends: two jobs started at the same time (two developers, or CI next to one) otherwise
+    meet on one domain, and a chain that took the other run's stamps rejects its own plant's
+    step 0 as older ("stamp_past") for ever. Domains used by anything else than a job (a test
+    process, a shell) are not seen; the caller's own is avoided.
+    """
+
+    def __init__(self, seed: int | None = None, avoid: Sequence[int] = (),
+                 lock_dir: Path | None = None) -> None:
         base = seed if seed is not None else os.getpid() * 13
         self._next = base
         self._avoid = set(avoid)
         own = os.environ.get("ROS_DOMAIN_ID", "")
         if own.isdigit():
             self._avoid.add(int(own))
+        self._lock_dir = lock_dir if lock_dir is not None else \
+            Path(tempfile.gettempdir()) / "hydroarm-ros-domains"
+        self._held: dict[int, int] = {}  # domain -> file descriptor holding its lock
 
     def allocate(self) -> int:
         span = _DOMAIN_HI - _DOMAIN_LO + 1
@@ -132,8 +147,29 @@ class DomainAllocator:
             self._next += 1
             if domain not in self._avoid:
                 self._avoid.add(domain)
-                return domain
+                if self._reserve(domain):
+                    return domain
         raise RunFailed("no free ROS_DOMAIN_ID left in 1..100 for this job")
+
+    def release(self, domain: int) -> None:
+        """Let other jobs have `domain` again (this allocator never hands it out twice)."""
+        fd = self._held.pop(domain, None)
+        if fd is not None:
+            os.close(fd)  # closing drops the flock
+
+    def _reserve(self, domain: int) -> bool:
+        try:
+            self._lock_dir.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self._lock_dir / f"{domain}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError:
+            return True  # no lock directory (read-only temp): run unreserved, as before
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            return False  # another job's run is on it
+        self._held[domain] = fd
+        return True
 
 
 def run_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:

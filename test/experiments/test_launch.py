@@ -141,15 +141,29 @@ def test_parameters_are_written_as_ros_args_yaml() -> None:
         assert yaml.safe_load(format_param(text)) == text
 
 
-def test_domains_are_fresh_per_run_in_the_safe_range_and_avoid_our_own() -> None:
+def test_domains_are_fresh_per_run_in_the_safe_range_and_avoid_our_own(tmp_path: Path
+                                                                      ) -> None:
     own = int(os.environ["ROS_DOMAIN_ID"])  # set by test/conftest.py
     avoid = {1, 2, own}
-    alloc = DomainAllocator(seed=0, avoid=[1, 2])
+    alloc = DomainAllocator(seed=0, avoid=[1, 2], lock_dir=tmp_path)
     got = [alloc.allocate() for _ in range(100 - len(avoid))]
     assert len(set(got)) == len(got) and all(1 <= d <= 100 for d in got)
     assert not avoid & set(got)
     with pytest.raises(RunFailed):
         alloc.allocate()
+
+
+def test_a_domain_held_by_another_job_is_skipped_until_released(tmp_path: Path) -> None:
+    # two jobs on one machine with the same seed: the second never gets the first's domains
+    first = DomainAllocator(seed=5, lock_dir=tmp_path)
+    second = DomainAllocator(seed=5, lock_dir=tmp_path)
+    a = [first.allocate() for _ in range(3)]
+    b = [second.allocate() for _ in range(3)]
+    assert not set(a) & set(b)
+    for d in a:
+        first.release(d)
+    third = DomainAllocator(seed=5, lock_dir=tmp_path)  # released: free for a new job
+    assert third.allocate() == a[0]
 
 
 def test_run_environment_is_loopback_only() -> None:
