@@ -1,17 +1,20 @@
 """How fast the main job's runs go: composed chain vs the three-process chain, in the same run.
 
 Each run is the whole node graph in lock-step on sim time, so a run is bound by DDS round trips
-and Python callbacks, not by the plant. The benchmark makes the quick Section 4.3 runs (5 runs x
+and Python callbacks, not by the plant. The benchmark makes the quick Section 4.3 runs (6 runs x
 9.2 s sim time) with the chain as three node processes (the baseline, as before issue 14) and
 then composed in one `control_chain` process (what `make run` uses), both two runs at a time as
 the job runs them, and the composed form once more one run at a time. It prints per-run wall
 time (median, p99), the lock-step rate while stepping, the sim-time throughput, and the full
-job's projected wall time (8 runs x 40.5 s sim time plus start-up) for each, and for reference
-the same five runs through the in-process runner (no DDS at all). The optimal run's compute time
-per step inside the node (flow_estimate compute_time, from its bag) is reported per form.
+job's projected wall time (its 11 runs, 40.5 s sim time each, plus start-up) for each, and for
+reference the same runs through the in-process runner (no DDS at all). The optimal run's compute
+time per step inside the node (flow_estimate compute_time, from its bag) is reported per form.
 
-With HYDROARM_BENCH_FULL=1 it also times the whole `hydroarm-experiments` job (every run of
-both protocols, analysis and report, no plots) in both forms.
+With HYDROARM_BENCH_FULL=1 it also times the protocols part of `make run` in both forms,
+`hydroarm-experiments --no-suites --no-plots` (every node-graph run of both protocols, analysis
+and report), all runs separate (the baseline) and as `make run` makes them (composed but for
+the cross-check run); the held-out suite and the sensitivity study run in process, the same in
+both forms, and are left out.
 
     python -m bench experiments
 """
@@ -35,7 +38,6 @@ from hydroarm_control.experiments.graph import launch_plan
 from hydroarm_control.experiments.job import plan_job, run_job
 from hydroarm_control.experiments.protocol import load_protocols
 
-FULL_RUNS = 8
 BUDGET_S = 300.0
 SPEEDUP_GOAL = 3.0
 
@@ -108,21 +110,27 @@ def _inprocess(root: Path) -> float:
     return time.perf_counter() - start
 
 
-def _full_job(form: str, root: Path) -> float:
+def _full_job(form: str | None, root: Path) -> float:
+    """`hydroarm-experiments --no-suites --no-plots` with every run in `form` (None: the
+    forms `make run` uses)."""
+    from contextlib import nullcontext
+
     from hydroarm_control.experiments.cli import command
 
+    label = form or "default"
     start = time.perf_counter()
-    with chain_form(form):
-        rc = command(["--no-plots", "--bags-dir", str(root / f"full_{form}"),
-                      "--out", str(root / f"full_{form}" / "report.md")])
+    with chain_form(form) if form is not None else nullcontext():
+        rc = command(["--no-plots", "--no-suites", "--bags-dir", str(root / f"full_{label}"),
+                      "--out", str(root / f"full_{label}" / "report.md")])
     if rc != 0:
-        raise RuntimeError(f"hydroarm-experiments ({form}) failed with {rc}")
+        raise RuntimeError(f"hydroarm-experiments ({label}) failed with {rc}")
     return time.perf_counter() - start
 
 
 def main() -> int:
     full = load_protocols()
     full_sim = sum(p.sim_end * len(p.runs) for p in full)
+    full_runs = sum(len(p.runs) for p in full)
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
     results: dict[tuple[str, int], dict[str, object]] = {}
     with tempfile.TemporaryDirectory(prefix="bench_experiments_") as tmp:
@@ -141,15 +149,15 @@ def main() -> int:
                   + (f"; optimal compute time in the node median {opt[0]:.3f} ms, "  # type: ignore[index]
                      f"p99 {opt[1]:.3f} ms" if opt else ""))
         ip = _inprocess(Path(tmp))
-        print(f"in-process runner (no DDS, same 5 runs with bags): {ip:.1f} s")
+        print(f"in-process runner (no DDS, the same runs with bags): {ip:.1f} s")
         for (form, jobs), r in results.items():
             runs, stepping = r["runs"], r["stepping"]
             overhead = statistics.median([a - b for a, b in zip(runs, stepping, strict=True)])  # type: ignore[call-overload]
             rate = (r["sim"] / len(runs)) / statistics.median(stepping)  # type: ignore[operator, arg-type]
-            projected = FULL_RUNS * (overhead + full_sim / FULL_RUNS / rate) / jobs
+            projected = full_runs * (overhead + full_sim / full_runs / rate) / jobs
             r["projected"] = projected
             print(f"full job projected, {form} at jobs={jobs}: {projected:.0f} s + analysis "
-                  f"({FULL_RUNS} runs x {full_sim / FULL_RUNS:.1f} s sim, {overhead:.1f} s "
+                  f"({full_runs} runs x {full_sim / full_runs:.1f} s sim, {overhead:.1f} s "
                   f"start-up each; budget {BUDGET_S:.0f} s)")
         sep, comp = results[("separate", 2)], results[("composed", 2)]
         speed = float(sep["wall"]) / float(comp["wall"])  # type: ignore[arg-type]
@@ -161,12 +169,16 @@ def main() -> int:
         print(f"composed, two at a time vs one at a time: "
               f"{float(one['wall']) / float(two['wall']):.2f}x throughput")  # type: ignore[arg-type]
         if os.environ.get("HYDROARM_BENCH_FULL") == "1":
-            walls = {form: _full_job(form, Path(tmp)) for form in ("separate", "composed")}
-            ratio = walls["separate"] / walls["composed"]
-            print(f"whole hydroarm-experiments (no plots): three processes "
-                  f"{walls['separate']:.0f} s, control_chain {walls['composed']:.0f} s: "
-                  f"{ratio:.2f}x faster [goal >= {SPEEDUP_GOAL:g}x: "
-                  f"{'met' if ratio >= SPEEDUP_GOAL else 'NOT met'}]")
+            print(f"load average before the full jobs {os.getloadavg()[0]:.1f}")
+            walls = {form: _full_job(form, Path(tmp)) for form in ("separate", None)}
+            ratio = walls["separate"] / walls[None]
+            print(f"hydroarm-experiments --no-suites --no-plots (both protocols, {full_runs} "
+                  f"runs, analysis and report): three processes for every run "
+                  f"{walls['separate']:.0f} s, as make run makes them (control_chain, one "
+                  f"separate cross-check run) "
+                  f"{walls[None]:.0f} s: {ratio:.2f}x faster [goal >= {SPEEDUP_GOAL:g}x: "
+                  f"{'met' if ratio >= SPEEDUP_GOAL else 'NOT met'}]; load average now "
+                  f"{os.getloadavg()[0]:.1f}")
     return 0
 
 

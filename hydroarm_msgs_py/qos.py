@@ -5,9 +5,14 @@
                                 qos.profile(topics.JOINT_STATES))
 
 Classes:
-- "reliable": RELIABLE, KEEP_LAST depth 100, VOLATILE. Commands, setpoints and states: nothing
+- "reliable": RELIABLE, KEEP_LAST depth 1000, VOLATILE. Commands, setpoints and states: nothing
   is dropped on a loaded machine, so the bag recorder sees every step and the lock-step chain
-  (docs/lockstep.md) never waits on a lost message. Depth 100 is one second at 100 Hz.
+  (docs/lockstep.md) never waits on a lost message. A writer overwrites what a reader has not
+  acknowledged once it is `depth` messages ahead: depth 1000 is ten seconds at 100 Hz and more
+  than 3 s of a lock-step run at 3x real time (the composed chain), so a recorder starved of
+  CPU that long still gets every step (at depth 100 a recorder stopped for 2 s of a 20 s run
+  at 4.2x real time recorded 1210 of 2001 valve commands, at 1000 all of them:
+  test/nodes/test_control_chain_observers.py).
 - "sensor": rclpy's sensor-data profile (BEST_EFFORT, depth 5); only where a dropped sample is
   harmless (none of hydroarm's own topics use it today; kept for display-only streams).
 - "latched": RELIABLE, TRANSIENT_LOCAL, KEEP_LAST depth 1: a late subscriber still gets the last
@@ -30,7 +35,7 @@ from rclpy.qos import (
 
 from hydroarm_msgs_py.topics import QosClass, Topic
 
-RELIABLE_DEPTH = 100
+RELIABLE_DEPTH = 1000
 
 RELIABLE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -1,5 +1,10 @@
-"""control_chain's `wait_for_observers`: the first answer waits until a recorder is matched to
-every topic the chain publishes, so a composed lock-step run loses none of its messages.
+"""A composed lock-step run loses none of its messages to the recorder.
+
+- control_chain's `wait_for_observers`: the first answer waits until a recorder is matched to
+  every topic the chain publishes;
+- the reliable topics' depth (hydroarm_msgs_py/qos.py, 1000): a recorder starved of CPU for
+  2 s of a run at the composed chain's pace still gets every step (its publishers keep what it
+  has not acknowledged).
 
 The recorder is started deliberately late: only after the plant is already stepping (its
 joint_states matched by the chain, so it does not wait for the recorder) and 2 s more. With
@@ -12,6 +17,9 @@ matched, and the bag held none of the chain's outputs.
 
 from __future__ import annotations
 
+import os
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -69,3 +77,68 @@ def test_a_late_recorder_gets_every_step_of_the_composed_chain(tmp_path: Path) -
                              f"{sorted(set(grid) - set(got))[:5]}...")
     # one status per step (the optimizer's wall-clock idle timer may add some after the run)
     assert len(steps.get("/hydroarm/status", {})) >= STEPS
+
+
+def pid_with_argument(arg: str) -> int:
+    """The process whose command line holds `arg` (a path unique to this test)."""
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        for proc in Path("/proc").iterdir():
+            try:
+                if proc.name.isdigit() and arg.encode() in (proc / "cmdline").read_bytes():
+                    return int(proc.name)
+            except OSError:
+                continue
+        time.sleep(0.05)
+    raise LookupError(arg)
+
+
+def stalled_recorder_run(out: Path) -> Path:
+    """A 20 s run whose recorder is stopped (SIGSTOP) for 2 s once the plant is stepping: at the
+    composed chain's pace (>= 100 steps/s) that is more than a history of 100 steps. What the
+    transport dropped meanwhile is sent again when the recorder asks for it (on the writer's
+    next heartbeat, seconds later: the run goes on long enough for that)."""
+    log_dir = out / "logs"
+    nodes = (
+        NodeSpec("bag_recorder", {**SIM, "output": str(out / "bag")}),
+        NodeSpec("target_generator", {**SIM, "start_time_s": 0.3, "duration_s": 19.0}),
+        NodeSpec("control_chain", {**SIM, "planner:wait_for_observers": 1,
+                                   **{f"flow_optimizer:{k}": v for k, v in OPTIMIZER.items()}}),
+        NodeSpec("sim_plant", {**SIM, "duration_s": 20.0, "wait_for_subscribers": 2,
+                               "q_max_lpm": 17.0}),
+    )
+    recorder: list[int] = []
+
+    def stall() -> None:
+        err = log_dir / "sim_plant.err"
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline:
+            if err.exists() and "the chain answered" in err.read_text(errors="replace"):
+                break
+            time.sleep(0.02)
+        time.sleep(0.2)
+        os.kill(recorder[0], signal.SIGSTOP)
+        time.sleep(2.0)
+        os.kill(recorder[0], signal.SIGCONT)
+
+    def on_start(executable: str) -> None:
+        if executable == "bag_recorder":
+            recorder.append(pid_with_argument(f"output:={out / 'bag'}"))
+        if executable == "sim_plant":
+            threading.Thread(target=stall, daemon=True).start()
+
+    launch(LaunchPlan("stalled recorder", nodes, "sim_plant", "bag_recorder", log_dir, 300.0),
+           domain_id=int(quiet_domain_environment()["ROS_DOMAIN_ID"]), on_start=on_start)
+    return out / "bag"
+
+
+def test_a_recorder_stopped_for_2_s_misses_no_step(tmp_path: Path) -> None:
+    """Ablation (hydroarm_msgs_py.qos.RELIABLE_DEPTH 100, tried once): 1210 of 2001 valve
+    commands recorded (the run went 4.2x real time)."""
+    steps = bag_steps(stalled_recorder_run(tmp_path))
+    grid = [k * 10_000_000 for k in range(2001)]
+    for name in (*STAMPED, "joint_states", "hps_state", "hps_values", "chamber_pressures"):
+        topic = f"/hydroarm/{name}"
+        got = sorted(steps.get(topic, {}))
+        assert got == grid, (f"{topic}: {len(got)} of 2001 steps recorded, missing "
+                             f"{sorted(set(grid) - set(got))[:5]}...")
