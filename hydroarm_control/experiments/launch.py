@@ -19,6 +19,7 @@ import fcntl
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -122,10 +123,10 @@ class DomainAllocator:
 
     A run's domain is reserved machine-wide by an exclusive flock on `lock_dir`/<id>.lock
     (default: the temp dir's hydroarm-ros-domains), held until `release` or until this process
-    ends: two jobs started at the same time (two developers, or CI next to one) otherwise
-    meet on one domain, and a chain that took the other run's stamps rejects its own plant's
-    step 0 as older ("stamp_past") for ever. Domains used by anything else than a job (a test
-    process, a shell) are not seen; the caller's own is avoided.
+    ends, and a domain where DDS participants already run (`domain_in_use`: a test process, a
+    shell, a job without the lock) is skipped: two graphs on one domain take each other's
+    stamps, and a chain that took the other run's rejects its own plant's step 0 as older
+    ("stamp_past") for ever. The caller's own domain is avoided.
     """
 
     def __init__(self, seed: int | None = None, avoid: Sequence[int] = (),
@@ -148,7 +149,9 @@ class DomainAllocator:
             if domain not in self._avoid:
                 self._avoid.add(domain)
                 if self._reserve(domain):
-                    return domain
+                    if not domain_in_use(domain):
+                        return domain
+                    self.release(domain)
         raise RunFailed("no free ROS_DOMAIN_ID left in 1..100 for this job")
 
     def release(self, domain: int) -> None:
@@ -170,6 +173,20 @@ class DomainAllocator:
             return False  # another job's run is on it
         self._held[domain] = fd
         return True
+
+
+def domain_in_use(domain: int, participants: int = 10) -> bool:
+    """Whether a DDS participant of this machine is on `domain`: one of the first
+    `participants` metatraffic unicast ports of the RTPS port mapping (7400 + 250 domain + 10
+    + 2 participant, what Fast DDS and Cyclone DDS bind exclusively) is taken."""
+    for participant in range(participants):
+        port = 7410 + 250 * domain + 2 * participant
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                return True
+    return False
 
 
 def run_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:

@@ -141,8 +141,12 @@ def test_parameters_are_written_as_ros_args_yaml() -> None:
         assert yaml.safe_load(format_param(text)) == text
 
 
-def test_domains_are_fresh_per_run_in_the_safe_range_and_avoid_our_own(tmp_path: Path
-                                                                      ) -> None:
+def test_domains_are_fresh_per_run_in_the_safe_range_and_avoid_our_own(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from hydroarm_control.experiments import launch as launch_module
+
+    # every domain counts as idle here (other processes of this machine may use some)
+    monkeypatch.setattr(launch_module, "domain_in_use", lambda domain: False)
     own = int(os.environ["ROS_DOMAIN_ID"])  # set by test/conftest.py
     avoid = {1, 2, own}
     alloc = DomainAllocator(seed=0, avoid=[1, 2], lock_dir=tmp_path)
@@ -171,3 +175,19 @@ def test_run_environment_is_loopback_only() -> None:
     assert env["ROS_DOMAIN_ID"] == "7"
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert "ROS_STATIC_PEERS" not in env
+
+
+def test_a_domain_with_dds_participants_is_skipped(tmp_path: Path) -> None:
+    """A participant not holding the job's lock (a test process, a shell): its metatraffic
+    port (RTPS port mapping) is bound, and the allocator passes its domain by."""
+    import socket
+
+    from hydroarm_control.experiments.launch import domain_in_use
+
+    first = DomainAllocator(seed=40, lock_dir=tmp_path / "a").allocate()
+    assert not domain_in_use(first)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("0.0.0.0", 7410 + 250 * first + 2 * 3))  # participant 3 of that domain
+        assert domain_in_use(first)
+        again = DomainAllocator(seed=40, lock_dir=tmp_path / "b").allocate()
+    assert again != first
