@@ -21,14 +21,20 @@ OPTIMIZER = {"method": METHOD, "q_max_lpm": 17.0, "q_f_lpm": 15.0,
              "optimal_time_budget_ms": 0.0}
 
 
+# As the experiments: no step goes by before the target schedule is in (docs/lockstep.md).
+PLANNER = {"expect_targets": True}
+
+
 def chain_nodes(form: str) -> tuple[NodeSpec, ...]:
     if form == "separate":
-        return (NodeSpec("planner", SIM), NodeSpec("flow_optimizer", {**SIM, **OPTIMIZER}),
+        return (NodeSpec("planner", {**SIM, **PLANNER}),
+                NodeSpec("flow_optimizer", {**SIM, **OPTIMIZER}),
                 NodeSpec("valve_controller", SIM))
     if form == "composed":
         # the recorder is matched to every output before the first answer (as in the
         # experiments: hydroarm_control.experiments.graph.OBSERVERS)
         return (NodeSpec("control_chain", {**SIM, "planner:wait_for_observers": 1,
+                                           **{f"planner:{k}": v for k, v in PLANNER.items()},
                                            **{f"flow_optimizer:{k}": v
                                               for k, v in OPTIMIZER.items()}}),)
     raise ValueError(form)

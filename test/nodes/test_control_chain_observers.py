@@ -44,6 +44,7 @@ def late_recorder_run(out: Path, observers: int) -> Path:
     nodes = (
         NodeSpec("target_generator", {**SIM, "start_time_s": 0.3, "duration_s": 1.5}),
         NodeSpec("control_chain", {**SIM, "planner:wait_for_observers": observers,
+                                   "planner:expect_targets": True,
                                    **{f"flow_optimizer:{k}": v for k, v in OPTIMIZER.items()}}),
         # the plant waits for the chain only, not for the recorder
         NodeSpec("sim_plant", {**SIM, "duration_s": 2.0, "wait_for_subscribers": 1,
@@ -103,6 +104,7 @@ def stalled_recorder_run(out: Path) -> Path:
         NodeSpec("bag_recorder", {**SIM, "output": str(out / "bag")}),
         NodeSpec("target_generator", {**SIM, "start_time_s": 0.3, "duration_s": 19.0}),
         NodeSpec("control_chain", {**SIM, "planner:wait_for_observers": 1,
+                                   "planner:expect_targets": True,
                                    **{f"flow_optimizer:{k}": v for k, v in OPTIMIZER.items()}}),
         NodeSpec("sim_plant", {**SIM, "duration_s": 20.0, "wait_for_subscribers": 2,
                                "q_max_lpm": 17.0}),
