@@ -26,9 +26,35 @@ def ros_environment() -> dict[str, str]:
     }
 
 
+_HELD = 4  # domains a test process keeps reserved: its newest fresh ones
+_reserved: list[tuple[object, int]] = []
+
+
 def fresh_domain_environment() -> dict[str, str]:
-    """A full environment (os.environ copy) on a domain not used before by this process."""
+    """A full environment (os.environ copy) on a domain not used before by this process,
+    reserved as the experiments reserve a run's (hydroarm_control.experiments.launch.
+    DomainAllocator: skipped if another job holds it or DDS participants are on it), so the
+    processes of a test never meet an experiment run or another test on one domain. The
+    newest few stay reserved while this process lives."""
+    from hydroarm_control.experiments.launch import DomainAllocator, RunFailed
+
     env = dict(os.environ)
     env.update(ros_environment())
-    env["ROS_DOMAIN_ID"] = str(_domain(1 + next(_counter)))
+    own = int(env["ROS_DOMAIN_ID"])
+    for _ in range(2):
+        allocator = DomainAllocator(seed=_domain(1 + next(_counter)) - 1, avoid=[own])
+        try:
+            domain = allocator.allocate()
+            break
+        except RunFailed:  # every domain busy or held: fall back to the plain choice
+            continue
+    else:
+        domain = _domain(1 + next(_counter))
+        allocator = None
+    if allocator is not None:
+        _reserved.append((allocator, domain))
+        while len(_reserved) > _HELD:
+            old, d = _reserved.pop(0)
+            old.release(d)  # type: ignore[attr-defined]
+    env["ROS_DOMAIN_ID"] = str(domain)
     return env
