@@ -22,3 +22,10 @@ class InputRejected(HydroarmError, ValueError):
         self.reason = reason
         self.detail = detail
         super().__init__(f"{reason}: {detail}")
+
+
+class InvalidArgument(HydroarmError, ValueError):
+    """A value a constructor or function cannot work with (a setting, a size, a period), found
+    where it is given; the message names it and what was expected. Each package derives its
+    own (hydroarm_control.chain.errors.SettingsError, ...); still a ValueError for callers that
+    catch that."""

@@ -35,6 +35,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from hydroarm_link.config import LinkConfig
+from hydroarm_link.errors import LinkArgumentError
 from hydroarm_msgs_py.udp_codec import (
     DECODE_REASONS,
     SEQUENCE_MODULO,
@@ -103,7 +104,7 @@ class ClockOffset:
 
     def __init__(self, window_ns: int) -> None:
         if window_ns <= 0:
-            raise ValueError(f"window_ns = {window_ns}: expected > 0")
+            raise LinkArgumentError(f"window_ns = {window_ns}: expected > 0")
         self._window = window_ns
         self._samples: deque[tuple[int, int]] = deque()  # (received_ns, offset_ns), offsets rising
 
@@ -134,7 +135,7 @@ class InboundFilter:
         """`handshake(message, now_ns)`: may this datagram start a new session after a silence
         (module docstring)? None: only when it is fresh by the remembered clock offset."""
         if not accept:
-            raise ValueError("accept: expected at least one message type")
+            raise LinkArgumentError("accept: expected at least one message type")
         self._handshake = handshake
         self._peer: Address = link.peer
         self._accept = accept

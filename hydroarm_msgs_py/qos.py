@@ -33,6 +33,7 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from hydroarm_base.errors import InvalidArgument
 from hydroarm_msgs_py.topics import QosClass, Topic
 
 RELIABLE_DEPTH = 1000
@@ -61,4 +62,4 @@ def profile(topic: Topic | QosClass) -> QoSProfile:
     try:
         return PROFILES[cls]
     except KeyError:
-        raise ValueError(f"unknown QoS class {cls!r}; known: {', '.join(PROFILES)}") from None
+        raise InvalidArgument(f"unknown QoS class {cls!r}; known: {', '.join(PROFILES)}") from None

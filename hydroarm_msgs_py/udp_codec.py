@@ -52,6 +52,8 @@ from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 from typing import ClassVar
 
+from hydroarm_base.errors import HydroarmError
+
 MAGIC = b"HYDA"
 PROTOCOL_VERSION = 1
 N_JOINTS = 7
@@ -103,8 +105,8 @@ MAX_DATAGRAM_SIZE = HEADER_SIZE + max(PAYLOAD_SIZES.values()) + CRC_SIZE
 # Errors
 
 
-class CodecError(ValueError):
-    """Root of the codec's errors."""
+class CodecError(HydroarmError, ValueError):
+    """Root of the codec's errors (under HydroarmError, like every error hydroarm raises)."""
 
 
 class EncodeError(CodecError):

@@ -42,6 +42,7 @@ from hydroarm_msgs_py.convert import (
     ValveCommand,
     ns_to_seconds,
 )
+from hydroarm_sim.errors import SimArgumentError
 
 
 class PlantStateLike(Protocol):
@@ -123,7 +124,7 @@ class PlantStepper:
                  q0: object | None = None, *, pressure_setpoint: float = 0.0,
                  q_max: float = 0.0) -> None:
         if settings.period_ns <= 0:
-            raise ValueError(f"period must be > 0 ns, got {settings.period_ns}")
+            raise SimArgumentError(f"period must be > 0 ns, got {settings.period_ns}")
         self.plant = plant
         self.names = tuple(names)
         self.settings = settings

@@ -10,6 +10,8 @@ costs wall time, never speed). Lags within `max_lag` (scheduling jitter) are cau
 
 from __future__ import annotations
 
+from hydroarm_sim.errors import SimArgumentError
+
 MAX_LAG_S = 0.1  # [s] behind schedule beyond this: re-anchor (10 steps of the paper's 10 ms)
 
 
@@ -18,9 +20,9 @@ class RealTimePacer:
 
     def __init__(self, factor: float, max_lag_s: float = MAX_LAG_S) -> None:
         if not factor >= 0.0:
-            raise ValueError(f"factor = {factor}: expected >= 0 (0: no pacing)")
+            raise SimArgumentError(f"factor = {factor}: expected >= 0 (0: no pacing)")
         if not max_lag_s > 0.0:
-            raise ValueError(f"max_lag_s = {max_lag_s}: expected > 0")
+            raise SimArgumentError(f"max_lag_s = {max_lag_s}: expected > 0")
         self.factor = factor
         self.max_lag = max_lag_s
         self.re_anchors = 0  # stalls longer than max_lag so far

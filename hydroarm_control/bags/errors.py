@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hydroarm_control.model.errors import HydroarmError
+from hydroarm_base.errors import HydroarmError, InvalidArgument
 
 
 class BagError(HydroarmError):
@@ -33,3 +33,11 @@ class MissingTopicError(BagError):
 
 class BagWriteError(BagError):
     """Writing a bag failed (unwritable path, disk full, bag already exists, ...)."""
+
+
+class MetricInputError(BagError, InvalidArgument):
+    """A metric was given unusable input (a reference path that does not move, ...)."""
+
+
+class MetricDefinitionError(BagError, InvalidArgument):
+    """A metric of the registry is defined wrongly (key, digits, a key registered twice)."""

@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from hydroarm_base.typing import FloatArray
+from hydroarm_control.bags.errors import MetricInputError
 
 
 def integral(t: FloatArray, y: FloatArray) -> float:
@@ -142,15 +143,15 @@ def nearest_on_path(points: FloatArray, path: FloatArray, *, spacing: float | No
     pts = np.asarray(points, float)
     ref = np.asarray(path, float)
     if len(ref) < 2:
-        raise ValueError("a reference path needs at least two points")
+        raise MetricInputError("a reference path needs at least two points")
     tref = ref if tangent_path is None else np.asarray(tangent_path, float)
     if tref.shape != ref.shape:
-        raise ValueError("tangent_path must have the shape of path")
+        raise MetricInputError("tangent_path must have the shape of path")
     # Drop repeated vertices (a resting arm) so every segment has a direction.
     keep = np.append(True, np.linalg.norm(np.diff(ref, axis=0), axis=1) > 1e-12)
     ref, tref = ref[keep], tref[keep]
     if len(ref) < 2:
-        raise ValueError("the reference path does not move")
+        raise MetricInputError("the reference path does not move")
     if spacing is None:
         spacing = max(5e-4, path_length(ref) / 20000)
     dense, seg_of = densify(ref, spacing)

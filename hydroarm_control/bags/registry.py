@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 from hydroarm_base.units import LPM
-from hydroarm_control.bags.errors import BagError
+from hydroarm_control.bags.errors import BagError, MetricDefinitionError
 
 C = TypeVar("C")  # the context a metric's function reads (the decoded run and its options)
 
@@ -93,9 +93,10 @@ class Metric(Generic[C]):
 
     def __post_init__(self) -> None:
         if not self.key.isidentifier():
-            raise ValueError(f"metric key {self.key!r} must be an identifier")
+            raise MetricDefinitionError(f"metric key {self.key!r} must be an identifier")
         if self.digits < 0:
-            raise ValueError(f"metric {self.key}: digits must be >= 0, got {self.digits}")
+            raise MetricDefinitionError(
+                f"metric {self.key}: digits must be >= 0, got {self.digits}")
 
     @property
     def title(self) -> str:
@@ -126,7 +127,7 @@ class Registry(Generic[C]):
         for m in self.metrics:
             for k in {m.key, m.display_key} - {""}:  # one name space: SI and display keys
                 if k in by_key or k in by_display:
-                    raise ValueError(f"metric key {k!r} is registered twice")
+                    raise MetricDefinitionError(f"metric key {k!r} is registered twice")
             by_key[m.key] = m
             if m.display_key:
                 by_display[m.display_key] = m

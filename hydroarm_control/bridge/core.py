@@ -37,7 +37,11 @@ from typing import TypeVar
 
 from hydroarm_control.bridge.commands import CommandLimits, check_setpoint, check_valves
 from hydroarm_control.bridge.config import BridgeConfig
-from hydroarm_control.bridge.errors import COMMAND_REJECT_REASONS, CommandRejected
+from hydroarm_control.bridge.errors import (
+    COMMAND_REJECT_REASONS,
+    BridgeArgumentError,
+    CommandRejected,
+)
 from hydroarm_control.safety import (
     EnvelopeLimits,
     EnvelopeViolation,
@@ -332,7 +336,7 @@ class BridgeCore:
     def reject(self, reason: str) -> SendResult:
         """A ROS message the node could not even convert (names, lengths): count, send null."""
         if reason not in COMMAND_REJECT_REASONS:
-            raise ValueError(f"unknown reject reason {reason!r}")
+            raise BridgeArgumentError(f"unknown reject reason {reason!r}")
         return self._submit(None, reason)
 
     # ---------------------------------------------------------------- network side

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hydroarm_link.errors import LinkError
+from hydroarm_link.errors import LinkArgumentError, LinkError
 
 COMMAND_REJECT_REASONS: tuple[str, ...] = ("non_finite", "out_of_range", "length", "names",
                                            "stamp", "mode", "malformed")
@@ -11,6 +11,7 @@ COMMAND_REJECT_REASONS: tuple[str, ...] = ("non_finite", "out_of_range", "length
 # The link cannot be set up or used (bind failure, closed socket, ...): the link's own error,
 # raised by hydroarm_link.transport, under this name for the bridge's callers.
 BridgeError = LinkError
+BridgeArgumentError = LinkArgumentError  # an unusable setting or argument, likewise
 
 
 class CommandRejected(BridgeError, ValueError):
@@ -18,7 +19,7 @@ class CommandRejected(BridgeError, ValueError):
 
     def __init__(self, reason: str, detail: str) -> None:
         if reason not in COMMAND_REJECT_REASONS:
-            raise ValueError(f"unknown reject reason {reason!r}")
+            raise BridgeArgumentError(f"unknown reject reason {reason!r}")
         self.reason = reason
         self.detail = detail
         super().__init__(f"command rejected ({reason}): {detail}")

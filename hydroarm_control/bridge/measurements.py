@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from hydroarm_base.typing import FloatArray
+from hydroarm_control.bridge.errors import BridgeArgumentError
 from hydroarm_control.model.cylinders import CylinderGeometry
 
 
@@ -30,7 +31,7 @@ class EnergyMeter:
 
     def __init__(self, max_gap: float = 1.0) -> None:
         if not max_gap > 0.0:
-            raise ValueError(f"max_gap = {max_gap}: expected > 0")
+            raise BridgeArgumentError(f"max_gap = {max_gap}: expected > 0")
         self._max_gap_ns = int(max_gap * 1e9)
         self._last: tuple[int, float] | None = None
         self.energy = 0.0  # [J]

@@ -9,7 +9,7 @@
 
 from __future__ import annotations
 
-from hydroarm_base.errors import HydroarmError, InputRejected
+from hydroarm_base.errors import HydroarmError, InputRejected, InvalidArgument
 
 
 class ChainError(HydroarmError):
@@ -20,7 +20,7 @@ class StampError(ChainError, InputRejected):
     """A stamp outside its stream's window; `reason` is "stamp_past" or "stamp_future"."""
 
 
-class SettingsError(ChainError, ValueError):
+class SettingsError(ChainError, InvalidArgument):
     """A chain core's setting is unusable: `name` = `value`, expected `expected`."""
 
     def __init__(self, name: str, value: object, expected: str) -> None:

@@ -21,6 +21,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from hydroarm_control.bags.analysis import RunData
+from hydroarm_control.experiments.errors import ExperimentArgumentError
 from hydroarm_control.experiments.inprocess import InProcessResult, InProcessRun, run_inprocess
 
 
@@ -82,7 +83,7 @@ def run_many(items: Sequence[PoolRun], *, jobs: int | None = None, label: str = 
     bar = ProgressBar(len(items), label) if progress else None
     by_key = {it.key: it for it in items}
     if len(by_key) != len(items):
-        raise ValueError("run keys must be unique")
+        raise ExperimentArgumentError("run keys must be unique")
     out: dict[tuple[str, ...], InProcessResult] = {}
     if n <= 1:
         for it in items:

@@ -24,6 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
+from hydroarm_base.errors import InvalidArgument
 from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.config import LPM, Section, config_dir, read_yaml
 from hydroarm_control.model.errors import ConfigError
@@ -39,7 +40,7 @@ def _unit(v: tuple[float, float, float], what: str) -> FloatArray:
     a = np.asarray(v, dtype=np.float64)
     n = float(np.linalg.norm(a))
     if not n > 0.0:
-        raise ValueError(f"{what} must be a non-zero vector, got {v}")
+        raise InvalidArgument(f"{what} must be a non-zero vector, got {v}")
     return a / n
 
 

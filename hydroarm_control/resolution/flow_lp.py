@@ -30,6 +30,7 @@ import numpy as np
 
 from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.resolution.errors import ResolutionArgumentError
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds, joint_velocity_bounds
 from hydroarm_control.resolution.limits import (
@@ -55,7 +56,7 @@ def limit_velocity_bounds(model: ArmModel, q: FloatArray, dt: float, margin: flo
     """
     box = joint_velocity_bounds(model, q, dt, margin)
     if not deceleration > 0.0:
-        raise ValueError(f"deceleration must be > 0, got {deceleration!r}")
+        raise ResolutionArgumentError(f"deceleration must be > 0, got {deceleration!r}")
     up = braking_speed(model.upper - margin - q, deceleration, dt)
     down = braking_speed(q - model.lower - margin, deceleration, dt)
     return VelocityBounds(lower=np.maximum(box.lower, -down), upper=np.minimum(box.upper, up))
@@ -163,7 +164,8 @@ def build_flow_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, *, jaco
     limits intersected with the boxes above, their acceleration limit clamped into them.
     """
     if not flow_reference > 0.0 or not math.isfinite(flow_reference):
-        raise ValueError(f"flow_reference must be finite and > 0, got {flow_reference}")
+        raise ResolutionArgumentError(
+            f"flow_reference must be finite and > 0, got {flow_reference}")
     g_plus, g_minus = directional_rates(rates)
     ql = q if limit_q is None else limit_q
     box = (joint_velocity_bounds(model, ql, dt, margin) if math.isinf(deceleration)

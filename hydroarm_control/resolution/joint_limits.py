@@ -23,6 +23,7 @@ import numpy as np
 
 from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.resolution.errors import ResolutionArgumentError
 
 LIMIT_FLOOR = 1e-3  # smallest distance to a limit the gradient uses, as a fraction of the range
 
@@ -75,9 +76,9 @@ def joint_velocity_bounds(model: ArmModel, q: FloatArray, dt: float, margin: flo
     always allowed). A margin wider than half a range shrinks that range to its middle.
     """
     if not dt > 0.0:
-        raise ValueError(f"dt must be > 0, got {dt!r}")
+        raise ResolutionArgumentError(f"dt must be > 0, got {dt!r}")
     if not margin >= 0.0:
-        raise ValueError(f"margin must be >= 0, got {margin!r}")
+        raise ResolutionArgumentError(f"margin must be >= 0, got {margin!r}")
     lo_q = model.lower + margin
     hi_q = model.upper - margin
     vmax = model.velocity_limits

@@ -35,6 +35,7 @@ import numpy as np
 from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.cylinders import CylinderGeometry
+from hydroarm_control.resolution.errors import ResolutionArgumentError
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import VelocityBounds
 
@@ -152,9 +153,9 @@ class JointLimits:
         braking-consistent position (at the acceleration limits, or `deceleration`) and
         acceleration limits (times `acceleration`; None: none) of `model` over `dt` [s]."""
         if not dt > 0.0:
-            raise ValueError(f"dt must be > 0, got {dt!r}")
+            raise ResolutionArgumentError(f"dt must be > 0, got {dt!r}")
         if not margin >= 0.0:
-            raise ValueError(f"margin must be >= 0, got {margin!r}")
+            raise ResolutionArgumentError(f"margin must be >= 0, got {margin!r}")
         lo_q, hi_q = model.lower + margin, model.upper - margin
         mid = 0.5 * (lo_q + hi_q)  # a margin wider than half a range shrinks it to its middle
         lo_q, hi_q = np.minimum(lo_q, mid), np.maximum(hi_q, mid)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hydroarm_base.errors import HydroarmError, InputRejected
+from hydroarm_base.errors import HydroarmError, InputRejected, InvalidArgument
 
 
 class SafetyError(HydroarmError):
@@ -14,7 +14,7 @@ class EnvelopeViolation(SafetyError, InputRejected):
     SETPOINT_REASONS (counted by the receiver as rejected/<topic>/<reason>)."""
 
 
-class EnvelopeSettingsError(SafetyError, ValueError):
+class EnvelopeSettingsError(SafetyError, InvalidArgument):
     """A limit the envelope cannot work with: `name` = `value`, expected `expected`."""
 
     def __init__(self, name: str, value: object, expected: str) -> None:
