@@ -33,7 +33,9 @@ def _errors() -> list[type[BaseException]]:
     for name in _modules():
         module = importlib.import_module(name)
         for _, cls in inspect.getmembers(module, inspect.isclass):
-            if issubclass(cls, BaseException) and cls.__module__ == name:
+            # (a private class, `_QPFailure`, is a module's internal signal, caught inside it)
+            if issubclass(cls, BaseException) and cls.__module__ == name and \
+                    not cls.__name__.startswith("_"):
                 found.append(cls)
     return found
 
