@@ -16,9 +16,10 @@ from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.config import HydroarmConfig, OptimalConfig
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ResolutionParams:
-    """Gains and limits of eqs 20-34 in SI (defaults come from config/hydroarm.yaml)."""
+    """Gains and limits of eqs 20-34 in SI (defaults come from config/hydroarm.yaml);
+    keyword-only."""
 
     k: float  # eq 30 flow-adaptive gain [rad/m^3] (negative: descend the flow)
     k_m: float  # eq 34 joint-limit avoidance gain [rad^2/s]

@@ -143,3 +143,26 @@ def test_the_hydroarm_circle_executable_runs() -> None:
     assert proc.returncode == 0, proc.stderr
     assert "pseudo_inverse" in proc.stdout
     assert math.isfinite(float(proc.stdout.splitlines()[-1].split()[1]))
+
+
+def test_the_speed_clip_keeps_the_direction_and_caps_the_norm() -> None:
+    """`clip_speed` (eq 37's limit and teleop's): |v'| = min(|v|, v_max), v' parallel to v."""
+    from hydroarm_control.planning.planner import PotentialFieldPlanner, clip_speed
+
+    rng = np.random.default_rng(41)
+    for _ in range(500):
+        v = rng.normal(0.0, 1.0, 3) * rng.uniform(0.0, 3.0)
+        v_max = float(rng.uniform(0.05, 2.0))
+        out = clip_speed(v, v_max)
+        norm = math.sqrt(float(v @ v))
+        assert math.sqrt(float(out @ out)) == pytest.approx(min(norm, v_max), rel=1e-12)
+        assert np.allclose(np.cross(out, v), 0.0, atol=1e-12) and float(out @ v) >= 0.0
+        out[0] += 1.0  # a new array: the caller's v is never changed
+        assert not np.shares_memory(out, v)
+        target, current = rng.normal(0.0, 1.0, 3), rng.normal(0.0, 1.0, 3)
+        field = PotentialFieldPlanner(k_v=1.5, max_speed=v_max).velocity(target, current)
+        want = 1.5 * (target - current)  # eq 37, then the clip written out
+        want_norm = math.sqrt(float(want @ want))
+        if want_norm > v_max:
+            want = want * (v_max / want_norm)
+        np.testing.assert_allclose(field, want, rtol=1e-12, atol=1e-15)
