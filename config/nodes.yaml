@@ -18,6 +18,7 @@
   ros__parameters:
     start_time_s: 0.0                 # eq 36's t = time - start_time_s (sim time with sim_plant)
     duration_s: 0.0                   # publish targets for this long; 0: no end
+    preview_s: 0.0                    # also publish target_preview this far ahead (preview method; 3.0)
 
 /**/planner:
   ros__parameters:

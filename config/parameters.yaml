@@ -83,6 +83,13 @@ nodes:
     frame_id:
       default: {cfg: arm.base_frame}
       description: "frame_id of the target points."
+    preview_s:
+      default: 0.0
+      range: [0.0, 60.0]
+      description: "With each target point also publish the points of the next preview_s
+        [s] on target_preview (nav_msgs/Path) for flow_optimizer's preview method (0: off)."
+      doc: "The preview method needs its horizon (config/hydroarm.yaml preview:, 2.86 s) and a
+        few steps more: 3.0 (docs/preview.md)."
 
   planner:
     prefix: {shared: prefix}

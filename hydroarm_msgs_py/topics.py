@@ -100,6 +100,12 @@ TARGET_SCHEDULE = Topic(
     "target_schedule", "diagnostic_msgs/msg/DiagnosticArray", "latched", "s (keys say)",
     "When target_generator publishes target_point (sim/ROS time window), so the planner knows "
     "in lock-step which steps have a target and waits for it (docs/lockstep.md).")
+# Not in ALL_TOPICS (not recorded: a few hundred poses per step, and reproducible from the
+# target_generator's parameters in the bag's metadata): published only with preview_s > 0.
+TARGET_PREVIEW = Topic(
+    "target_preview", "nav_msgs/msg/Path", "reliable", "m, s (each pose's stamp)",
+    "The target points of the next preview_s seconds, one pose per tick, from target_generator "
+    "for flow_optimizer's preview method (issue 17, docs/preview.md).")
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", "reliable", "s",
               "Sim time, from sim_plant (use_sim_time).")
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "reliable", "-",

@@ -37,8 +37,10 @@ from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.errors import SettingsError
 from hydroarm_control.chain.stamps import StampPairer, StampPolicy
 from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.planning.planner import PotentialFieldPlanner
 from hydroarm_control.resolution import Resolution, ResolutionParams, Resolver
 from hydroarm_control.resolution.joint_limits import joint_velocity_bounds
+from hydroarm_control.resolution.preview import Preview, preview_reach
 from hydroarm_msgs_py.convert import (
     EndpointVelocity,
     FlowEstimate,
@@ -46,6 +48,7 @@ from hydroarm_msgs_py.convert import (
     JointSetpoint,
     ns_to_seconds,
 )
+from hydroarm_msgs_py.preview import TargetPreview
 from hydroarm_msgs_py.status import Status
 
 GUARD_TOL = 1e-9  # [rad/s] round-off the last-resort limit guard tolerates
@@ -94,7 +97,8 @@ class OptimizerCore:
         self.resolver = Resolver(model, method, params)
         self._reseed = True  # the next step starts from the measured joint velocity
         self.counters = Counters("steps", "rejected", "resyncs", "unpaired_commands",
-                                 "stale_joint_states", "limit_active", "limit_guard")
+                                 "stale_joint_states", "limit_active", "limit_guard",
+                                 "preview_missing")
         self.events: list[str] = []
         # Commands paired with the joint state of their stamp (one waits in lock-step; a few
         # under load).
@@ -104,6 +108,10 @@ class OptimizerCore:
         self._t_set: int | None = None  # stamp [ns] of the step that produced _q_set
         self._paused = False
         self._last_command_ns: int | None = None  # node clock at the last command received
+        # The preview method's input (issue 17): the newest target_preview, rolled through
+        # eq 37 (the config's planner gains) from the measured endpoint at each step.
+        self._target_preview: TargetPreview | None = None
+        self._field = PotentialFieldPlanner.from_config(model.config.planner)
         self._rejected_since_step = False
         self.last_status = Status.OK
 
@@ -215,7 +223,7 @@ class OptimizerCore:
             # it) is the arm's measured velocity, never a stale command (issue 12, item 6).
             self.resolver.previous = np.array(sample.velocity, dtype=float)
             self._reseed = False
-        result = self.resolver.step(q, command.linear, q_set)
+        result = self.resolver.step(q, command.linear, q_set, preview=self._ahead(t, q))
         qdot = np.array(result.qdot, dtype=float)
         if result.saturated or result.flow_scale < 1.0:
             codes.add(Status.FLOW_SATURATED)
@@ -262,6 +270,32 @@ class OptimizerCore:
             return True
         allowed = self.model.acceleration_limits * (missed + 1.0) * self.settings.period
         return bool(np.any(np.abs(np.asarray(sample.velocity) - previous) > allowed))
+
+    def on_target_preview(self, preview: TargetPreview) -> None:
+        """Keep the newest target_preview (the points ahead, for the preview method)."""
+        last = self._target_preview
+        if last is None or preview.stamp_ns >= last.stamp_ns:
+            self._target_preview = preview
+
+    def _ahead(self, t: int, q: np.ndarray) -> Preview | None:
+        """The endpoint path eq 37 commands from the measured endpoint along the target points
+        from stamp t on, as far as the method looks (`kinematic_loop.run_circle` does the
+        same); None for methods without foresight, or when no preview covers the step."""
+        if not self.resolver.uses_preview:
+            return None
+        dt = self.settings.period
+        count = int(math.ceil(preview_reach(self.model, dt) / dt - 1e-9))
+        held = self._target_preview
+        targets = None if held is None else held.window(t, count, round(dt * 1e9))
+        if targets is None:
+            if self.counters.inc("preview_missing") == 1:
+                self.events.append("preview: no target_preview covers this step (start "
+                                   "target_generator with preview_s >= the method's horizon); "
+                                   "stepping as optimal until one does")
+            return None
+        times = np.asarray(dt * np.arange(1, count + 1), dtype=np.float64)
+        positions = self._field.predict(targets, self.model.tool_position(q), dt)
+        return Preview(times=times, positions=positions)
 
     def _horizon(self, t: int) -> float:
         """Time [s] the setpoint advances: one period, plus the states missed since the last

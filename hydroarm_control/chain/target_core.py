@@ -14,8 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from hydroarm_control.planning.planner import CircleTarget
+from hydroarm_control.resolution.preview import path_points
 from hydroarm_msgs_py.convert import TargetPoint, TargetSchedule, ns_to_seconds
+from hydroarm_msgs_py.preview import TargetPreview
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,25 @@ class TargetCore:
         self._last_ns = stamp_ns
         t = ns_to_seconds(stamp_ns - s.start_ns)
         return TargetPoint(stamp_ns, s.circle.point(t), s.frame_id)
+
+    def preview(self, stamp_ns: int, reach_ns: int, period_ns: int) -> TargetPreview | None:
+        """The points this core publishes at stamp_ns, + period, .. up to stamp_ns + reach_ns,
+        within its window (`target_preview`, the preview method's input); None when none."""
+        s = self.settings
+        end = self.end_ns
+        last = stamp_ns + reach_ns if end is None else min(stamp_ns + reach_ns, end)
+        first = max(stamp_ns, s.start_ns)
+        if period_ns <= 0 or last < first:
+            return None
+        k0 = -((stamp_ns - first) // period_ns)  # first whole period at or after `first`
+        count = (last - stamp_ns) // period_ns - k0 + 1
+        if count < 1:
+            return None
+        stamps = stamp_ns + period_ns * (k0 + np.arange(count, dtype=np.int64))
+        # the same times as on_tick's (ns_to_seconds), so the points are the ones it publishes
+        times = np.array([ns_to_seconds(int(v) - s.start_ns) for v in stamps.tolist()])
+        points = path_points(s.circle, times)
+        return TargetPreview(stamp_ns, stamps, points, s.frame_id)
 
     def rewind(self) -> None:
         """The clock went back (a new simulation run): start over."""

@@ -63,6 +63,7 @@ from hydroarm_control.model import LPM, MPA, ArmModel, load_config
 from hydroarm_control.model.config import HydroarmConfig
 from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.planning.planner import CircleTarget
+from hydroarm_control.resolution.preview import preview_reach
 from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import (
     EndpointVelocity,
@@ -278,6 +279,7 @@ def run_inprocess(run: InProcessRun) -> InProcessResult:
             None if run.target_duration_s is None else seconds_to_ns(run.target_duration_s),
             cfg.base_frame))
     bag = _Bag(Path(run.bag), run.run_info, topics.DEFAULT_PREFIX) if run.bag else None
+    preview_ns = seconds_to_ns(preview_reach(model, period)) + 5 * period_ns
     n_steps = int(round(run.duration_s / period)) + 1
     rows = _Rows(n_steps, model.n)
     names = model.joint_names
@@ -297,6 +299,11 @@ def run_inprocess(run: InProcessRun) -> InProcessResult:
                 bag.write(topics.HPS_VALUES, t, out.hps.to_values_msg())
                 bag.write(topics.CHAMBER_PRESSURES, t, out.chambers.to_msg())
             target = target_core.on_tick(t) if target_core is not None else None
+            if target is not None and chain.optimizer.resolver.uses_preview:
+                # the preview method's input, in-process (target_preview in the node graph)
+                ahead = target_core.preview(t, preview_ns, period_ns)  # type: ignore[union-attr]
+                if ahead is not None:
+                    chain.optimizer.on_target_preview(ahead)
             if target is not None and bag is not None:
                 bag.write(topics.TARGET_POINT, t, target.to_msg())
             if run.teleop is not None:

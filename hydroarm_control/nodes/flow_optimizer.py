@@ -19,6 +19,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Path
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -54,6 +55,7 @@ from hydroarm_msgs_py.convert import (
     seconds_to_ns,
     status_msg,
 )
+from hydroarm_msgs_py.preview import TargetPreview
 from hydroarm_msgs_py.status import Status
 
 
@@ -104,6 +106,10 @@ class FlowOptimizerNode(Node):
                                  self.on_joint_state, qos.profile(topics.JOINT_STATES))
         self.create_subscription(TwistStamped, topics.EE_VELOCITY_CMD.name,
                                  self.on_command, qos.profile(topics.EE_VELOCITY_CMD))
+        # The points ahead for the preview method (issue 17; docs/preview.md): kept, used by
+        # the step whose stamp they cover.
+        self.create_subscription(Path, topics.TARGET_PREVIEW.name, self.on_target_preview,
+                                 qos.profile(topics.TARGET_PREVIEW))
         self.create_service(SetBool, topics.PAUSE_SERVICE,
                             self.on_pause)
         # `method` is checked against the registry before a set (declare_parameters' on-set
@@ -131,6 +137,11 @@ class FlowOptimizerNode(Node):
         if command is None:
             return
         self.publish(self.core.on_command(command, ros_now_ns(self)))
+
+    def on_target_preview(self, msg: Path) -> None:
+        preview = receive(self.core.reject, "target_preview", TargetPreview.from_msg, msg)
+        if preview is not None:
+            self.core.on_target_preview(preview)
 
     def on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         response.message = self.core.pause(bool(request.data))

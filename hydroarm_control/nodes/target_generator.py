@@ -18,6 +18,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -37,6 +38,7 @@ from hydroarm_control.nodes.parameters import ParamSpec, node_specs
 from hydroarm_control.planning.planner import CircleTarget
 from hydroarm_msgs_py import qos, topics
 from hydroarm_msgs_py.convert import clock_from_msg, seconds_to_ns
+from hydroarm_msgs_py.preview import TargetPreview
 
 
 def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
@@ -59,6 +61,12 @@ class TargetGeneratorNode(Node):
         self.counters = Counters("published", "rejected", "clock_rewinds")
         self.pub = self.create_publisher(PointStamped, topics.TARGET_POINT.name,
                                          qos.profile(topics.TARGET_POINT))
+        # target_preview (preview_s > 0): the next points, for the preview method (issue 17)
+        self.preview_ns = seconds_to_ns(p["preview_s"])
+        self.period_ns = seconds_to_ns(1.0 / p["rate_hz"])
+        self.preview_pub = self.create_publisher(
+            Path, topics.TARGET_PREVIEW.name, qos.profile(topics.TARGET_PREVIEW)) \
+            if self.preview_ns > 0 else None
         self.core: TargetCore
         if self.sim_time:
             self.core = TargetCore(self.settings)
@@ -105,6 +113,10 @@ class TargetGeneratorNode(Node):
 
     def emit(self, t: int) -> None:
         target = self.core.on_tick(t)
+        if target is not None and self.preview_pub is not None:
+            ahead: TargetPreview | None = self.core.preview(t, self.preview_ns, self.period_ns)
+            if ahead is not None:  # before the point: it is there when the step needs it
+                self.preview_pub.publish(ahead.to_msg())
         if target is not None:
             self.pub.publish(target.to_msg())
             self.counters.inc("published")
