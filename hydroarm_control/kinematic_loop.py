@@ -51,7 +51,7 @@ class CircleRun:
     xdot_command: FloatArray  # (N, 3) eq 37 endpoint velocity command [m/s]
     demand_flow: FloatArray  # (N,) eq 22 demand of the commanded q_dot [m^3/s]
     demand_flow_before: FloatArray  # (N,) Q_d before eqs 20-21 [m^3/s]
-    k_n: FloatArray  # (N,) eq 20 correction
+    k_n: FloatArray  # (N,) Resolution.flow_scale: eq 20's k_n; for optimal/preview the QP's s
     saturated: NDArray[np.bool_]  # (N,) Q_d before correction > Q_max
     step_time: FloatArray  # (N,) compute time of each resolution step [s]
     lower: FloatArray  # (7,) joint limits [rad]

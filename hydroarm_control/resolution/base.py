@@ -60,9 +60,10 @@ class Resolution:
 
     - `flow_scale` (was `k_n`): pseudo_inverse, flow_optimization: 1 (no eq 20).
       anti_saturation, anti_saturation_flow_optimization: eq 20's k_n = min(1, Q_f / (Q_d -
-      Q_l)) as applied, times the flow re-cap of the limit handling. optimal: the QP's task
-      scale s, which the flow budget and the joint boxes decide together, so it is not eq 20's
-      k_n and equals `scale` and `task_scale`. The wire key stays `k_n` (flow_estimate).
+      Q_l)) as applied, times the flow re-cap of the limit handling. optimal (and preview,
+      built the same way): the QP's task scale s, which the flow budget and the joint boxes
+      decide together, so it is not eq 20's k_n and equals `scale` and `task_scale`. The wire
+      key stays `k_n` (flow_estimate).
     - `demand_flow_before`: the paper's methods: Q_d (eq 17) of the method's own velocity
       (eq 14 or eq 34) before eqs 20-21 and the limits. optimal: Q_d of the pseudo-inverse
       velocity of eq 14 (the QP has no "before"), for reference. Every method's `saturated`
