@@ -35,12 +35,14 @@ import numpy as np
 from hydroarm_base.errors import InputRejected
 from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.errors import SettingsError
+from hydroarm_control.chain.pace import ValvePace, paced_factor
 from hydroarm_control.chain.stamps import StampPairer, StampPolicy
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.planning.planner import PotentialFieldPlanner
 from hydroarm_control.resolution import Resolution, ResolutionParams, Resolver
 from hydroarm_control.resolution.joint_limits import joint_velocity_bounds
 from hydroarm_control.resolution.preview import Preview, preview_reach
+from hydroarm_control.valve_control import JointPid
 from hydroarm_msgs_py.convert import (
     EndpointVelocity,
     FlowEstimate,
@@ -71,6 +73,7 @@ class OptimizerSettings:
     joint_state_timeout_ns: int  # a paired joint state older than this (node clock) is stale
     command_timeout_ns: int  # no command for this long: STALE_COMMAND (status only)
     stamps: StampPolicy
+    valve_pace: bool = True  # issue 11: slow the task to a saturated valve (chain/pace.py)
 
 
 @dataclass(frozen=True)
@@ -95,6 +98,11 @@ class OptimizerCore:
         self.params = params
         self.settings = settings
         self.resolver = Resolver(model, method, params)
+        # issue 11: time scaling to a valve at full opening (chain/pace.py), with the valve
+        # controller's own law (config `pid:`) predicting which valves are
+        self.pace = ValvePace(JointPid.from_config(model.config, model)) \
+            if settings.valve_pace else None
+        self._pump_short = False  # the last step's method demand exceeded Q_max
         self._reseed = True  # the next step starts from the measured joint velocity
         self.counters = Counters("steps", "rejected", "resyncs", "unpaired_commands",
                                  "stale_joint_states", "limit_active", "limit_guard",
@@ -223,8 +231,18 @@ class OptimizerCore:
             # it) is the arm's measured velocity, never a stale command (issue 12, item 6).
             self.resolver.previous = np.array(sample.velocity, dtype=float)
             self._reseed = False
+            if self.pace is not None:
+                self.pace.reset()
+        pace = 1.0 if self.pace is None else \
+            self.pace.update(np.asarray(sample.velocity, dtype=float), self._pump_short)
+        previous = self.resolver.previous
         result = self.resolver.step(q, command.linear, q_set, preview=self._ahead(t, q))
+        self._pump_short = bool(result.saturated)
         qdot = np.array(result.qdot, dtype=float)
+        if pace < 1.0:  # time scaling to a saturated valve (chain/pace.py): direction kept
+            qdot = qdot * paced_factor(qdot, previous, pace,
+                                       self.model.acceleration_limits * self.settings.period)
+            self.counters.inc("paced_steps")
         if result.saturated or result.flow_scale < 1.0:
             codes.add(Status.FLOW_SATURATED)
         if result.near_limit:
@@ -252,6 +270,8 @@ class OptimizerCore:
                           self.model.upper)
         self._q_set = new_set
         self._t_set = t
+        if self.pace is not None:
+            self.pace.after_step(new_set, clipped, q, np.asarray(sample.velocity, dtype=float))
         flows = result.joint_flows if np.array_equal(clipped, result.qdot) else \
             self.model.joint_flows(q, clipped)
         estimate = self._estimate(t, result, flows, float(np.sum(flows)) + self.params.q_leak)

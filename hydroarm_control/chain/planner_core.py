@@ -115,6 +115,7 @@ class PlannerCore:
         self._teleop_active = False
         self._ramping = False  # the acceleration limit is engaged (teleop and its blend out)
         self._interruptions = Interruptions(settings.target_timeout_ns)
+        self._said: set[str] = set()  # interruption kinds already said
         self._pending: JointSample | None = None
         self._waiting_for_schedule = False  # the pending step waits for the schedule itself
         self._schedule_given_up = False  # a target source without a schedule: use it as a stream
@@ -316,7 +317,8 @@ class PlannerCore:
         fresh = last is None or stamp_ns < last.command.stamp_ns or \
             stamp_ns - last.command.stamp_ns > self.settings.target_timeout_ns
         interruption = self._interruptions.check(
-            stamp_ns, source, None if fresh or last is None else last.source, self.schedule)
+            stamp_ns, source, None if fresh or last is None else last.source, self.schedule,
+            lockstep_stream=self._schedule_given_up)
         if math.isinf(a_max) or not (self._ramping or source == "teleop" or interruption):
             return v, False
         if fresh:  # no recent output of ours: start from rest (module docstring)
@@ -329,10 +331,12 @@ class PlannerCore:
         ramped = bool(np.any(out != v))
         if interruption and not self._ramping and source != "teleop" and \
                 float(np.linalg.norm(out - v)) > RAMP_NOTICE:
-            if self.counters.inc("resume_ramps") == 1:
+            self.counters.inc("resume_ramps")
+            if interruption not in self._said:  # each kind said once
+                self._said.add(interruption)
                 self.events.append(
                     f"{interruption}: endpoint velocity ramped at <= {a_max:g} m/s^2 "
-                    "(each such ramp counted as resume_ramps on /diagnostics)")
+                    "(each such ramp counted as resume_ramps on /diagnostics; said once)")
         was = self._ramping
         self._ramping = ramped or source == "teleop"
         if was and not self._ramping:
@@ -345,7 +349,8 @@ class Interruptions:
     """Which steps interrupt the target stream (issue 12 item 6; module docstring, Ramps).
 
     `check(stamp, source, previous_source, schedule)` names the interruption, or "" for none.
-    `previous_source` is None for a step without a recent output (a fresh or restarted core).
+    `previous_source` is None for a step without a recent output (a fresh or restarted core);
+    `lockstep_stream`: the planner gave up waiting for the schedule of a lock-step target stream.
     The planned start and end of a schedule are no interruption: the Section 4 runs start and
     end there exactly as the paper's eq 37 gives them. A start is planned when the previous step
     lay before the schedule's start (or, for a fresh core, when this step is within `grace_ns`
@@ -357,7 +362,7 @@ class Interruptions:
     _last_ns: int | None = None
 
     def check(self, stamp_ns: int, source: Source, previous: Source | None,
-              schedule: TargetSchedule | None) -> str:
+              schedule: TargetSchedule | None, *, lockstep_stream: bool = False) -> str:
         was_following, self.followed = self.followed, self.followed or source == "target"
         last_ns, self._last_ns = self._last_ns, stamp_ns
         if source == "teleop" or previous == "teleop":
@@ -371,9 +376,13 @@ class Interruptions:
         if previous is None:  # a fresh core: restarted into a running schedule?
             if source == "target":
                 # Without a schedule a start cannot be told from a restart: both start from
-                # rest, and the resolution's joint acceleration limits act, as at a start.
-                return "" if planned or schedule is None else \
-                    "planner started into a running target schedule"
+                # rest, and the resolution's joint acceleration limits act, as at a start. In
+                # lock-step a target stream without a schedule (it did not come in time, e.g.
+                # under load after a restart) is taken as a running one.
+                if schedule is None:
+                    return "planner started into a running target stream" \
+                        if lockstep_stream else ""
+                return "" if planned else "planner started into a running target schedule"
             return "planner started"
         if previous == "target" and source != "target":
             if schedule is None or schedule.contains(stamp_ns):

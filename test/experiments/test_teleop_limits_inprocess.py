@@ -74,11 +74,18 @@ def figures(d, t1: float, run) -> tuple[float, float, float]:
     k0, k1 = int(round(T0 / 0.01)), int(round(t1 / 0.01))
     rel = run.endpoint[k0:] - run.endpoint[k0]
     deviation = float(np.max(np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)))
-    # while commanded: after the segment the stick is released, the stop is a step (the teleop
-    # helper's ramped stop) and the hold at a stretched pose oscillates (the hold helper's item)
+    # while commanded (after the release: `after_release`)
     speed = np.linalg.norm(np.diff(run.endpoint[k0:k1 + 1], axis=0), axis=1) / 0.01
     travel = float(rel[k1 - k0] @ d)
     return deviation, float(np.max(speed)) / SPEED, travel
+
+
+def after_release(t1: float, run) -> float:
+    """Peak endpoint speed over the command in the 0.3 s after the stick is released (the
+    planner ramps the command to zero), by finite differences of the measured endpoint."""
+    k1 = int(round(t1 / 0.01))
+    speed = np.linalg.norm(np.diff(run.endpoint[k1:], axis=0), axis=1) / 0.01
+    return float(np.max(speed)) / SPEED
 
 
 @pytest.mark.parametrize("method", ANTI_SATURATING)
@@ -90,6 +97,24 @@ def test_teleop_into_the_limits_stays_on_the_line(runs, method) -> None:
         assert ratio <= PEAK_RATIO, (name, ratio)
         assert ratio * SPEED <= 1.0  # never above the planner's cap
         assert travel > 0.4, name
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_after_a_release_the_endpoint_never_runs_faster_than_commanded(arm, runs,
+                                                                       method) -> None:
+    """Issue 11: after a stick release at -z the endpoint ran at 1.27-1.37x the command (joint
+    4's valve at full opening, 3.4 deg behind its setpoint, caught up after the release). The
+    optimizer's valve pace (chain/pace.py) slows the task to the saturated valve instead. Every
+    method, every segment within PEAK_RATIO after the release, but where the method's own
+    demand exceeded the pump (eq 14 and eq 34, as above)."""
+    for name in SEGMENTS:
+        d, t1, run = runs[(method, name)]
+        ratio = after_release(t1, run)
+        if ratio > PEAK_RATIO:
+            assert method in ("pseudo_inverse", "flow_optimization") and name != "-z", \
+                (name, ratio)
+            assert float(np.max(run.demand_flow_before)) > arm.config.hydraulics.q_max, \
+                (name, ratio)
 
 
 @pytest.mark.parametrize("method", ("pseudo_inverse", "flow_optimization"))

@@ -222,7 +222,7 @@ def test_a_lost_and_resumed_target_stream_ramps_but_the_planned_start_does_not(
     assert float(np.linalg.norm(out[100])) == pytest.approx(A_MAX * 0.01)
     assert core.counters["resume_ramps"] == 2
     assert sum("target stream lost" in e for e in core.events) == 1
-    assert sum("target stream resumed" in e for e in core.events) == 0  # said once for all
+    assert sum("target stream resumed" in e for e in core.events) == 1
 
 
 def test_a_planner_started_into_a_running_schedule_ramps_from_rest(arm: ArmModel) -> None:
