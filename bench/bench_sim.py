@@ -73,6 +73,33 @@ def plant_only(plant: HydraulicArmPlant, q0: np.ndarray, steps: int) -> float:
     return time.perf_counter() - start
 
 
+def kernel_call(plant: HydraulicArmPlant, n_sub: int, calls: int = 2000) -> dict[str, float]:
+    """Median wall time [us] of one kernel call of n_sub sub-steps at the plant's state, through
+    `kernel.integrate` (the structs as plain tuples, what the plant calls) and with the
+    NamedTuple structs handed to numba's dispatch directly (the form it avoids)."""
+    h = plant.substep
+    mass = plant.dynamics.mass_matrix(plant.state.q)
+    bias = plant.dynamics.bias(plant.state.q, plant.state.qdot)
+    phi, gam = plant._spool(h)  # noqa: SLF001 - the plant's own arguments, as step() passes them
+    jp, sp, arrays = plant._jp, plant._sp, plant._arrays  # noqa: SLF001
+    u = np.zeros(plant.n)
+    forms = {
+        "integrate": lambda: kernel.integrate(n_sub, h, jp, sp, mass, bias, u, phi, gam, arrays),
+        "namedtuple dispatch": lambda: kernel.named_substeps(n_sub, h, jp, sp, mass, bias, u,
+                                                             phi, gam, arrays),
+    }
+    out = {}
+    for name, call in forms.items():
+        call()
+        samples = []
+        for _ in range(calls):
+            t0 = time.perf_counter()
+            call()
+            samples.append(time.perf_counter() - t0)
+        out[name] = float(np.median(samples)) * 1e6
+    return out
+
+
 def main() -> int:
     model = ArmModel.from_config()
     plant = HydraulicArmPlant.from_config()
@@ -113,6 +140,11 @@ def main() -> int:
     print(f"  baseline plant only  wall {base:6.3f} s   real-time factor {sim_s / base:6.1f}x")
     print(f"  baseline CPython kernel ({interp_steps} steps) real-time factor {interp_rtf:6.2f}x"
           f"   -> numba speed-up {rtf / interp_rtf:6.0f}x")
+    for n_sub in (0, 40):
+        plant.reset(q_ref[0])
+        calls = kernel_call(plant, n_sub)
+        print(f"  kernel call, {n_sub:2d} sub-steps: integrate {calls['integrate']:6.2f} us, "
+              f"NamedTuples through numba's dispatch {calls['namedtuple dispatch']:6.2f} us")
     print(f"  tracking |f(q_ref) - f(q)|: mean {err.mean() * 1e3:5.1f} mm  "
           f"p99 {np.percentile(err, 99) * 1e3:5.1f} mm  max {err.max() * 1e3:5.1f} mm")
     print(f"  pump flow mean {flow[int(HOLD_S / DT):].mean():5.2f} L/min  max {flow.max():5.2f}"

@@ -261,6 +261,15 @@ def integrate(n_sub: int, h: float, jp: JointParams, sp: SupplyParams, mass: np.
 
 
 @njit(cache=True)
+def named_substeps(n_sub: int, h: float, jp: JointParams, sp: SupplyParams, mass: np.ndarray,
+                   bias: np.ndarray, u: np.ndarray, phi: np.ndarray, gam: np.ndarray,
+                   state: PlantArrays) -> None:
+    """`integrate` with the NamedTuples given to numba's dispatch as they are (bench/bench_sim.py
+    times it against `integrate`: the reason for the plain tuples)."""
+    _substeps(n_sub, h, tuple(jp), tuple(sp), mass, bias, u, phi, gam, tuple(state))
+
+
+@njit(cache=True)
 def _substeps(n_sub: int, h: float, joint_params: tuple, supply_params: tuple,
               mass: np.ndarray, bias: np.ndarray, u: np.ndarray, phi: np.ndarray,
               gam: np.ndarray, arrays: tuple) -> None:
