@@ -19,7 +19,9 @@ publishes, stamped t:
 - a status code (`hydroarm_msgs_py.status.Status`, the most severe that holds).
 
 Below `halt_manipulability` (sqrt(det(J J^T)) [m^3]) the arm is halted (zero velocity). Paused
-(the pause service), the setpoint is a hold: the valve controller puts the valves to null.
+(the pause service), the setpoint is a hold: the valve controller puts the valves to null; on
+resume the command ramps in from zero at planner.max_acceleration_m_s2 (issue 12 item 6).
+A joint whose valve is at full opening slows the whole task (`chain/pace.py`, issue 11).
 A command that cannot be paired exactly is dropped and counted ("unpaired_command").
 """
 
@@ -37,6 +39,7 @@ from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.errors import SettingsError
 from hydroarm_control.chain.pace import ValvePace, paced_factor
 from hydroarm_control.chain.stamps import StampPairer, StampPolicy
+from hydroarm_control.chain.teleop import limit_acceleration
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.planning.planner import PotentialFieldPlanner
 from hydroarm_control.resolution import Resolution, ResolutionParams, Resolver
@@ -103,6 +106,7 @@ class OptimizerCore:
         self.pace = ValvePace(JointPid.from_config(model.config, model)) \
             if settings.valve_pace else None
         self._pump_short = False  # the last step's method demand exceeded Q_max
+        self._resume_xdot: np.ndarray | None = None  # the ramped command after a resume [m/s]
         self._reseed = True  # the next step starts from the measured joint velocity
         self.counters = Counters("steps", "rejected", "resyncs", "unpaired_commands",
                                  "stale_joint_states", "limit_active", "limit_guard",
@@ -154,6 +158,12 @@ class OptimizerCore:
         self._q_set = None  # resume from the measured position
         self.resolver.reset()
         self._reseed = True
+        # Resumed: the command (eq 37 went on while the arm was held) ramps in from zero at
+        # planner.max_acceleration_m_s2, as the planner ramps a resumed target stream (issue
+        # 12 item 6); the planner does not know about the pause.
+        self._resume_xdot = None if paused else np.zeros(3)
+        if self.pace is not None:
+            self.pace.reset()
         self.events.append("paused: holding the arm still" if paused else "resumed")
         return "paused" if paused else "resumed"
 
@@ -236,7 +246,8 @@ class OptimizerCore:
         pace = 1.0 if self.pace is None else \
             self.pace.update(np.asarray(sample.velocity, dtype=float), self._pump_short)
         previous = self.resolver.previous
-        result = self.resolver.step(q, command.linear, q_set, preview=self._ahead(t, q))
+        xdot = self._resumed(np.asarray(command.linear, dtype=float), t)
+        result = self.resolver.step(q, xdot, q_set, preview=self._ahead(t, q))
         self._pump_short = bool(result.saturated)
         qdot = np.array(result.qdot, dtype=float)
         if pace < 1.0:  # time scaling to a saturated valve (chain/pace.py): direction kept
@@ -279,6 +290,19 @@ class OptimizerCore:
         self.counters.inc("steps")
         return self._remember(OptimizerOutput(
             JointSetpoint(t, self.names, new_set, clipped), estimate, status, result))
+
+    def _resumed(self, xdot: np.ndarray, t: int) -> np.ndarray:
+        """The commanded endpoint velocity, ramped in after a resume until caught up."""
+        ramp = self._resume_xdot
+        if ramp is None:
+            return xdot
+        dt = 0.0 if self._t_set is None else ns_to_seconds(t - self._t_set)
+        out = limit_acceleration(ramp, xdot, self.model.config.planner.max_acceleration,
+                                 dt if dt > 0.0 else self.settings.period)
+        self._resume_xdot = None if np.array_equal(out, xdot) else out
+        if self._resume_xdot is not None:
+            self.counters.inc("resume_ramped_steps")
+        return out
 
     def _left_its_command(self, sample: JointSample, missed: float) -> bool:
         """Some joint's measured velocity differs from the last command by more than its

@@ -39,13 +39,11 @@ def _step(core: OptimizerCore, arm, t: int, q: np.ndarray, xdot, now: int | None
 def test_setpoint_velocity_realises_the_commanded_endpoint_velocity(arm: ArmModel) -> None:
     # J(q) q_dot = xdot (eq 13), with J from finite differences of the DH product (eqs 1-3).
     rng = np.random.default_rng(13)
-    core = _core(arm)
     checked = 0
     for k in range(1, 40):
         q = arm.random_configuration(rng, margin=0.3)
         xdot = rng.normal(0.0, 0.05, 3)
-        core.pause(True)
-        core.pause(False)  # re-synchronise to this q
+        core = _core(arm)  # starts at this q (a resume would ramp the command in)
         out = _step(core, arm, k * T, q, xdot)
         if out.status in (Status.JOINT_NEAR_LIMIT, Status.APPROACHING_SINGULARITY):
             continue
@@ -216,6 +214,28 @@ def test_pause_holds_and_resume_restarts_from_the_measured_position(arm: ArmMode
     moved = q + 0.01
     out = _step(core, arm, 3 * T, moved, [0.0, 0.0, 0.0])
     np.testing.assert_allclose(out.setpoint.position, moved)
+
+
+def test_after_a_resume_the_command_ramps_in_at_the_planners_acceleration_limit(
+        arm: ArmModel) -> None:
+    """Issue 12 item 6: eq 37 went on while the arm was held, so its command is large when the
+    pause ends; the endpoint velocity the setpoint realises (J q_dot, J from finite differences
+    of the DH product) grows by planner.max_acceleration_m_s2 per second from zero."""
+    core = _core(arm, "pseudo_inverse")
+    q = np.array(arm.config.planner.start_joints)
+    xdot = np.array([0.0, 0.3, -0.2])
+    _step(core, arm, T, q, xdot)
+    core.pause(True)
+    _step(core, arm, 2 * T, q, xdot)
+    core.pause(False)
+    a_max = arm.config.planner.max_acceleration
+    for k in range(3, 50):  # 0.36 m/s reached after 36 steps
+        out = _step(core, arm, k * T, q, xdot)
+        achieved = fd_jacobian(arm.config, q) @ np.asarray(out.setpoint.velocity)
+        want = min(1.0, a_max * PERIOD * (k - 2) / float(np.linalg.norm(xdot))) * xdot
+        np.testing.assert_allclose(achieved, want, atol=1e-6)
+        q = np.array(out.setpoint.position)
+    assert core.counters["resume_ramped_steps"] > 0
 
 
 def test_the_method_changes_at_run_time_and_unknown_names_list_the_available(
