@@ -108,6 +108,9 @@ def main() -> int:
         failed, gap = 0, 0.0
         for (args, kwargs), ref in zip(sample, reference, strict=True):
             kw = dict(kwargs, solver=backend)
+            if backend != settings.solver:  # the tolerance keywords are PIQP's
+                kw.pop("eps_abs", None)
+                kw.pop("eps_rel", None)
             a = list(args)
             if backend in qpsolvers.dense_solvers:
                 a = [m.toarray() if hasattr(m, "toarray") else m for m in a]

@@ -190,6 +190,9 @@ preview:
   step_weight_1_rad2: 10.0           # proximal term on dq
   sqp_iterations: 1                  # real-time iteration; 3 gave the same lap (diagnosis)
   solver: piqp                       # sparse interior point through qpsolvers (bench preview)
+  # eps_abs = eps_rel of the solver: 1e-6 halved the step time against PIQP's default with the
+  # same 4.2 lap flow to 5 digits and q_dot within 1e-4 rad/s (measured, not tuned on results).
+  solver_tolerance: 1.0e-6
 
 # Safety envelope (issue 12; docs/nodes.md, "Safety envelope"): the last check before the valves,
 # applied by valve_controller, by hardware_bridge and by sim_plant's command input. What fails is

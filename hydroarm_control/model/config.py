@@ -363,6 +363,7 @@ class PreviewConfig:
     step_weight: float  # proximal weight on dq [1/rad^2]
     sqp_iterations: int  # QPs per control step (1: real-time iteration)
     solver: str  # qpsolvers backend
+    solver_tolerance: float = 1.0e-6  # the backend's eps_abs = eps_rel
 
 
 @dataclass(frozen=True)
@@ -607,6 +608,7 @@ def _parse_preview(sec: Section) -> PreviewConfig:
         step_weight=sec.number("step_weight_1_rad2", lo=0.0),
         sqp_iterations=sec.integer("sqp_iterations", lo=1, hi=50),
         solver=sec.string("solver", choices=PREVIEW_SOLVERS),
+        solver_tolerance=sec.number("solver_tolerance", 1.0e-6, lo=0.0, lo_open=True, hi=1e-2),
     )
 
 

@@ -6,6 +6,7 @@ re-exported here; `clip_speed` is the one endpoint speed limit (eq 37 and teleop
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,9 +47,17 @@ class PotentialFieldPlanner:
         `targets` (K, 3) are x_t at now, now + dt, ...; returns x_c at now + dt .. now + K dt:
         x_(k+1) = x_k + dt v(x_t,k, x_k), v this planner's (capped) eq 37 velocity [m].
         """
-        out = np.empty((targets.shape[0], 3))
-        x = np.asarray(current, dtype=float)
-        for k in range(targets.shape[0]):
-            x = x + dt * self.velocity(targets[k], x)
-            out[k] = x
-        return out
+        # Plain floats: the same arithmetic as `velocity`, ~30x faster than numpy per point
+        # (a preview is a few hundred points, every control step).
+        kv, vmax = self.k_v, self.max_speed
+        x0, x1, x2 = (float(v) for v in np.asarray(current, dtype=float))
+        rows = []
+        for a, b, c in np.asarray(targets, dtype=float).tolist():
+            v0, v1, v2 = kv * (a - x0), kv * (b - x1), kv * (c - x2)
+            speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            if speed > vmax:
+                f = vmax / speed
+                v0, v1, v2 = v0 * f, v1 * f, v2 * f
+            x0, x1, x2 = x0 + dt * v0, x1 + dt * v1, x2 + dt * v2
+            rows.append((x0, x1, x2))
+        return np.array(rows, dtype=float).reshape(len(rows), 3)

@@ -99,6 +99,7 @@ class PreviewSettings:
     sqp_iterations: int = 1  # QPs per control step (1: real-time iteration, re-linearised
     # about the last answer shifted by one step)
     solver: str = "piqp"  # qpsolvers backend
+    solver_tolerance: float = 1.0e-6  # its eps_abs = eps_rel
     regularisation: float = 1.0e-8  # eps on every variable (strict convexity)
 
     @classmethod
@@ -109,7 +110,7 @@ class PreviewSettings:
                    smoothness_weight=cfg.smoothness_weight, terminal_weight=cfg.terminal_weight,
                    path_weight=cfg.path_weight, trust_region=cfg.trust_region,
                    step_weight=cfg.step_weight, sqp_iterations=cfg.sqp_iterations,
-                   solver=cfg.solver)
+                   solver=cfg.solver, solver_tolerance=cfg.solver_tolerance)
 
     def horizon(self, dt: float) -> float:
         """How far ahead [s] the preview must reach for the whole horizon: the knots are at
@@ -361,7 +362,8 @@ class PreviewMethod:
 
         try:
             x = _qpsolvers.solve_qp(hess, c, g_ineq, h_ineq, a_eq, b_eq, lb, ub,
-                                    solver=cfg.solver)
+                                    solver=cfg.solver, eps_abs=cfg.solver_tolerance,
+                                    eps_rel=cfg.solver_tolerance)
         except Exception as err:  # foreign errors stop at the boundary
             raise _QPFailure(f"{cfg.solver}: {type(err).__name__}: {err}") from err
         if x is None or not np.all(np.isfinite(x)):
