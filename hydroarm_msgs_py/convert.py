@@ -789,9 +789,10 @@ class FlowEstimate(_Record):
         return msg
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, kw_only=True)
 class HpsState(_Record):
-    """Pump station (HPS) state: pressures [Pa], flows [m^3/s], energy of eq 38 [J]."""
+    """Pump station (HPS) state: pressures [Pa], flows [m^3/s], energy of eq 38 [J];
+    keyword-only (seven numbers in a row are easy to swap)."""
 
     stamp_ns: int
     supply_pressure: float

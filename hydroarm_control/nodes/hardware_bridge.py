@@ -361,8 +361,9 @@ class HardwareBridgeNode(LifecycleNode):
             torque = hydraulic_torques(self._geometry, q, chambers)
             js = JointSample(stamp, self.names, q, np.array(state.velocities), torque)
             cp = ChamberPressures(stamp, self.names, chambers)
-            hps = HpsState(stamp, state.supply_pressure, state.pressure_setpoint,
-                           state.pump_flow, state.relief_flow, energy, state.q_max)
+            hps = HpsState(stamp_ns=stamp, supply_pressure=state.supply_pressure,
+                           pressure_setpoint=state.pressure_setpoint, pump_flow=state.pump_flow,
+                           relief_flow=state.relief_flow, energy=energy, q_max=state.q_max)
         except ConversionError as err:  # cannot happen for a decoded state; never crash on it
             self.get_logger().error(f"target state not publishable: {err}")
             return

@@ -329,15 +329,20 @@ def test_flow_estimate_with_a_missing_key_or_bad_value_is_rejected() -> None:
     assert _reasons(e) == "wrong_length"
 
 
+def _hps(stamp: int, values) -> HpsState:
+    return HpsState(stamp_ns=stamp, **dict(zip(topics.HPS_STATE_KEYS, map(float, values),
+                                              strict=True)))
+
+
 def test_hps_state_round_trips_with_the_contract_keys() -> None:
     for _ in range(30):
-        h = HpsState(_stamp(), *RNG.uniform(0, 2e7, 6))
+        h = _hps(_stamp(), RNG.uniform(0, 2e7, 6))
         msg = h.to_msg()
         assert [kv.key for kv in msg.status[0].values] == list(topics.HPS_STATE_KEYS)
         assert HpsState.from_msg(msg) == h
         msg.status[0].values = msg.status[0].values[::-1]  # the parser reads keys by name
         assert HpsState.from_msg(msg) == h
-    bad = HpsState(1, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0).to_msg()
+    bad = _hps(1, [1.0] * 6).to_msg()
     bad.status[0].values[0].value = "twelve"
     with pytest.raises(ConversionError) as e:
         HpsState.from_msg(bad)
@@ -370,7 +375,7 @@ def test_status_clock_and_health_messages_round_trip() -> None:
 
 
 def test_duplicate_keys_in_a_diagnostic_status_are_refused() -> None:
-    msg = HpsState(1, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0).to_msg()
+    msg = _hps(1, [1.0] * 6).to_msg()
     msg.status[0].values.append(KeyValue(key="energy", value="2.0"))
     with pytest.raises(ConversionError) as e:
         HpsState.from_msg(msg)
@@ -414,9 +419,9 @@ def test_hps_values_round_trip_and_a_mislabelled_array_is_rejected() -> None:
     from std_msgs.msg import MultiArrayDimension
 
     for _ in range(30):
-        h = HpsState(int(RNG.integers(0, 2 * 10**18)), *RNG.uniform(0, 2e7, 6))
+        h = _hps(int(RNG.integers(0, 2 * 10**18)), RNG.uniform(0, 2e7, 6))
         assert HpsState.from_values_msg(h.to_values_msg()) == h  # wall-clock stamps exactly
-    msg = HpsState(1, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0).to_values_msg()
+    msg = _hps(1, [1.0] * 6).to_values_msg()
     msg.layout.dim = [MultiArrayDimension(label="stamp_sec,stamp_nanosec,pump_flow", size=3,
                                           stride=3)]
     with pytest.raises(ConversionError) as e:
