@@ -86,3 +86,20 @@ def test_the_measured_endpoint_does_not_jump_back_to_the_circle(
     assert acc <= 2.0 * a_max, peaks
     assert speed <= 1.1 * commanded, peaks
     assert peaks["step"][0] > 5.0 * a_max, peaks  # the ablation: without the limit it jumps
+
+
+def test_the_hand_back_keeps_every_joint_within_its_acceleration_limit(
+        arm: ArmModel, runs: dict[str, InProcessResult]) -> None:
+    """Issue 12 item 6 (teleop hand-back): joint accelerations are finite differences of the
+    measured joint positions, against arm.acceleration_limits_deg_s2. Measured: 0.38x of the
+    limit while teleop starts and 0.25x over the hand-back with the ramp; 2.44x and 3.17x with
+    the step (the ablation)."""
+    ratios = {}
+    for name, r in runs.items():
+        v = np.diff(r.q, axis=0) / DT
+        acc = np.diff(v, axis=0) / DT
+        t = r.t[1:-1]
+        ratios[name] = [float(np.max(np.abs(acc[(t >= a) & (t < b)]) / arm.acceleration_limits))
+                        for a, b in ((TELEOP_FROM, TELEOP_TO), BLEND)]
+    assert max(ratios["ramped"]) <= 1.0, ratios
+    assert min(ratios["step"]) > 1.0, ratios
