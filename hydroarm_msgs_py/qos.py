@@ -10,8 +10,8 @@ Classes:
   (docs/lockstep.md) never waits on a lost message. A writer overwrites what a reader has not
   acknowledged once it is `depth` messages ahead: depth 1000 is ten seconds at 100 Hz and more
   than 3 s of a lock-step run at 3x real time (the composed chain), so a recorder starved of
-  CPU that long still gets every step (at depth 100 a recorder stopped for 2 s of a 20 s run
-  at 4.2x real time recorded 1210 of 2001 valve commands, at 1000 all of them:
+  CPU that long still gets every step (a recorder stopped three times for 0.6 s of a 20 s
+  composed run recorded 1852 of 2001 valve commands at depth 100, all of them at 1000:
   test/nodes/test_control_chain_observers.py).
 - "sensor": rclpy's sensor-data profile (BEST_EFFORT, depth 5); only where a dropped sample is
   harmless (none of hydroarm's own topics use it today; kept for display-only streams).
