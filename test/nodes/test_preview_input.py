@@ -125,3 +125,20 @@ def test_nodes_wire_target_preview_from_generator_to_optimizer() -> None:
         assert np.all(np.diff(held.stamps_ns) == dt_ns)
         quiet = ros.add(TargetGeneratorNode(**ros.kwargs(preview_s=0.0), namespace="/quiet"))
         assert quiet.preview_pub is None
+
+
+def test_the_inprocess_runner_feeds_the_preview() -> None:
+    """The experiments' in-process composed chain hands target_preview to the optimizer core:
+    no step of a preview run goes without one once the target runs, and it spends less flow
+    than optimal on the same plant (2 s from t = 0, the second second)."""
+    from hydroarm_control.experiments.inprocess import InProcessRun, run_inprocess
+
+    runs = {m: run_inprocess(InProcessRun(duration_s=2.0, method=m, target_start_s=0.0))
+            for m in ("optimal", "preview")}
+    pv = runs["preview"]
+    assert pv.counters["flow_optimizer"]["preview_missing"] == 0
+    assert pv.counters["flow_optimizer"]["steps"] >= 190
+    late = slice(100, 200)
+    # measured: 6.80 against 7.64 L/min
+    assert float(np.mean(pv.demand_flow_after[late])) < \
+        0.95 * float(np.mean(runs["optimal"].demand_flow_after[late]))
