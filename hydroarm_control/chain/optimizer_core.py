@@ -58,10 +58,10 @@ from hydroarm_msgs_py.status import Status
 
 GUARD_TOL = 1e-9  # [rad/s] round-off the last-resort limit guard tolerates
 # Missed steps [control periods] after which the next step starts from the measured joint
-# velocity, and after which the setpoint also restarts from the measured position (the valve
-# controller has nulled the valves by then: its setpoint timeout is 10 periods); after fewer
-# missed steps it restarts there when the arm did not go on with the last command.
-GAP_RESEED_STEPS = 0.5
+# velocity and position (the command stream stopped, e.g. a planner restart; the valve
+# controller has nulled the valves by then: its setpoint timeout is 10 periods). After fewer a
+# real-time link that lost a few states keeps its command: restarting from the lagging, jittered
+# measurement there destabilises the loop (test_end_to_end, 5 % loss and 20 ms jitter).
 GAP_RESYNC_STEPS = 4.0
 
 
@@ -225,14 +225,13 @@ class OptimizerCore:
             codes.add(Status.STALE_JOINT_STATE)
             self._reseed = True
             return self._remember(self._still_output(t, q, codes))
-        # Steps this core did not answer since its last setpoint (issue 12 item 6): after any,
-        # the last command is no longer what the arm does (in lock-step the plant stepped them
-        # with null valves); after a stop of the command stream (a planner restart) the old
-        # setpoint is no longer where the arm is either, so it restarts from the measurement.
+        # Steps this core did not answer since its last setpoint (issue 12 item 6): after a stop
+        # of the command stream (a planner restart) neither the last command nor the old
+        # setpoint is what the arm does: both restart from the measurement.
         missed = 0.0 if self._t_set is None else \
             (t - self._t_set) * 1e-9 / self.settings.period - 1.0
-        gap = missed > GAP_RESEED_STEPS
-        if gap and (missed > GAP_RESYNC_STEPS or self._left_its_command(sample, missed)):
+        gap = missed > GAP_RESYNC_STEPS
+        if gap:
             self._q_set = None
         q_set = self._reference(q)
         if self._reseed or gap:  # (gap: the command stream stopped, e.g. a planner restart)
@@ -303,17 +302,6 @@ class OptimizerCore:
         if self._resume_xdot is not None:
             self.counters.inc("resume_ramped_steps")
         return out
-
-    def _left_its_command(self, sample: JointSample, missed: float) -> bool:
-        """Some joint's measured velocity differs from the last command by more than its
-        acceleration limit allows over the missed steps: the arm was stopped (the plant's
-        null-valve timeout rule), not driven on by the last command (a real-time link that
-        lost a few joint states)."""
-        previous = self.resolver.previous
-        if previous is None:
-            return True
-        allowed = self.model.acceleration_limits * (missed + 1.0) * self.settings.period
-        return bool(np.any(np.abs(np.asarray(sample.velocity) - previous) > allowed))
 
     def on_target_preview(self, preview: TargetPreview) -> None:
         """Keep the newest target_preview (the points ahead, for the preview method)."""

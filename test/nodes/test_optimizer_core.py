@@ -89,57 +89,6 @@ def test_a_missed_joint_state_advances_the_setpoint_over_the_whole_gap(arm: ArmM
                                q + long_gap.setpoint.velocity * PERIOD, atol=1e-15)
 
 
-def test_after_missed_steps_the_arm_did_not_follow_the_setpoint_restarts_where_it_is(
-        arm: ArmModel) -> None:
-    """Issue 12 item 6: in lock-step every step the chain did not answer was stepped with null
-    valves (the plant's timeout rule), so after a short outage (a planner restart) the arm has
-    stopped. Its measured velocity then differs from the last command by more than the joint
-    acceleration limits allow over the outage: the step starts from the measured position and
-    velocity, not from the old setpoint (a position error the PID would close at once)."""
-    core = _core(arm, "pseudo_inverse")
-    q = np.array(arm.config.planner.start_joints)
-    xdot = np.array([0.0, 0.3, -0.3])
-    out = None
-    for k in range(1, 40):  # ramp up to the commanded speed, the arm following exactly
-        v = np.zeros(arm.n) if out is None else np.array(out.setpoint.velocity)
-        core.on_joint_state(JointSample(k * T, arm.joint_names, q, v), k * T)
-        out = core.on_command(EndpointVelocity(k * T, xdot), k * T)
-        q = np.array(out.setpoint.position)
-    assert out is not None
-    moving = np.array(out.setpoint.velocity)
-    assert np.max(np.abs(moving) / arm.acceleration_limits) > 3 * PERIOD  # faster than 3 T a
-    # three steps at null: the arm stopped 0.1 deg short of the setpoint on every joint
-    stopped = q - np.sign(moving) * math.radians(0.1)
-    t = 43 * T
-    core.on_joint_state(JointSample(t, arm.joint_names, stopped, np.zeros(arm.n)), t)
-    after = core.on_command(EndpointVelocity(t, xdot), t)
-    assert after is not None
-    # from the measured position, one period at a velocity within the acceleration limits of 0
-    np.testing.assert_allclose(after.setpoint.position,
-                               stopped + np.asarray(after.setpoint.velocity) * PERIOD,
-                               atol=1e-12)
-    assert np.all(np.abs(after.setpoint.velocity) <= arm.acceleration_limits * PERIOD + 1e-9)
-    # a real-time link that lost the same three states while the arm went on: no restart
-    core2 = _core(arm, "pseudo_inverse")
-    q = np.array(arm.config.planner.start_joints)
-    out = None
-    for k in range(1, 40):
-        v = np.zeros(arm.n) if out is None else np.array(out.setpoint.velocity)
-        core2.on_joint_state(JointSample(k * T, arm.joint_names, q, v), k * T)
-        out = core2.on_command(EndpointVelocity(k * T, xdot), k * T)
-        q = np.array(out.setpoint.position)
-    assert out is not None
-    q_set = np.array(out.setpoint.position)
-    going = q_set + np.asarray(out.setpoint.velocity) * 3 * PERIOD
-    core2.on_joint_state(JointSample(t, arm.joint_names, going - 0.001,
-                                     np.asarray(out.setpoint.velocity)), t)
-    later = core2.on_command(EndpointVelocity(t, xdot), t)
-    assert later is not None
-    np.testing.assert_allclose(later.setpoint.position,
-                               q_set + np.asarray(later.setpoint.velocity) * 4 * PERIOD,
-                               atol=1e-12)
-
-
 def test_the_setpoint_resynchronises_to_the_measured_position_when_they_diverge(
         arm: ArmModel) -> None:
     core = _core(arm)
