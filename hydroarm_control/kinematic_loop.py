@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_base.errors import InvalidArgument
 from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import LPM, HydroarmConfig
@@ -121,7 +122,7 @@ def run_circle(model: ArmModel, method: str, *, params: ResolutionParams | None 
     dt = cfg.planner.control_period
     steps = int(round(duration / dt))
     if steps < 1:
-        raise ValueError(f"duration must be at least one step ({dt} s), got {duration!r}")
+        raise InvalidArgument(f"duration must be at least one step ({dt} s), got {duration!r}")
     get_method(method)  # UnknownMethodError before any work
     p = params if params is not None else ResolutionParams.from_config(cfg)
     circle: TargetPath = target if target is not None else CircleTarget.from_config(cfg.planner)

@@ -17,6 +17,7 @@ import json
 import math
 from pathlib import Path
 
+from hydroarm_control.experiments.errors import ExperimentArgumentError
 from hydroarm_control.experiments.launch import LaunchPlan, NodeSpec, ParamValue
 from hydroarm_control.experiments.protocol import Protocol, RunSpec
 from hydroarm_control.model.config import LPM, MPA, load_config
@@ -141,7 +142,7 @@ def launch_plan(protocol: Protocol, run: RunSpec, bag_dir: Path, log_dir: Path,
                  NodeSpec("target_generator", params["target_generator"]),
                  NodeSpec(COMPOSED, composed_parameters(params)), NodeSpec(PLANT, plant))
     else:
-        raise ValueError(f"form must be composed or separate, got {form!r}")
+        raise ExperimentArgumentError(f"form must be composed or separate, got {form!r}")
     # Generous wall limit: start-up plus the sim time at no worse than 1/4 real time.
     limit = timeout if timeout is not None else 60.0 + 4.0 * protocol.sim_end
     return LaunchPlan(label=f"{protocol.name}/{run.name}", nodes=nodes, plant=PLANT,

@@ -15,6 +15,7 @@ from hydroarm_base.typing import FloatArray
 from hydroarm_control.model.arm import ArmModel, as_vector
 from hydroarm_control.model.errors import HydroarmError
 from hydroarm_control.resolution.base import Resolution, ResolutionParams
+from hydroarm_control.resolution.errors import ResolutionArgumentError
 
 
 class UnknownMethodError(HydroarmError, KeyError):
@@ -51,7 +52,7 @@ _METHODS: dict[str, Method] = {}
 
 def register(method: Method) -> Method:
     if method.name in _METHODS:
-        raise ValueError(f"resolution method {method.name!r} registered twice")
+        raise ResolutionArgumentError(f"resolution method {method.name!r} registered twice")
     _METHODS[method.name] = method
     return method
 
