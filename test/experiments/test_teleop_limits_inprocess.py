@@ -1,7 +1,7 @@
 """Issue 11 item 1 through the chain cores and the simulated plant, in lock-step (in-process).
 
 Straight-line teleop at 0.5 m/s from the start pose into the joint limits, every method, the
-same segments as test/control/test_joint_limits_sns.py, each until the end of the reach. What
+same segments as test/resolution/test_joint_limits_sns.py, each until the end of the reach. What
 the operator sees is measured on the simulated arm (endpoint of the measured joints); the
 optimizer core's last-resort limit guard must never fire.
 """

@@ -42,7 +42,7 @@ from test.nodes.harness import chain, ros_session
 # 0.4 s re-send budget; the null-valve stop is then a joint acceleration of up to 8x its limit,
 # or the step shows as not answered). The ramps themselves measured 0.32-0.78x in every run that
 # kept every step; the cause of the stall is open (issue 12). The ramps' logic is checked in CI
-# by test/nodes/test_planner_core.py and test_optimizer_core.py.
+# by test/chain/test_planner_core.py and test_optimizer_core.py.
 pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.flaky(reruns=1),
               pytest.mark.skipif(os.environ.get("HYDROARM_SOAK_TESTS") != "1",
                                  reason="opt-in: set HYDROARM_SOAK_TESTS=1 (flaky: a chain "
