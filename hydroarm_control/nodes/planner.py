@@ -162,6 +162,7 @@ class PlannerNode(Node):
         if schedule is None:
             self.log_core()
             return
+        self._schedule_wait_since = None  # a later wait (generator gone, a new one) starts anew
         out = self.core.on_schedule(schedule)
         if out is not None:
             self.publish(out)
