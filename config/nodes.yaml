@@ -27,7 +27,7 @@
     teleop_stamp_max_age_s: 1.0       # TwistStamped window (stamp 0 = now)
     teleop_stamp_max_future_s: 0.5
     cmd_vel_type: auto                # auto (follow the publishers), twist or twist_stamped
-    target_wait_s: 1.0                # wall-time wait for a scheduled target (lock-step)
+    target_wait_s: 2.5                # wall-time wait for a scheduled target (lock-step)
     target_timeout_s: 0.0             # without a schedule: target freshness (0: 3 periods)
     stamp_max_future_s: 0.5
     stamp_max_age_s: 1.0

@@ -135,10 +135,11 @@ nodes:
       description: "Message type of cmd_vel: auto (follow its publishers: Twist or
         TwistStamped), twist or twist_stamped."
     target_wait_s:
-      default: 1.0
+      default: 2.5
       range: [0.001, 60.0]
       description: "Wall time [s] a step inside the target schedule waits for its target point
-        (lock-step); then zero velocity, counted."
+        (lock-step); then zero velocity, counted. Longer than sim_plant's step_timeout_s (1 s),
+        so a point lost to discovery comes again with the plant's re-sent step first."
     expect_targets:
       default: false
       description: "Lock-step: a target_generator belongs to this run. Until its latched

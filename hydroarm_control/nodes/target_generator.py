@@ -7,6 +7,17 @@ Before the window it publishes nothing (the planner then commands zero velocity)
 stops. Without sim time it publishes on a wall timer at `rate_hz`, with start_time_s counted
 from the node's start, and no schedule (the planner uses the newest fresh target).
 
+The schedule goes out with the first /clock tick received, not at start-up: a planner that
+waits for the schedule (lock-step) then also waits until this node's /clock subscription is
+matched to the plant's publisher, so no tick of the run can be lost to discovery still running
+(seen on a busy machine: the plant stepped 3 s before this node heard its first tick, and the
+first target step was nulled). A point is volatile: a subscription matched after it went out
+never gets it. In lock-step the
+planner waits for the point of the current step, so when a new subscription matches the
+target_point publisher after the current step's point went out (discovery still running on a
+busy machine), the point is sent once more (checked every 10 ms of wall time; counted as
+`resent_on_match`). A subscriber that had it gets the same stamp twice (a repeat).
+
     ros2 run hydroarm target_generator --ros-args -p use_sim_time:=true \
         -p start_time_s:=10.0 -p duration_s:=30.0
 """
@@ -33,12 +44,15 @@ from hydroarm_control.nodes.common import (
     receive,
     ros_now_ns,
     run_node,
+    steady_timer,
 )
 from hydroarm_control.nodes.parameters import ParamSpec, node_specs
 from hydroarm_control.planning.planner import CircleTarget
 from hydroarm_msgs_py import qos, topics
-from hydroarm_msgs_py.convert import clock_from_msg, seconds_to_ns
+from hydroarm_msgs_py.convert import TargetPoint, clock_from_msg, seconds_to_ns
 from hydroarm_msgs_py.preview import TargetPreview
+
+MATCH_CHECK_S = 0.01  # [s] wall time between checks for a subscription matched late
 
 
 def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
@@ -58,7 +72,7 @@ class TargetGeneratorNode(Node):
             seconds_to_ns(p["start_time_s"]),
             seconds_to_ns(p["duration_s"]) if p["duration_s"] > 0.0 else None,
             p["frame_id"])
-        self.counters = Counters("published", "rejected", "clock_rewinds")
+        self.counters = Counters("published", "rejected", "clock_rewinds", "resent_on_match")
         self.pub = self.create_publisher(PointStamped, topics.TARGET_POINT.name,
                                          qos.profile(topics.TARGET_POINT))
         # target_preview (preview_s > 0): the next points, for the preview method (issue 17)
@@ -73,10 +87,14 @@ class TargetGeneratorNode(Node):
             self.schedule_pub = self.create_publisher(
                 DiagnosticArray, topics.TARGET_SCHEDULE.name,
                 qos.profile(topics.TARGET_SCHEDULE))
-            self.schedule_pub.publish(self.core.schedule().to_msg())
+            # published with the first tick (on_clock), not before: see the module docstring
+            self._schedule_sent = False
             self._last_clock: int | None = None
+            # the current step's point and the subscriptions matched when it went out
+            self._sent: tuple[TargetPoint, int] | None = None
             self.create_subscription(Clock, topics.CLOCK.name, self.on_clock,
                                      qos.profile(topics.CLOCK))
+            steady_timer(self, MATCH_CHECK_S, self.on_match_check)
         else:
             self._t0: int | None = None
             self.create_timer(1.0 / p["rate_hz"], self.on_timer)
@@ -95,6 +113,9 @@ class TargetGeneratorNode(Node):
             self.counters.inc("clock_rewinds")
             self.core.rewind()
         self._last_clock = t
+        if not self._schedule_sent:
+            self._schedule_sent = True
+            self.schedule_pub.publish(self.core.schedule().to_msg())
         self.emit(t)
 
     def reject(self, topic: str, err: InputRejected) -> None:
@@ -113,13 +134,35 @@ class TargetGeneratorNode(Node):
 
     def emit(self, t: int) -> None:
         target = self.core.on_tick(t)
-        if target is not None and self.preview_pub is not None:
-            ahead: TargetPreview | None = self.core.preview(t, self.preview_ns, self.period_ns)
-            if ahead is not None:  # before the point: it is there when the step needs it
-                self.preview_pub.publish(ahead.to_msg())
+        if self.sim_time:
+            self._sent = None
         if target is not None:
-            self.pub.publish(target.to_msg())
+            self.send(target)
             self.counters.inc("published")
+
+    def send(self, target: TargetPoint) -> None:
+        """The preview (before the point: it is there when the step needs it), then the point."""
+        if self.sim_time:  # counted before the write: a match during it is caught again
+            self._sent = (target, self.pub.get_subscription_count())
+        if self.preview_pub is not None:
+            t = target.stamp_ns
+            ahead: TargetPreview | None = self.core.preview(t, self.preview_ns, self.period_ns)
+            if ahead is not None:
+                self.preview_pub.publish(ahead.to_msg())
+        self.pub.publish(target.to_msg())
+
+    def on_match_check(self) -> None:
+        """The current step's point once more for a subscription matched after it went out
+        (module docstring)."""
+        if self._sent is None:
+            return
+        target, matched = self._sent
+        now = self.pub.get_subscription_count()
+        if now > matched:
+            self.send(target)
+            self.counters.inc("resent_on_match")
+        elif now < matched:  # one left: a later one that matches is new again
+            self._sent = (target, now)
 
 
 def main(args: Sequence[str] | None = None) -> int:
