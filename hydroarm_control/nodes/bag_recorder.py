@@ -25,6 +25,7 @@ path, disk full) is logged as FATAL and the node exits with status 1. After kill
 
 from __future__ import annotations
 
+import functools
 import importlib
 import signal
 import sys
@@ -145,8 +146,7 @@ class BagRecorder(Node):
         chosen = subscription_qos(offered, qos, self.depth)
         self.recording.declare(topic, msgtype, qos if not offered else chosen)
         self._subs[topic] = self.create_subscription(
-            cls, topic, lambda data, t=topic: self._on_message(t, data), rclpy_qos(chosen),
-            raw=True)
+            cls, topic, functools.partial(self._on_message, topic), rclpy_qos(chosen), raw=True)
 
     def _offered_profiles(self, topic: str) -> list[QosProfile]:
         return [_offered(i) for i in self.get_publishers_info_by_topic(topic)]

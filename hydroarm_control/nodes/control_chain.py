@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
+from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from hydroarm_base.errors import InputRejected
@@ -154,11 +155,13 @@ class _Composed:
     services, parameter changes) runs holding it, so a step driven from another thread (the
     composed hardware bridge's UDP thread) never interleaves with them."""
 
+    _handoff_name = ""  # the node's key in _HANDOFF (set by each composed node class)
+
     def __init__(self, *, lock: threading.RLock | None = None, skip: Sequence[str] = (),
                  **node_kwargs: Any) -> None:
         self._chain_lock = lock
         self._skip = tuple(_HANDOFF.get(self._handoff_name, ())) + tuple(skip)
-        super().__init__(**node_kwargs)  # type: ignore[call-arg]
+        super().__init__(**node_kwargs)
 
     def _locked(self, callback: Any) -> Any:
         lock = self._chain_lock
@@ -177,14 +180,15 @@ class _Composed:
         return super().create_subscription(  # type: ignore[misc]
             msg_type, topic, self._locked(callback), *args, **kwargs)
 
-    def create_timer(self, period: float, callback: Any, *args: Any, **kwargs: Any) -> Any:
-        return super().create_timer(period, self._locked(callback),  # type: ignore[misc]
-                                    *args, **kwargs)
+    def create_timer(self, timer_period_sec: float, callback: Any, *args: Any,
+                     **kwargs: Any) -> Any:
+        return super().create_timer(timer_period_sec,  # type: ignore[misc]
+                                    self._locked(callback), *args, **kwargs)
 
-    def create_service(self, srv_type: Any, name: str, callback: Any, *args: Any,
+    def create_service(self, srv_type: Any, srv_name: str, callback: Any, *args: Any,
                        **kwargs: Any) -> Any:
-        return super().create_service(srv_type, name, self._locked(callback),  # type: ignore[misc]
-                                      *args, **kwargs)
+        return super().create_service(srv_type, srv_name,  # type: ignore[misc]
+                                      self._locked(callback), *args, **kwargs)
 
     def add_on_set_parameters_callback(self, callback: Any) -> Any:
         return super().add_on_set_parameters_callback(  # type: ignore[misc]
@@ -329,7 +333,8 @@ class ControlChainNode(_Composed, PlannerNode):
         if time_source is not None:
             for other in (self.optimizer_node, self.controller_node):
                 time_source.attach_clock(other.get_clock())
-        self.companions = (self.optimizer_node, self.controller_node)
+        self.companions: tuple[Node, ...] = (self.optimizer_node, self.controller_node)
+        self.bridge_node: Node | None = None  # with_bridge: the composed hardware_bridge
         self.chain = ComposedChain(self.core, self.optimizer_node.core, self.controller_node.core)
         self._all_cores = _Rejections(self.core, self.optimizer_node.core,
                                       self.controller_node.core)
@@ -502,7 +507,7 @@ def chain_bridge_node(chain: ControlChainNode, **node_kwargs: Any) -> Any:
     from hydroarm_control.model.errors import ConfigError
     from hydroarm_control.nodes import hardware_bridge as hb
 
-    class ChainBridgeNode(_Composed, hb.HardwareBridgeNode):  # type: ignore[misc, name-defined]
+    class ChainBridgeNode(_Composed, hb.HardwareBridgeNode):
         _handoff_name = "hardware_bridge"
 
         def __init__(self, **kwargs: Any) -> None:
