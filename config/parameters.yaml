@@ -409,3 +409,63 @@ nodes:
       default: ""
       validate: path
       description: "path of hydroarm.yaml (empty: the shipped config)"
+  bag_recorder:
+    output:
+      default: ""
+      validate: text
+      description: "Bag directory to create (must not exist; empty: bags/run_<date>_<time>)."
+    prefix:
+      default: ""
+      validate: text
+      description: "Record every topic under this namespace (empty: the recorder's own,
+        /hydroarm unless -r __ns:=/arm2)."
+    topics:
+      default: []
+      validate: strings
+      description: "Explicit topic list instead of the prefix rule (empty: discover)."
+    extra_topics:
+      default: [/clock, /diagnostics]
+      validate: strings
+      description: "Global topics recorded too."
+    exclude_topics:
+      default: []
+      validate: strings
+      description: "Never record these topics."
+    run_info:
+      default: ""
+      validate: text
+      description: "JSON object describing the run (method, parameters, window, ...); stored in
+        metadata.yaml and as an MCAP metadata record."
+    method:
+      default: ""
+      validate: text
+      description: "Merged into run_info when set."
+    protocol:
+      default: ""
+      validate: text
+      description: "Merged into run_info when set."
+    run:
+      default: ""
+      validate: text
+      description: "Merged into run_info when set."
+    compression:
+      default: zstd
+      choices: [zstd, lz4, none]
+      description: "MCAP chunk compression."
+    flush_period_s:
+      default: 0.25
+      range: [0.001, 1.0]
+      description: "A chunk is closed and handed to the OS at least this often [s] (what a
+        kill -9 can lose at most)."
+    discovery_period_s:
+      default: 0.5
+      range: [0.01, 60.0]
+      description: "How often the graph is searched for new topics [s]."
+    qos_depth:
+      default: 1000
+      range: [1, 1000000]
+      description: "Subscription history depth."
+    min_free_mb:
+      default: 50.0
+      range: [0.0, 1000000.0]
+      description: "Refuse to start with less free disk [MB]."

@@ -14,9 +14,11 @@ Messages are stamped with the node clock (sim time with use_sim_time). Under use
 messages that arrive before the first /clock are held (up to `early_limit`, counted) and written
 at the first clock time, not at time 0 (which made a 10.5 s bag claim 48.4 s).
 
-Parameters: output, prefix, topics (explicit list; empty = discover), extra_topics,
-exclude_topics, run_info (JSON object), method, protocol, run (merged into run_info),
-compression (zstd | lz4 | none), flush_period_s, discovery_period_s, qos_depth, min_free_mb.
+Parameters (config/parameters.yaml, `bag_recorder`; docs/nodes.md has the table): output,
+prefix, topics (explicit list; empty = discover), extra_topics, exclude_topics, run_info (JSON
+object), method, protocol, run (merged into run_info), compression (zstd | lz4 | none),
+flush_period_s, discovery_period_s, qos_depth, min_free_mb. All are read once at start-up and
+refused at run time, use_sim_time included.
 
 SIGINT/SIGTERM close the bag cleanly (summary + metadata.yaml). A failure to write (unwritable
 path, disk full) is logged as FATAL and the node exits with status 1. After kill -9 run
@@ -34,7 +36,6 @@ import time
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -43,14 +44,14 @@ from rclpy.signals import SignalHandlerOptions
 
 from hydroarm_control.bags.errors import BagError, BagWriteError
 from hydroarm_control.bags.recording import (
-    DEFAULT_EXTRA_TOPICS,
     Recording,
     TopicFilter,
     build_run_info,
     subscription_qos,
 )
 from hydroarm_control.bags.schemas import QosProfile
-from hydroarm_control.nodes.common import in_default_namespace, lock_parameters, make_executor
+from hydroarm_control.nodes.common import declare_parameters, in_default_namespace, make_executor
+from hydroarm_control.nodes.parameters import ParameterError, ParamSpec, node_specs
 
 
 def message_class(msgtype: str) -> Any:
@@ -83,38 +84,37 @@ def _offered(info: Any) -> QosProfile:
         avoid_ros_namespace_conventions=bool(p.avoid_ros_namespace_conventions))
 
 
-_STRINGS = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
+
+
+def parameter_specs() -> list[ParamSpec]:
+    """The node's parameters (config/parameters.yaml, `bag_recorder`)."""
+    return node_specs("bag_recorder", None)
+
 EARLY_LIMIT = 10_000  # messages held while waiting for the first /clock (use_sim_time)
 
 
 class BagRecorder(Node):
-    def __init__(self) -> None:
+    def __init__(self, **node_kwargs: Any) -> None:
         # No /rosout: the recorder logs after shutdown when it closes the bag.
-        super().__init__("bag_recorder", **in_default_namespace({"enable_rosout": False}))
-        p = self.declare_parameter
-        output = p("output", "").value or time.strftime("bags/run_%Y%m%d_%H%M%S")
+        super().__init__("bag_recorder",
+                         **in_default_namespace({"enable_rosout": False, **node_kwargs}))
+        p = declare_parameters(self, parameter_specs())  # validated; all read-only
+        output = p["output"] or time.strftime("bags/run_%Y%m%d_%H%M%S")
         # the namespace whose topics are recorded; empty: the recorder's own (default /hydroarm)
-        prefix = p("prefix", "").value or self.get_namespace()
-        explicit = list(p("topics", [], _STRINGS).value or [])
-        extra = list(p("extra_topics", list(DEFAULT_EXTRA_TOPICS), _STRINGS).value or [])
-        exclude = list(p("exclude_topics", [], _STRINGS).value or [])
-        run_info = p("run_info", "").value
-        fields = {k: p(k, "").value for k in ("method", "protocol", "run")}
-        compression = p("compression", "zstd").value
-        flush_period = float(p("flush_period_s", 0.25).value)
-        discovery = float(p("discovery_period_s", 0.5).value)
-        self.depth = int(p("qos_depth", 1000).value)
-        min_free_mb = float(p("min_free_mb", 50.0).value)
-        lock_parameters(self)  # all read once: refused at run time with the reason
+        prefix = p["prefix"] or self.get_namespace()
+        explicit: list[str] = p["topics"]
+        extra: list[str] = p["extra_topics"]
+        exclude: list[str] = p["exclude_topics"]
+        run_info = p["run_info"]
+        fields = {k: p[k] for k in ("method", "protocol", "run")}
+        compression = p["compression"]
+        flush_period = float(p["flush_period_s"])
+        discovery = float(p["discovery_period_s"])
+        self.depth = int(p["qos_depth"])
+        min_free_mb = float(p["min_free_mb"])
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._early: list[tuple[str, bytes]] = []
         self._early_dropped = 0
-        if compression not in ("zstd", "lz4", "none"):
-            raise BagError(f"compression must be zstd, lz4 or none, got {compression!r}")
-        if not 0.0 < flush_period <= 1.0:
-            raise BagError(f"flush_period_s must be in (0, 1] s, got {flush_period}")
-        if self.depth < 1:
-            raise BagError(f"qos_depth must be >= 1, got {self.depth}")
         info = build_run_info(run_info, **fields, prefix=prefix)
         self.filter = TopicFilter(prefix=prefix, extra=tuple(extra), explicit=tuple(explicit),
                                   exclude=tuple(exclude))
@@ -250,7 +250,7 @@ def main(args: list[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except BagError as err:
+    except (BagError, ParameterError) as err:
         print(f"ERROR: {err}", file=sys.stderr)
         code = 1
     finally:

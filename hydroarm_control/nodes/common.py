@@ -80,8 +80,17 @@ def _declare(node: Node, spec: ParamSpec) -> Any:
     )
 
     default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+    # rclpy takes the type of an empty list for a byte array, and then refuses a list of
+    # strings given for it: an empty default is declared by its type (unset unless given).
+    typed_empty = default == [] and spec.validate is not None and \
+        spec.descriptor().type == Parameter.Type.STRING_ARRAY.value
     try:
-        value = _plain(node.declare_parameter(spec.name, default, spec.descriptor()).value)
+        if typed_empty:
+            given = node.declare_parameter(spec.name, Parameter.Type.STRING_ARRAY,
+                                           spec.descriptor()).value
+            value = [] if given is None else _plain(given)
+        else:
+            value = _plain(node.declare_parameter(spec.name, default, spec.descriptor()).value)
     except (InvalidParameterTypeException, InvalidParameterValueException):
         # Read what was given (another type, or outside the descriptor's range) through a
         # declaration that takes any value, so the error can name it.

@@ -72,10 +72,17 @@ class ParamSpec:
     validate: Callable[[Any], Any] | None = None
 
     def descriptor(self) -> ParameterDescriptor:
-        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+        from rcl_interfaces.msg import (
+            FloatingPointRange,
+            IntegerRange,
+            ParameterDescriptor,
+            ParameterType,
+        )
 
         d = ParameterDescriptor(description=self.description, read_only=self.read_only,
                                 dynamic_typing=self.dynamic)
+        if self.validate is validate_strings:  # an empty default does not say its type
+            d.type = ParameterType.PARAMETER_STRING_ARRAY
         extra = []
         if self.choices is not None:
             extra.append(f"one of: {', '.join(self.choices)}")
@@ -188,6 +195,21 @@ def validate_path(value: Any) -> str:
     return value
 
 
+def validate_text(value: Any) -> str:
+    """Any string, the empty one included (its meaning is the parameter's)."""
+    if not isinstance(value, str):
+        raise InvalidParameterValue("a string")
+    return value
+
+
+def validate_strings(value: Any) -> list[str]:
+    """A list of strings (topic names), the empty list included."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or \
+            not all(isinstance(v, str) for v in value):
+        raise InvalidParameterValue("a list of strings")
+    return list(value)
+
+
 DEFAULT_CHAIN_SUBSCRIBERS = 4  # wait_for_subscribers true: planner, optimizer, controller and
 # one recorder
 
@@ -201,7 +223,8 @@ def validate_subscribers(value: Any) -> int:
 
 
 VALIDATORS: Mapping[str, Callable[[Any], Any]] = {
-    "prefix": validate_prefix, "path": validate_path, "subscribers": validate_subscribers}
+    "prefix": validate_prefix, "path": validate_path, "subscribers": validate_subscribers,
+    "text": validate_text, "strings": validate_strings}
 
 
 def _resolution_methods() -> list[str]:
@@ -424,6 +447,8 @@ def _default_doc(e: Entry) -> str:
         return d if d else '""'
     if isinstance(d, (int, float)):
         return _number_doc(d)
+    if isinstance(d, list):
+        return "[" + ", ".join(str(v) for v in d) + "]"
     return str(d)
 
 

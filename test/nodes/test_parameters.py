@@ -57,7 +57,44 @@ def test_rendering_replaces_exactly_the_marked_tables() -> None:
 
 
 def test_the_schema_covers_exactly_the_documented_nodes() -> None:
-    assert set(load_schema().nodes) == set(NODES)
+    assert set(load_schema().nodes) == set(NODES) | {"bag_recorder"}
+
+
+@pytest.mark.ros
+def test_the_recorder_declares_its_schema_entries_and_refuses_a_bad_one(tmp_path: Path
+                                                                        ) -> None:
+    from hydroarm_control.bags.recording import DEFAULT_EXTRA_TOPICS
+    from hydroarm_control.nodes.bag_recorder import BagRecorder
+    from hydroarm_control.nodes.parameters import ParameterError
+
+    specs = load_schema().specs("bag_recorder", None)
+    with ros_session() as ros:
+        node = BagRecorder(**ros.kwargs(output=str(tmp_path / "bag")))
+        try:
+            declared = set(node.get_parameters_by_prefix("")) - {
+                "use_sim_time", "start_type_description_service"}
+            assert declared == {s.name for s in specs}
+            for name in ("topics", "extra_topics", "exclude_topics"):  # typed though empty
+                assert node.describe_parameter(name).type == \
+                    ParameterType.PARAMETER_STRING_ARRAY
+            assert tuple(node.get_parameter("extra_topics").value) == DEFAULT_EXTRA_TOPICS
+            result = node.set_parameters([Parameter("qos_depth", value=5)])[0]
+            assert not result.successful  # read once: refused at run time
+        finally:
+            node.close()
+            node.destroy_node()
+        # a list of topics given for an empty default (rclpy types [] as a byte array, so
+        # this override once stopped the recorder with InvalidParameterTypeException)
+        node = BagRecorder(**ros.kwargs(output=str(tmp_path / "explicit"),
+                                        topics=["/hydroarm/joint_states"]))
+        try:
+            assert node.filter.explicit == ("/hydroarm/joint_states",)
+        finally:
+            node.close()
+            node.destroy_node()
+        with pytest.raises(ParameterError, match="compression"):
+            BagRecorder(**ros.kwargs(output=str(tmp_path / "bad"), compression="gzip"))
+        assert not (tmp_path / "bad").exists()  # refused before anything is written
 
 
 def test_config_defaults_are_the_raw_yaml_values_in_the_keys_units() -> None:
