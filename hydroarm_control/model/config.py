@@ -364,6 +364,7 @@ class PreviewConfig:
     sqp_iterations: int  # QPs per control step (1: real-time iteration)
     solver: str  # qpsolvers backend
     solver_tolerance: float = 1.0e-6  # the backend's eps_abs = eps_rel
+    acceleration_limit: float = 0.0  # on the plan's joint accelerations [rad/s^2] (0: off)
 
 
 @dataclass(frozen=True)
@@ -609,6 +610,7 @@ def _parse_preview(sec: Section) -> PreviewConfig:
         sqp_iterations=sec.integer("sqp_iterations", lo=1, hi=50),
         solver=sec.string("solver", choices=PREVIEW_SOLVERS),
         solver_tolerance=sec.number("solver_tolerance", 1.0e-6, lo=0.0, lo_open=True, hi=1e-2),
+        acceleration_limit=math.radians(sec.number("acceleration_limit_deg_s2", 0.0, lo=0.0)),
     )
 
 

@@ -38,8 +38,6 @@ from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
-import qpsolvers as _qpsolvers  # the QP boundary, as optimal (requirements.txt)
-import scipy.sparse as sp
 
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import PreviewConfig
@@ -48,6 +46,14 @@ from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import near_limit
 from hydroarm_control.resolution.optimal import step_problem, turn_scaled_smoothness
 from hydroarm_control.resolution.paper import task_jacobian
+from hydroarm_control.resolution.preview_qp import (
+    PAIR_OUTER,
+    RATE_VALUES,
+    HorizonLayout,
+    HorizonQP,
+    HorizonSolver,
+    QPFailure,
+)
 from hydroarm_control.resolution.registry import get_method, register
 
 
@@ -98,6 +104,7 @@ class PreviewSettings:
     step_weight: float = 10.0  # [1/rad^2] on dq: the SQP step's proximal term
     sqp_iterations: int = 1  # QPs per control step (1: real-time iteration, re-linearised
     # about the last answer shifted by one step)
+    acceleration_limit: float = 0.0  # [rad/s^2] on the plan's |u_j - u_(j-1)| / c_j (0: off)
     solver: str = "piqp"  # qpsolvers backend
     solver_tolerance: float = 1.0e-6  # its eps_abs = eps_rel
     regularisation: float = 1.0e-8  # eps on every variable (strict convexity)
@@ -110,6 +117,7 @@ class PreviewSettings:
                    smoothness_weight=cfg.smoothness_weight, terminal_weight=cfg.terminal_weight,
                    path_weight=cfg.path_weight, trust_region=cfg.trust_region,
                    step_weight=cfg.step_weight, sqp_iterations=cfg.sqp_iterations,
+                   acceleration_limit=cfg.acceleration_limit,
                    solver=cfg.solver, solver_tolerance=cfg.solver_tolerance)
 
     def horizon(self, dt: float) -> float:
@@ -128,10 +136,24 @@ class PreviewMemory:
     fallbacks: int = 0
     rollouts: int = 0  # plans started afresh (no plan yet, or the arm left the last one)
     failures: list[str] = field(default_factory=list)  # the last few QP failures, for logs
+    solver: HorizonSolver | None = None  # the QP's structure and solver, kept across plans
 
     def clear(self) -> None:
+        """Forget the plan (the solver and its structure stay: they depend on sizes only)."""
         self.knot_times = None
         self.knot_q = None
+
+    def solver_for(self, n: int, hh: int, cfg: PreviewSettings) -> HorizonSolver:
+        """The solver for n joints and hh intervals, built anew when a size or the backend
+        changed (a preview shorter than the horizon has fewer knots)."""
+        s = self.solver
+        rate_rows = cfg.acceleration_limit > 0.0
+        if s is None or s.layout.n != n or s.layout.hh != hh or s.backend != cfg.solver or \
+                s.tolerance != cfg.solver_tolerance or s.layout.rate_rows != rate_rows:
+            s = HorizonSolver(HorizonLayout.build(n, hh, rate_rows), cfg.solver,
+                              cfg.solver_tolerance)
+            self.solver = s
+        return s
 
 
 @dataclass(frozen=True)
@@ -171,12 +193,14 @@ class PreviewMethod:
         horizon = min(cfg.knots, int((preview.horizon - dt) / cfg.knot_spacing + 1e-9) + 1)
         tau = np.concatenate([[0.0], dt + cfg.knot_spacing * np.arange(horizon)])
         qbar = self._warm(model, q, tau, preview, memory, cfg)
+        jac0 = task_jacobian(model, q).copy()
         try:
             for _ in range(max(1, cfg.sqp_iterations)):  # 1: real-time iteration
                 qdot, scale, knot_q, at_bound = self._solve_qp(
-                    model, q, xdot, params, previous, preview, tau, qbar, cfg, limit_q)
+                    model, q, xdot, params, previous, preview, tau, qbar, cfg, memory, jac0,
+                    limit_q)
                 qbar = knot_q
-        except _QPFailure as err:
+        except QPFailure as err:
             memory.clear()
             memory.fallbacks += 1
             memory.failures = (memory.failures + [str(err)])[-5:]
@@ -187,14 +211,17 @@ class PreviewMethod:
         memory.solves += 1
         rates = FlowRates.at(model.cylinders, q)
         flows = rates.joint_flows(qdot)
-        reference = float(rates.joint_flows(np.linalg.pinv(task_jacobian(model, q))
-                                            @ xdot).sum()) + params.q_leak
+        # demand_flow_before: the pseudo-inverse's (eq 14) demand, for reference; J J^T is 3x3
+        jjt = jac0 @ jac0.T
+        det = float(np.linalg.det(jjt))
+        pinv_xdot = jac0.T @ np.linalg.solve(jjt, xdot) if det > 1e-14 else \
+            np.linalg.pinv(jac0) @ xdot
+        reference = float(rates.joint_flows(pinv_xdot).sum()) + params.q_leak
         return Resolution(
             method=self.name, qdot=qdot, joint_flows=flows, demand_flow_before=reference,
             demand_flow_after=float(flows.sum()) + params.q_leak, flow_scale=scale, scale=scale,
             saturated=reference > params.q_max,
-            manipulability=float(math.sqrt(max(0.0, np.linalg.det(
-                task_jacobian(model, q) @ task_jacobian(model, q).T)))),
+            manipulability=math.sqrt(max(0.0, det)),
             damped=False,
             near_limit=near_limit(q, model.lower, model.upper, params.near_limit_fraction),
             compute_time=time.perf_counter() - start,
@@ -234,15 +261,14 @@ class PreviewMethod:
     def _solve_qp(self, model: ArmModel, q: FloatArray, xdot: FloatArray,
                   params: ResolutionParams, previous: FloatArray | None, preview: Preview,
                   tau: FloatArray, qbar: FloatArray, cfg: PreviewSettings,
-                  limit_q: FloatArray | None = None
+                  memory: PreviewMemory, jac0: FloatArray, limit_q: FloatArray | None = None
                   ) -> tuple[FloatArray, float, FloatArray, bool]:
         opt = params.optimal if params.optimal is not None else model.config.optimal
         n, hh = model.n, tau.shape[0] - 1  # joints, intervals
+        solver = memory.solver_for(n, hh, cfg)
+        lay = solver.layout
+        nv = lay.nv
         delta = np.diff(tau)
-        o_up, o_um, o_dq = 0, hh * n, 2 * hh * n
-        o_s = 3 * hh * n
-        o_e = o_s + 1
-        nv = o_e + 3 * (hh - 1)
         q_ref = opt.flow_reference
         cyl = model.cylinders
         # Flow rates and their slopes at the linearisation points, one row per interval
@@ -257,97 +283,68 @@ class PreviewMethod:
         weights[-1] *= 1.0 + cfg.terminal_weight
 
         c = np.zeros(nv)
-        c[o_up:o_um] = (weights[:, None] * g_plus).ravel() / q_ref
-        c[o_um:o_dq] = (weights[:, None] * g_minus).ravel() / q_ref
+        c[lay.up] = weights[:, None] * g_plus / q_ref
+        c[lay.um] = weights[:, None] * g_minus / q_ref
         # G_i(q_j) u_j linearised about (qbar_j, ubar_j): the pose a knot is moved to changes
         # what the motion after it costs (knot 0 is the measured state, not a variable).
-        c[o_dq:o_dq + (hh - 1) * n] = (weights[1:, None] * slope[1:]).ravel() / q_ref
-        c[o_s] = -opt.scale_weight
-        jac0 = task_jacobian(model, q)
+        c[lay.dq[:-1]] = weights[1:, None] * slope[1:] / q_ref
+        c[lay.s] = -opt.scale_weight
         # optimal's turn-rate scaling of rho (resolution.optimal.turn_scaled_smoothness)
         rho = turn_scaled_smoothness(cfg.smoothness_weight, xdot, jac0, previous, params.dt,
                                      opt.smoothness_turn_rate)
         prev = np.zeros(n) if previous is None else previous
-        c[o_up:o_up + n] -= rho * prev
-        c[o_um:o_um + n] += rho * prev
+        c[lay.up[0]] -= rho * prev
+        c[lay.um[0]] += rho * prev
         diag = np.full(nv, cfg.regularisation)
-        diag[o_dq:o_s] = 2.0 * cfg.step_weight
-        diag[o_e:] = 2.0 * cfg.path_weight
-        diag[o_up:o_up + n] += rho
-        diag[o_um:o_um + n] += rho
-        ar = np.arange(n)
-        p_rows = np.concatenate([np.arange(nv), o_up + ar, o_um + ar])
-        p_cols = np.concatenate([np.arange(nv), o_um + ar, o_up + ar])
-        p_vals = np.concatenate([diag, np.full(2 * n, -rho)])
-        hess = sp.csc_matrix((p_vals, (p_rows, p_cols)), shape=(nv, nv))
-        if rho > 0.0 and hh > 1:
-            # The same smoothness along the plan: (rho/2) dt/c_j ||u_j - u_(j-1)||^2, c_j the
-            # time between the interval centres, which is what the per-step term sums to over
-            # c_j at a constant acceleration. Without it the plan is rough and the step now, held
-            # to the previous command alone, lags the plan it belongs to.
-            jd = np.repeat(np.arange(1, hh), n)
-            idn = np.tile(ar, hh - 1)
-            rd = np.arange((hh - 1) * n)
-            cur, before = jd * n + idn, (jd - 1) * n + idn
-            d_mat = sp.csc_matrix((
-                np.concatenate([np.ones(rd.size), -np.ones(rd.size), -np.ones(rd.size),
-                                np.ones(rd.size)]),
-                (np.tile(rd, 4), np.concatenate([o_up + cur, o_um + cur, o_up + before,
-                                                 o_um + before]))), shape=(rd.size, nv))
-            centre = 0.5 * (delta[1:] + delta[:-1])
-            w_d = np.repeat(rho * delta[0] / centre, n)
-            hess = (hess + d_mat.T @ sp.diags(w_d) @ d_mat).tocsc()
+        diag[lay.dq] = 2.0 * cfg.step_weight
+        diag[lay.e] = 2.0 * cfg.path_weight
+        diag[lay.up[0]] += rho
+        diag[lay.um[0]] += rho
+        # The same smoothness along the plan: (rho/2) dt/c_j ||u_j - u_(j-1)||^2, c_j the time
+        # between the interval centres, which is what the per-step term sums to over c_j at a
+        # constant acceleration. Without it the plan is rough and the step now, held to the
+        # previous command alone, lags the plan it belongs to.
+        centre = 0.5 * (delta[1:] + delta[:-1])
+        w_d = np.repeat((rho * delta[0] / centre)[:, None], n, axis=1)
+        hess = lay.hess.matrix(np.concatenate([
+            diag, np.full(2 * n, -rho), (w_d[:, :, None] * PAIR_OUTER).ravel()]))
 
         # Equalities: motion (hh n rows), the step now (3), the path ahead (3 (hh - 1)).
         jm = np.repeat(np.arange(hh), n)
-        im = np.tile(ar, hh)
-        r_m = jm * n + im
-        rows = [r_m, r_m, r_m, r_m[n:]]
-        cols = [o_dq + r_m, o_up + r_m, o_um + r_m, o_dq + r_m[n:] - n]
-        vals = [np.ones(hh * n), -delta[jm], delta[jm], -np.ones((hh - 1) * n)]
-        rhs = [(qbar[:-1] - qbar[1:]).ravel()]
-        r0 = hh * n
-        kk, ii = np.repeat(np.arange(3), n), np.tile(ar, 3)
-        rows += [r0 + kk, r0 + kk, r0 + np.arange(3)]
-        cols += [o_up + ii, o_um + ii, np.full(3, o_s)]
-        vals += [jac0.ravel(), -jac0.ravel(), -np.asarray(xdot, dtype=float)]
-        rhs.append(np.zeros(3))
-        r1 = r0 + 3
+        knots = [model.kinematics(qbar[j]) for j in range(2, hh + 1)]
         targets = preview.at(tau[2:])
-        jacs = [task_jacobian(model, qbar[j]) for j in range(2, hh + 1)]
-        gaps = targets - np.array([model.tool_position(qbar[j])
-                                   for j in range(2, hh + 1)]).reshape(hh - 1, 3)
-        jp = np.repeat(np.arange(hh - 1), 3 * n)  # path row block j - 2
-        kp = np.tile(np.repeat(np.arange(3), n), hh - 1)
-        ip = np.tile(ar, 3 * (hh - 1))
-        rows += [r1 + jp * 3 + kp, r1 + np.arange(3 * (hh - 1))]
-        cols += [o_dq + (jp + 1) * n + ip, o_e + np.arange(3 * (hh - 1))]
-        vals += [np.concatenate([jc.ravel() for jc in jacs] + [np.empty(0)]),
-                 -np.ones(3 * (hh - 1))]
-        rhs.append(gaps.ravel())
-        a_eq = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(r1 + 3 * (hh - 1), nv))
-        b_eq = np.concatenate(rhs)
+        gaps = targets - np.array([k.position for k in knots]).reshape(hh - 1, 3)
+        a_eq = lay.eq.matrix(np.concatenate(
+            [np.ones(hh * n), -delta[jm], delta[jm], -np.ones((hh - 1) * n),
+             jac0.ravel(), -jac0.ravel(), -np.asarray(xdot, dtype=float)]
+            + [k.jacobian.ravel() for k in knots] + [-np.ones(3 * (hh - 1))]))
+        b_eq = np.concatenate([(qbar[:-1] - qbar[1:]).ravel(), np.zeros(3), gaps.ravel()])
         # The supply on every interval (eq 23 with Q_f), linearised like the cost.
-        g_r = [np.repeat(np.arange(hh), n)] * 2 + [np.repeat(np.arange(1, hh), n)]
-        g_c = [o_up + r_m, o_um + r_m, o_dq + np.arange((hh - 1) * n)]
-        g_v = [g_plus.ravel(), g_minus.ravel(), slope[1:].ravel()]
-        g_ineq = sp.csc_matrix((np.concatenate(g_v) / q_ref,
-                                (np.concatenate(g_r), np.concatenate(g_c))), shape=(hh, nv))
+        g_vals = [g_plus.ravel() / q_ref, g_minus.ravel() / q_ref, slope[1:].ravel() / q_ref]
         h_ineq = np.full(hh, (params.q_f - params.q_leak) / q_ref)
+        h_lower = None
+        if lay.rate_rows:
+            # The plan's joint accelerations: |u_j - u_(j-1)| <= a c_j (move limits, as MPC's
+            # input-rate constraints): the flow-saving plan otherwise accelerates the joints
+            # harder than optimal's step does (docs/preview.md, "Roughness").
+            m = (hh - 1) * n
+            g_vals += [np.full(m, v) for v in RATE_VALUES]
+            rate = np.repeat(cfg.acceleration_limit * centre, n)
+            h_ineq = np.concatenate([h_ineq, rate])
+            h_lower = np.concatenate([np.full(hh, -np.inf), -rate])
+        g_ineq = lay.ineq.matrix(np.concatenate(g_vals))
 
         vmax = model.velocity_limits
-        lb = np.zeros(nv)
-        ub = np.zeros(nv)
-        ub[o_up:o_dq] = np.tile(vmax, 2 * hh)
+        lb = np.full(nv, -np.inf)  # the path slacks e are free
+        ub = np.full(nv, np.inf)
+        lb[lay.up], lb[lay.um] = 0.0, 0.0
+        ub[lay.up], ub[lay.um] = vmax, vmax
         lo_q = model.lower + opt.joint_limit_margin
         hi_q = model.upper - opt.joint_limit_margin
         dq_hi = np.minimum(cfg.trust_region, hi_q - qbar[1:])
         dq_lo = np.minimum(np.maximum(-cfg.trust_region, lo_q - qbar[1:]), dq_hi)
-        lb[o_dq:o_s] = dq_lo.ravel()
-        ub[o_dq:o_s] = dq_hi.ravel()
-        lb[o_s], ub[o_s] = 0.0, 1.0
-        lb[o_e:], ub[o_e:] = -10.0, 10.0
+        lb[lay.dq], ub[lay.dq] = dq_lo, dq_hi
+        lb[lay.s], ub[lay.s] = 0.0, 1.0
         # The step now has exactly `optimal`'s boxes (optimal.step_problem): speed, the
         # braking-consistent position limits at limit_q and, with limit handling (issue 11),
         # valve flow and the acceleration limits from the previous command. lo <= u+ - u- <= hi
@@ -355,23 +352,17 @@ class PreviewMethod:
         # cost flow, so nothing is lost).
         box = step_problem(model, q, xdot, params, previous, jacobian=jac0, limit_q=limit_q)
         lo_v, hi_v = box.lower, box.upper
-        lb[o_up:o_up + n] = np.maximum(lo_v, 0.0)
-        ub[o_up:o_up + n] = np.maximum(hi_v, 0.0)
-        lb[o_um:o_um + n] = np.maximum(-hi_v, 0.0)
-        ub[o_um:o_um + n] = np.maximum(-lo_v, 0.0)
+        lb[lay.up[0]] = np.maximum(lo_v, 0.0)
+        ub[lay.up[0]] = np.maximum(hi_v, 0.0)
+        lb[lay.um[0]] = np.maximum(-hi_v, 0.0)
+        ub[lay.um[0]] = np.maximum(-lo_v, 0.0)
 
-        try:
-            x = _qpsolvers.solve_qp(hess, c, g_ineq, h_ineq, a_eq, b_eq, lb, ub,
-                                    solver=cfg.solver, eps_abs=cfg.solver_tolerance,
-                                    eps_rel=cfg.solver_tolerance)
-        except Exception as err:  # foreign errors stop at the boundary
-            raise _QPFailure(f"{cfg.solver}: {type(err).__name__}: {err}") from err
-        if x is None or not np.all(np.isfinite(x)):
-            raise _QPFailure(f"{cfg.solver} found no solution")
-        qdot = x[o_up:o_up + n] - x[o_um:o_um + n]
-        scale = float(min(1.0, max(0.0, x[o_s])))
+        x = solver.solve(HorizonQP(hess_upper=hess, c=c, a_eq=a_eq, b_eq=b_eq, g_ineq=g_ineq,
+                                   h_ineq=h_ineq, lb=lb, ub=ub, h_lower=h_lower))
+        qdot = x[lay.up[0]] - x[lay.um[0]]
+        scale = float(min(1.0, max(0.0, x[lay.s])))
         knot_q = qbar.copy()
-        knot_q[1:] += x[o_dq:o_s].reshape(hh, n)
+        knot_q[1:] += x[lay.dq]
         knot_q[1] = q + qdot * delta[0]
         # a joint on its box: the limits shape this step (as optimal's `limit_active`)
         at_bound = bool(np.any(qdot >= hi_v - 1e-9) or np.any(qdot <= lo_v + 1e-9))
@@ -381,10 +372,6 @@ class PreviewMethod:
 def preview_reach(model: ArmModel, dt: float) -> float:
     """How far ahead [s] a preview for the model's `preview` settings must reach."""
     return PreviewSettings.from_config(model.config.preview).horizon(dt)
-
-
-class _QPFailure(Exception):
-    """The preview QP gave no usable answer (the step falls back to `optimal`)."""
 
 
 PREVIEW = register(PreviewMethod())
