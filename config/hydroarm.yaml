@@ -189,6 +189,14 @@ preview:
   trust_region_deg: 10.0             # |dq| per knot and step
   step_weight_1_rad2: 10.0           # proximal term on dq
   sqp_iterations: 1                  # real-time iteration; 3 gave the same lap (diagnosis)
+  # Move limits (MPC input-rate limits; docs/preview.md "Roughness"): the plan's joint
+  # accelerations |u_j - u_(j-1)| / c_j (hard) and the step now's |q_dot - q_dot_prev| / dt
+  # (soft: the excess at an exact L1 penalty, so a corner or a limit stays feasible). 90 is
+  # optimal's limit_deceleration_deg_s2, the acceleration optimal's own steps peak at on the 4.2
+  # lap (not tuned). Off (0) the flow-saving plan accelerated joint 5 at 139 deg/s^2.
+  acceleration_limit_deg_s2: 90.0
+  step_acceleration_deg_s2: 90.0
+  acceleration_penalty_s_rad: 100.0  # per rad/s of excess; the flow term is ~0.1-1 (not tuned)
   solver: piqp                       # sparse interior point through qpsolvers (bench preview)
   # eps_abs = eps_rel of the solver: 1e-6 halved the step time against PIQP's default with the
   # same 4.2 lap flow to 5 digits and q_dot within 1e-4 rad/s (measured, not tuned on results).

@@ -365,6 +365,8 @@ class PreviewConfig:
     solver: str  # qpsolvers backend
     solver_tolerance: float = 1.0e-6  # the backend's eps_abs = eps_rel
     acceleration_limit: float = 0.0  # on the plan's joint accelerations [rad/s^2] (0: off)
+    step_acceleration: float = 0.0  # soft limit on the step now's [rad/s^2] (0: off)
+    acceleration_penalty: float = 100.0  # exact penalty on its excess [s/rad]
 
 
 @dataclass(frozen=True)
@@ -611,6 +613,9 @@ def _parse_preview(sec: Section) -> PreviewConfig:
         solver=sec.string("solver", choices=PREVIEW_SOLVERS),
         solver_tolerance=sec.number("solver_tolerance", 1.0e-6, lo=0.0, lo_open=True, hi=1e-2),
         acceleration_limit=math.radians(sec.number("acceleration_limit_deg_s2", 0.0, lo=0.0)),
+        step_acceleration=math.radians(sec.number("step_acceleration_deg_s2", 0.0, lo=0.0)),
+        acceleration_penalty=sec.number("acceleration_penalty_s_rad", 100.0, lo=0.0,
+                                        lo_open=True),
     )
 
 

@@ -49,6 +49,7 @@ from hydroarm_control.resolution.paper import task_jacobian
 from hydroarm_control.resolution.preview_qp import (
     PAIR_OUTER,
     RATE_VALUES,
+    STEP_VALUES,
     HorizonLayout,
     HorizonQP,
     HorizonSolver,
@@ -105,6 +106,8 @@ class PreviewSettings:
     sqp_iterations: int = 1  # QPs per control step (1: real-time iteration, re-linearised
     # about the last answer shifted by one step)
     acceleration_limit: float = 0.0  # [rad/s^2] on the plan's |u_j - u_(j-1)| / c_j (0: off)
+    step_acceleration: float = 0.0  # [rad/s^2] soft limit on |q_dot_0 - q_dot_prev| / dt (0: off)
+    acceleration_penalty: float = 100.0  # [s/rad] exact (L1) penalty on the excess over it
     solver: str = "piqp"  # qpsolvers backend
     solver_tolerance: float = 1.0e-6  # its eps_abs = eps_rel
     regularisation: float = 1.0e-8  # eps on every variable (strict convexity)
@@ -118,6 +121,8 @@ class PreviewSettings:
                    path_weight=cfg.path_weight, trust_region=cfg.trust_region,
                    step_weight=cfg.step_weight, sqp_iterations=cfg.sqp_iterations,
                    acceleration_limit=cfg.acceleration_limit,
+                   step_acceleration=cfg.step_acceleration,
+                   acceleration_penalty=cfg.acceleration_penalty,
                    solver=cfg.solver, solver_tolerance=cfg.solver_tolerance)
 
     def horizon(self, dt: float) -> float:
@@ -148,9 +153,11 @@ class PreviewMemory:
         changed (a preview shorter than the horizon has fewer knots)."""
         s = self.solver
         rate_rows = cfg.acceleration_limit > 0.0
+        step_rows = cfg.step_acceleration > 0.0
         if s is None or s.layout.n != n or s.layout.hh != hh or s.backend != cfg.solver or \
-                s.tolerance != cfg.solver_tolerance or s.layout.rate_rows != rate_rows:
-            s = HorizonSolver(HorizonLayout.build(n, hh, rate_rows), cfg.solver,
+                s.tolerance != cfg.solver_tolerance or s.layout.rate_rows != rate_rows or \
+                s.layout.step_rows != step_rows:
+            s = HorizonSolver(HorizonLayout.build(n, hh, rate_rows, step_rows), cfg.solver,
                               cfg.solver_tolerance)
             self.solver = s
         return s
@@ -332,6 +339,14 @@ class PreviewMethod:
             rate = np.repeat(cfg.acceleration_limit * centre, n)
             h_ineq = np.concatenate([h_ineq, rate])
             h_lower = np.concatenate([np.full(hh, -np.inf), -rate])
+        if lay.step_rows:
+            # The step now: |q_dot_0 - q_dot_prev| <= a_0 dt + sigma, sigma >= 0 at an exact
+            # (L1) penalty, so a step that cannot keep it (a corner, a limit) stays feasible.
+            g_vals += [np.full(n, v) for v in STEP_VALUES]
+            step = cfg.step_acceleration * params.dt
+            h_ineq = np.concatenate([h_ineq, step + prev, step - prev])
+            if h_lower is not None:
+                h_lower = np.concatenate([h_lower, np.full(2 * n, -np.inf)])
         g_ineq = lay.ineq.matrix(np.concatenate(g_vals))
 
         vmax = model.velocity_limits
@@ -345,6 +360,8 @@ class PreviewMethod:
         dq_lo = np.minimum(np.maximum(-cfg.trust_region, lo_q - qbar[1:]), dq_hi)
         lb[lay.dq], ub[lay.dq] = dq_lo, dq_hi
         lb[lay.s], ub[lay.s] = 0.0, 1.0
+        lb[lay.sig] = 0.0
+        c[lay.sig] = cfg.acceleration_penalty
         # The step now has exactly `optimal`'s boxes (optimal.step_problem): speed, the
         # braking-consistent position limits at limit_q and, with limit handling (issue 11),
         # valve flow and the acceleration limits from the previous command. lo <= u+ - u- <= hi

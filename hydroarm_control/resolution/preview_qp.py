@@ -16,6 +16,7 @@ through qpsolvers (`preview.solver`), one cold solve per step.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -87,19 +88,29 @@ class HorizonLayout:
     eq: Pattern
     ineq: Pattern
     rate_rows: bool  # the plan's acceleration rows after the supply rows
+    sig: IntArray  # (n,) the step now's acceleration excess (empty without `step_rows`)
+
+    @property
+    def step_rows(self) -> bool:
+        return self.sig.shape[0] > 0
 
     @property
     def nv(self) -> int:
         return self.s + 1
 
     @classmethod
-    def build(cls, n: int, hh: int, rate_rows: bool = False) -> HorizonLayout:
+    def build(cls, n: int, hh: int, rate_rows: bool = False, step_rows: bool = False
+              ) -> HorizonLayout:
         up, um, dq = (np.zeros((hh, n), dtype=np.int64) for _ in range(3))
         e = np.zeros((max(hh - 1, 0), 3), dtype=np.int64)
+        sig = np.zeros(0, dtype=np.int64)
         at, ar = 0, np.arange(n)
         for j in range(hh):
             up[j], um[j], dq[j] = at + ar, at + n + ar, at + 2 * n + ar
             at += 3 * n
+            if j == 0 and step_rows:
+                sig = at + ar
+                at += n
             if j >= 1:
                 e[j - 1] = at + np.arange(3)
                 at += 3
@@ -109,10 +120,11 @@ class HorizonLayout:
         hess = Pattern.of(r, c, (nv, nv), upper=True)
         r, c = _eq_triplets(up, um, dq, e, s)
         eq = Pattern.of(r, c, (hh * n + 3 + 3 * (hh - 1), nv))
-        r, c = _ineq_triplets(up, um, dq, rate_rows)
-        ineq = Pattern.of(r, c, (hh + (hh - 1) * n if rate_rows else hh, nv))
+        r, c = _ineq_triplets(up, um, dq, rate_rows, sig)
+        rows = hh + ((hh - 1) * n if rate_rows else 0) + 2 * sig.shape[0]
+        ineq = Pattern.of(r, c, (rows, nv))
         return cls(n=n, hh=hh, up=up, um=um, dq=dq, e=e, s=s, hess=hess, eq=eq, ineq=ineq,
-                   rate_rows=rate_rows)
+                   rate_rows=rate_rows, sig=sig)
 
 
 # The smoothness terms of the Hessian: w (d^T d) with d = (u+_a - u-_a) - (u+_b - u-_b) for a
@@ -164,8 +176,8 @@ def _eq_triplets(up: IntArray, um: IntArray, dq: IntArray, e: IntArray, s: int
     return np.concatenate(rows), np.concatenate(cols)
 
 
-def _ineq_triplets(up: IntArray, um: IntArray, dq: IntArray, rate_rows: bool
-                   ) -> tuple[IntArray, IntArray]:
+def _ineq_triplets(up: IntArray, um: IntArray, dq: IntArray, rate_rows: bool,
+                   sig: IntArray) -> tuple[IntArray, IntArray]:
     """Triplet order of the inequalities: the supply rows (one per interval j: G+_j on u+_j,
     G-_j on u-_j, then the pose slope on dq_j, knot j, j >= 1); with `rate_rows` then one row
     per joint and interval j >= 1, row hh + (j - 1) n + i: (u+_j - u-_j) - (u+_(j-1) - u-_(j-1))
@@ -178,7 +190,17 @@ def _ineq_triplets(up: IntArray, um: IntArray, dq: IntArray, rate_rows: bool
         rr = hh + np.arange((hh - 1) * n)
         rows += [rr] * 4
         cols += [up[1:].ravel(), um[1:].ravel(), up[:-1].ravel(), um[:-1].ravel()]
+    if sig.shape[0]:
+        # the step now's rows, 2 per joint after those: +-(u+_0 - u-_0) - sigma <= ...
+        # (values `STEP_VALUES` in this order)
+        r0 = (hh + (hh - 1) * n) if rate_rows and hh > 1 else hh
+        ra, rb = r0 + np.arange(n), r0 + n + np.arange(n)
+        rows += [ra, ra, ra, rb, rb, rb]
+        cols += [up[0], um[0], sig] * 2
     return np.concatenate(rows), np.concatenate(cols)
+
+
+STEP_VALUES = (1.0, -1.0, -1.0, -1.0, 1.0, -1.0)
 
 
 RATE_VALUES = (1.0, -1.0, -1.0, 1.0)
@@ -259,16 +281,20 @@ class HorizonSolver:
         return x
 
     def _solve_cold(self, qp: HorizonQP) -> FloatArray:
-        kwargs: dict[str, float] = {}
+        kwargs: dict[str, Any] = {}
         if self.backend in ("piqp", "osqp", "proxqp", "clarabel"):
             kwargs = {"eps_abs": self.tolerance, "eps_rel": self.tolerance}
         g, h = qp.one_sided()
-        args: list[object] = [qp.hessian(), qp.c, g, h, qp.a_eq, qp.b_eq, qp.lb, qp.ub]
-        if self.backend in qpsolvers.dense_solvers and self.backend not in \
-                qpsolvers.sparse_solvers:
-            args = [m.toarray() if sp.issparse(m) else m for m in args]
+        hess, a_eq = qp.hessian(), qp.a_eq
+        dense = self.backend in qpsolvers.dense_solvers and \
+            self.backend not in qpsolvers.sparse_solvers
         try:
-            x = qpsolvers.solve_qp(*args, solver=self.backend, **kwargs)
+            if dense:
+                x = qpsolvers.solve_qp(hess.toarray(), qp.c, g.toarray(), h, a_eq.toarray(),
+                                       qp.b_eq, qp.lb, qp.ub, solver=self.backend, **kwargs)
+            else:
+                x = qpsolvers.solve_qp(hess, qp.c, g, h, a_eq, qp.b_eq, qp.lb, qp.ub,
+                                       solver=self.backend, **kwargs)
         except Exception as err:  # foreign errors stop at the boundary
             raise QPFailure(f"{self.backend}: {type(err).__name__}: {err}") from err
         if x is None or not np.all(np.isfinite(x)):

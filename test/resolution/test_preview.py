@@ -68,8 +68,9 @@ def test_without_a_preview_it_is_optimal(arm: ArmModel) -> None:
 
 
 def test_one_knot_is_optimal(arm: ArmModel) -> None:
-    """Horizon 1 (one interval, the step now): the QP is optimal's, so is the answer."""
-    model = _with_preview(arm, knots=1)
+    """Horizon 1 (one interval, the step now): the QP is optimal's, so is the answer (without
+    the move limits, which optimal does not have)."""
+    model = _with_preview(arm, knots=1, acceleration_limit=0.0, step_acceleration=0.0)
     run = run_circle(arm, "optimal", duration=6.0)
     params = ResolutionParams.from_config(arm.config)
     method, opt = get_method("preview"), get_method("optimal")
@@ -116,7 +117,8 @@ def test_converged_plan_is_the_exact_horizon_optimum(arm: ArmModel) -> None:
     by the eq 19 flow of the joint path (ArmModel.joint_flows) and the path at the knots."""
     dt = arm.config.planner.control_period
     model = _with_preview(arm, knots=100, knot_spacing=dt, sqp_iterations=12,
-                          smoothness_weight=0.0, terminal_weight=0.0)
+                          smoothness_weight=0.0, terminal_weight=0.0, acceleration_limit=0.0,
+                          step_acceleration=0.0)
     base = run_circle(arm, "optimal", duration=6.0)
     k = base.steps
     q0, x0 = base.q[k], base.position[k]
