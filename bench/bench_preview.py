@@ -1,6 +1,7 @@
 """The `preview` method (issue 17 item 2): step and QP solve time against `optimal` and FO.
 
-1. Step time on the Section 4.2 circle (kinematic, the preview method's own run, each step
+1. Step time (wall clock, and the step's own CPU time, which preemption by other processes
+   does not inflate) on the Section 4.2 circle (kinematic, the preview method's own run, each step
    with its real previous q_dot and plan): the whole preview step (warm start, QP build, solve,
    Resolution), and on the same states in the same run the `optimal` step and the paper's
    gradient-projection step (flow_optimization, eq 34). Median and p99. Goal of issue 17:
@@ -67,8 +68,9 @@ def main() -> int:
         return x
 
     HorizonSolver.solve = spy  # type: ignore[method-assign]
-    t_step: dict[str, list[float]] = {"preview": [], "solve": [], "predict": [],
+    t_step: dict[str, list[float]] = {"preview": [], "cpu": [], "solve": [], "predict": [],
                                       **{n: [] for n in others}}
+    t_cpu = t_step["cpu"]  # the step's own CPU time: what it costs without being preempted
     q = np.array(cfg.planner.start_joints)
     x = arm.tool_position(q)
     flows = []
@@ -81,9 +83,10 @@ def main() -> int:
             ahead = Preview(times=times, positions=planner.predict(
                 path_points(circle, t + times - dt), x, dt))
             t_step["predict"].append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             res = resolver.step(q, xdot, preview=ahead)
             t_step["preview"].append(time.perf_counter() - t0)
+            t_cpu.append(time.thread_time() - c0)
             for name, method in others.items():
                 t0 = time.perf_counter()
                 method.solve(arm, q, xdot, params, previous)
@@ -104,6 +107,7 @@ def main() -> int:
     for name, samples in t_step.items():
         label = {"predict": "eq 37 prediction of the path ahead",
                  "preview": "preview step (QP build + solve)",
+                 "cpu": "  its CPU time (thread_time)",
                  "solve": "  of it the QP solve (PIQP update+solve)"}.get(name, f"{name} step")
         print(f"  {label:40s} {_ms(samples)}")
     _compare_solvers(captured, settings, arm.n)
@@ -118,9 +122,10 @@ def _compare_solvers(captured: list[tuple[HorizonQP, np.ndarray]], settings: Pre
     if not sample:
         print("\n2. no horizon QP captured")
         return
-    layout = HorizonLayout.build(n, sample[0][0].h_ineq.shape[0])
+    layout = HorizonLayout.build(n, settings.knots, settings.acceleration_limit > 0.0,
+                                 settings.step_acceleration > 0.0)
     print(f"\n2. the horizon QP ({len(captured)} captured, {layout.nv} variables, "
-          f"{layout.eq.shape[0]} equalities, {layout.ineq.shape[0]} supply rows; {len(sample)} "
+          f"{layout.eq.shape[0]} equalities, {layout.ineq.shape[0]} inequality rows; {len(sample)} "
           "in order per candidate)")
     reference = [qp.objective(x) for qp, x in sample]
 

@@ -179,10 +179,11 @@ optimal:
 preview:
   # H and h: TUNED on the Section 4.2 circle only (kinematic, one lap after 5 s, share of the
   # whole-task cut, scripts/preview_diagnosis.py sweep): a 1 s horizon kept 76 %, 2 s 94 %,
-  # 3 s 98 % (20 x 0.15 s and 30 x 0.1 s alike); 20 knots is the cheaper QP. Not tuned on the
-  # held-out tasks (docs/preview.md has them).
-  knots: 20
-  knot_spacing_s: 0.15
+  # 3 s 98 % (20 x 0.15 s and 30 x 0.1 s alike). With the move limits below, 20 x 0.15 s and
+  # 15 x 0.2 s both kept 92.7 % on 4.2 (and within 1 point of each other on the held-out tasks,
+  # docs/preview.md); 15 knots is the smaller QP (real time, bench preview).
+  knots: 15
+  knot_spacing_s: 0.2
   smoothness_weight_s2_rad2: 118.0   # rho, optimal's value (not tuned), along the whole plan
   terminal_weight: 0.0               # extra weight of the last interval's flow (off: no gain)
   path_weight_1_m2: 1.0e+6           # mu on the path slack of the knots ahead

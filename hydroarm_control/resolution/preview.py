@@ -96,8 +96,8 @@ def path_points(path: PointPath, times: FloatArray) -> FloatArray:
 class PreviewSettings:
     """The preview QP's knobs (config/hydroarm.yaml `preview:`, docs/preview.md), SI."""
 
-    knots: int = 20  # H intervals after the first step
-    knot_spacing: float = 0.15  # h [s] between knots after the first step
+    knots: int = 15  # H intervals after the first step
+    knot_spacing: float = 0.2  # h [s] between knots after the first step
     smoothness_weight: float = 118.0  # rho [s^2/rad^2] on q_dot_0 - q_dot_prev, optimal's
     terminal_weight: float = 0.0  # extra weight of the last interval's flow
     path_weight: float = 1.0e6  # mu [1/m^2] on the path slack
@@ -105,8 +105,10 @@ class PreviewSettings:
     step_weight: float = 10.0  # [1/rad^2] on dq: the SQP step's proximal term
     sqp_iterations: int = 1  # QPs per control step (1: real-time iteration, re-linearised
     # about the last answer shifted by one step)
-    acceleration_limit: float = 0.0  # [rad/s^2] on the plan's |u_j - u_(j-1)| / c_j (0: off)
-    step_acceleration: float = 0.0  # [rad/s^2] soft limit on |q_dot_0 - q_dot_prev| / dt (0: off)
+    acceleration_limit: float = math.radians(90.0)  # [rad/s^2] on the plan's
+    # |u_j - u_(j-1)| / c_j (0: off)
+    step_acceleration: float = math.radians(90.0)  # [rad/s^2] soft limit on the step now's
+    # |q_dot_0 - q_dot_prev| / dt (0: off)
     acceleration_penalty: float = 100.0  # [s/rad] exact (L1) penalty on the excess over it
     solver: str = "piqp"  # qpsolvers backend
     solver_tolerance: float = 1.0e-6  # its eps_abs = eps_rel
@@ -152,7 +154,7 @@ class PreviewMemory:
         """The solver for n joints and hh intervals, built anew when a size or the backend
         changed (a preview shorter than the horizon has fewer knots)."""
         s = self.solver
-        rate_rows = cfg.acceleration_limit > 0.0
+        rate_rows = hh - 1 if cfg.acceleration_limit > 0.0 else 0  # every pair of intervals
         step_rows = cfg.step_acceleration > 0.0
         if s is None or s.layout.n != n or s.layout.hh != hh or s.backend != cfg.solver or \
                 s.tolerance != cfg.solver_tolerance or s.layout.rate_rows != rate_rows or \
@@ -334,9 +336,9 @@ class PreviewMethod:
             # The plan's joint accelerations: |u_j - u_(j-1)| <= a c_j (move limits, as MPC's
             # input-rate constraints): the flow-saving plan otherwise accelerates the joints
             # harder than optimal's step does (docs/preview.md, "Roughness").
-            m = (hh - 1) * n
+            m = lay.rate_rows * n
             g_vals += [np.full(m, v) for v in RATE_VALUES]
-            rate = np.repeat(cfg.acceleration_limit * centre, n)
+            rate = np.repeat(cfg.acceleration_limit * centre[:lay.rate_rows], n)
             h_ineq = np.concatenate([h_ineq, rate])
             h_lower = np.concatenate([np.full(hh, -np.inf), -rate])
         if lay.step_rows:

@@ -87,7 +87,7 @@ class HorizonLayout:
     hess: Pattern
     eq: Pattern
     ineq: Pattern
-    rate_rows: bool  # the plan's acceleration rows after the supply rows
+    rate_rows: int  # interval pairs (1..rate_rows) with acceleration rows after the supply rows
     sig: IntArray  # (n,) the step now's acceleration excess (empty without `step_rows`)
 
     @property
@@ -99,7 +99,7 @@ class HorizonLayout:
         return self.s + 1
 
     @classmethod
-    def build(cls, n: int, hh: int, rate_rows: bool = False, step_rows: bool = False
+    def build(cls, n: int, hh: int, rate_rows: int = 0, step_rows: bool = False
               ) -> HorizonLayout:
         up, um, dq = (np.zeros((hh, n), dtype=np.int64) for _ in range(3))
         e = np.zeros((max(hh - 1, 0), 3), dtype=np.int64)
@@ -120,8 +120,9 @@ class HorizonLayout:
         hess = Pattern.of(r, c, (nv, nv), upper=True)
         r, c = _eq_triplets(up, um, dq, e, s)
         eq = Pattern.of(r, c, (hh * n + 3 + 3 * (hh - 1), nv))
+        rate_rows = max(0, min(int(rate_rows), hh - 1))
         r, c = _ineq_triplets(up, um, dq, rate_rows, sig)
-        rows = hh + ((hh - 1) * n if rate_rows else 0) + 2 * sig.shape[0]
+        rows = hh + rate_rows * n + 2 * sig.shape[0]
         ineq = Pattern.of(r, c, (rows, nv))
         return cls(n=n, hh=hh, up=up, um=um, dq=dq, e=e, s=s, hess=hess, eq=eq, ineq=ineq,
                    rate_rows=rate_rows, sig=sig)
@@ -176,7 +177,7 @@ def _eq_triplets(up: IntArray, um: IntArray, dq: IntArray, e: IntArray, s: int
     return np.concatenate(rows), np.concatenate(cols)
 
 
-def _ineq_triplets(up: IntArray, um: IntArray, dq: IntArray, rate_rows: bool,
+def _ineq_triplets(up: IntArray, um: IntArray, dq: IntArray, rate_rows: int,
                    sig: IntArray) -> tuple[IntArray, IntArray]:
     """Triplet order of the inequalities: the supply rows (one per interval j: G+_j on u+_j,
     G-_j on u-_j, then the pose slope on dq_j, knot j, j >= 1); with `rate_rows` then one row
@@ -186,14 +187,15 @@ def _ineq_triplets(up: IntArray, um: IntArray, dq: IntArray, rate_rows: bool,
     rj = np.repeat(np.arange(hh), n)
     rows = [rj, rj, rj[n:]]
     cols = [up.ravel(), um.ravel(), dq[:-1].ravel()]
-    if rate_rows and hh > 1:
-        rr = hh + np.arange((hh - 1) * n)
+    if rate_rows:
+        m = rate_rows
+        rr = hh + np.arange(m * n)
         rows += [rr] * 4
-        cols += [up[1:].ravel(), um[1:].ravel(), up[:-1].ravel(), um[:-1].ravel()]
+        cols += [up[1:m + 1].ravel(), um[1:m + 1].ravel(), up[:m].ravel(), um[:m].ravel()]
     if sig.shape[0]:
         # the step now's rows, 2 per joint after those: +-(u+_0 - u-_0) - sigma <= ...
         # (values `STEP_VALUES` in this order)
-        r0 = (hh + (hh - 1) * n) if rate_rows and hh > 1 else hh
+        r0 = hh + rate_rows * n
         ra, rb = r0 + np.arange(n), r0 + n + np.arange(n)
         rows += [ra, ra, ra, rb, rb, rb]
         cols += [up[0], um[0], sig] * 2
