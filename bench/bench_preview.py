@@ -10,7 +10,7 @@
 2. QP solvers: the same horizon QPs (captured from the run) in their order: the configured
    persistent PIQP (multistage KKT, `update` between steps), PIQP's general sparse LDL^T set up
    cold per QP (what the method did before), every qpsolvers backend installed, cold, and OSQP
-   warm-started from the previous answer where osqp is installed: median and p99 time,
+   warm-started from the previous answer where osqp is installed: median and p99 CPU time,
    failures and the worst relative objective gap to the configured solver's answer. The
    evidence behind `preview.solver: piqp` (resolution/preview_qp.py).
 
@@ -122,11 +122,12 @@ def _compare_solvers(captured: list[tuple[HorizonQP, np.ndarray]], settings: Pre
     if not sample:
         print("\n2. no horizon QP captured")
         return
-    layout = HorizonLayout.build(n, settings.knots, settings.acceleration_limit > 0.0,
+    layout = HorizonLayout.build(n, settings.knots,
+                                 settings.knots - 1 if settings.acceleration_limit > 0.0 else 0,
                                  settings.step_acceleration > 0.0)
     print(f"\n2. the horizon QP ({len(captured)} captured, {layout.nv} variables, "
           f"{layout.eq.shape[0]} equalities, {layout.ineq.shape[0]} inequality rows; {len(sample)} "
-          "in order per candidate)")
+          "in order per candidate; CPU time per solve)")
     reference = [qp.objective(x) for qp, x in sample]
 
     def row(label: str, t_s: list[float], xs: list[np.ndarray | None]) -> None:
@@ -142,12 +143,12 @@ def _compare_solvers(captured: list[tuple[HorizonQP, np.ndarray]], settings: Pre
     def timed(fn: object) -> tuple[list[float], list[np.ndarray | None]]:
         t_s, xs = [], []
         for qp, _ in sample:
-            t0 = time.perf_counter()
+            t0 = time.thread_time()  # CPU time: a fair comparison on a shared machine
             try:
                 x = fn(qp)  # type: ignore[operator]
             except Exception:  # noqa: BLE001 - a candidate's failure is a figure, not a crash
                 x = None
-            t_s.append(time.perf_counter() - t0)
+            t_s.append(time.thread_time() - t0)
             xs.append(x)
         return t_s, xs
 

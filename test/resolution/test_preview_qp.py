@@ -95,7 +95,8 @@ def test_stage_structure_is_block_banded(rates: bool) -> None:
     """Every row of A and G and every entry of P couples at most two consecutive stages
     (interval j's variables) and the scale s: the block-tridiagonal-with-arrow shape that
     PIQP's multistage KKT solver factorises."""
-    lay = HorizonLayout.build(7, 20, rate_rows=rates, step_rows=rates)
+    lay = HorizonLayout.build(7, 20, rate_rows=19 if rates else 0, step_rows=rates)
+    assert lay.ineq.shape[0] == 20 + (19 * 7 + 2 * 7 if rates else 0)
     stage = np.full(lay.nv, -1)
     for j in range(lay.hh):
         stage[lay.up[j]] = stage[lay.um[j]] = stage[lay.dq[j]] = j
@@ -118,7 +119,8 @@ def test_persistent_solver_equals_an_independent_algorithm(arm: ArmModel) -> Non
     optimum, so no stale value survives an update."""
     cfg = arm.config.preview
     assert cfg is not None
-    lay = HorizonLayout.build(arm.n, cfg.knots, cfg.acceleration_limit > 0.0,
+    lay = HorizonLayout.build(arm.n, cfg.knots,
+                              cfg.knots - 1 if cfg.acceleration_limit > 0.0 else 0,
                               cfg.step_acceleration > 0.0)
     worst_obj, worst_qdot = 0.0, 0.0
     captured = _capture(arm, 120, 12)
