@@ -126,8 +126,8 @@ def _compare_solvers(captured: list[tuple[HorizonQP, np.ndarray]], settings: Pre
                                  settings.knots - 1 if settings.acceleration_limit > 0.0 else 0,
                                  settings.step_acceleration > 0.0)
     print(f"\n2. the horizon QP ({len(captured)} captured, {layout.nv} variables, "
-          f"{layout.eq.shape[0]} equalities, {layout.ineq.shape[0]} inequality rows; {len(sample)} "
-          "in order per candidate; CPU time per solve)")
+          f"{layout.eq.shape[0]} equalities, {layout.ineq.shape[0]} inequality rows; "
+          f"{len(sample)} in order per candidate; CPU time per solve)")
     reference = [qp.objective(x) for qp, x in sample]
 
     def row(label: str, t_s: list[float], xs: list[np.ndarray | None]) -> None:
