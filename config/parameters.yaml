@@ -90,6 +90,13 @@ nodes:
         [s] on target_preview (nav_msgs/Path) for flow_optimizer's preview method (0: off)."
       doc: "The preview method needs its horizon (config/hydroarm.yaml preview:, 2.86 s) and a
         few steps more: 3.0 (docs/preview.md)."
+    wait_for_subscribers:
+      default: 0
+      range: [0, 1000]
+      description: "Sim time: hold the target_schedule (so a planner that waits for it holds
+        the run) until this many subscriptions match target_point (and target_preview when
+        on), so the planner and a recorder get every point (the experiments set 2); 0: only
+        until the first /clock tick."
 
   planner:
     prefix: {shared: prefix}

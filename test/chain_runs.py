@@ -44,7 +44,8 @@ def lockstep_bag(out: Path, domain: int, form: str) -> Path:
     subscribers = 4 if form == "separate" else 2  # joint_states: the chain and the recorder
     nodes = (
         NodeSpec("bag_recorder", {**SIM, "output": str(out / "bag")}),
-        NodeSpec("target_generator", {**SIM, "start_time_s": 0.3, "duration_s": 1.5}),
+        NodeSpec("target_generator", {**SIM, "start_time_s": 0.3, "duration_s": 1.5,
+                                      "wait_for_subscribers": 2}),  # planner and recorder
         *chain_nodes(form),
         NodeSpec("sim_plant", {**SIM, "duration_s": 2.0, "wait_for_subscribers": subscribers,
                                "q_max_lpm": 17.0}),

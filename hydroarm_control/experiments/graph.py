@@ -87,6 +87,8 @@ def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
             "center_m": [float(c) for c in protocol.center],
             "radius_m": protocol.radius,
             "omega_rad_s": protocol.omega,
+            # the planner and the recorder have every point (docs/lockstep.md)
+            "wait_for_subscribers": 2,
         },
         # expect_targets: no step goes by before the target schedule is in (docs/lockstep.md)
         "planner": {**common, "control_period_s": protocol.control_period,

@@ -16,7 +16,8 @@ one joint state goes, in that one callback, through the three cores by direct ca
 (`hydroarm_control.chain.composed.ComposedChain`: joint state to the optimizer and controller
 cores, the planner's step, the optimizer's step on its command, the controller's step on the
 setpoint), and the valve command is published first, then ee_velocity_cmd, joint_setpoint,
-flow_estimate and status for observers and bags. The optimizer and controller do not subscribe
+flow_estimate and status for observers and bags (a step the plant re-sent gets its valve
+command again, but the observers' topics only once). The optimizer and controller do not subscribe
 to joint_states, ee_velocity_cmd or joint_setpoint. A step that waits for its target point
 (lock-step) completes in the target's callback the same way.
 
@@ -347,6 +348,7 @@ class ControlChainNode(_Composed, PlannerNode):
         self.deadline = DeadlineMonitor(counters, seconds_to_ns(period))
         self.gc = GcOutsideStep(counters, enabled=gc_outside_step)
         self.messages = _Messages(self.names, self.frame_id)
+        self._emitted_ns: int | None = None  # stamp of the last step emitted (_emit)
         self._arrived_ns: dict[int, int] = {}  # joint-state stamp -> arrival (perf counter)
         self._now: int | None = None  # the node clock read at this callback's start
         own = declare_parameters(self, chain_parameter_specs())
@@ -452,6 +454,10 @@ class ControlChainNode(_Composed, PlannerNode):
                 log_events(self.controller_node, self.controller_node.core.events,
                            warn=ctl.reason != "pid")
         self.wait_timer.cancel()
+        stamp = out.command.stamp_ns
+        if stamp == self._emitted_ns:
+            return  # a re-sent step: its valve command again, the observers had the rest
+        self._emitted_ns = stamp
         self.pub.publish(self.messages.ee_velocity(out.command))
         if opt is not None:
             self.optimizer_node.publish(opt)

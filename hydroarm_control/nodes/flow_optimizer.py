@@ -72,6 +72,7 @@ class FlowOptimizerNode(Node):
         p = declare_parameters(self, parameter_specs(cfg))
         model = ArmModel(cfg)
         self.names = model.joint_names
+        self._published_ns: int | None = None  # stamp of the last step published (publish)
         q_f, q_max, q_leak = p["q_f_lpm"] * LPM, p["q_max_lpm"] * LPM, p["q_leak_lpm"] * LPM
         problem = flow_threshold_problem(p["q_f_lpm"], p["q_leak_lpm"], p["q_max_lpm"])
         if problem is not None:
@@ -165,9 +166,16 @@ class FlowOptimizerNode(Node):
     # ---- helpers --------------------------------------------------------------------------
 
     def publish(self, out: OptimizerOutput | None) -> None:
+        """The step's outputs. A repeated step (the plant re-sent it) gets its setpoint again,
+        which the valve controller may need, but not the observers' topics: status has no
+        stamp, and a copy would shift its series by one step in a bag."""
         if out is None:
             return
         self.setpoint_pub.publish(out.setpoint.to_msg())
+        stamp = out.setpoint.stamp_ns
+        if stamp == self._published_ns:
+            return
+        self._published_ns = stamp
         self.estimate_pub.publish(out.estimate.to_msg())
         self.joint_flows_pub.publish(out.estimate.to_joint_flows_msg(out.setpoint.velocity))
         self.values_pub.publish(out.estimate.to_values_msg())

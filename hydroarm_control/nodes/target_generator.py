@@ -11,12 +11,14 @@ The schedule goes out with the first /clock tick received, not at start-up: a pl
 waits for the schedule (lock-step) then also waits until this node's /clock subscription is
 matched to the plant's publisher, so no tick of the run can be lost to discovery still running
 (seen on a busy machine: the plant stepped 3 s before this node heard its first tick, and the
-first target step was nulled). A point is volatile: a subscription matched after it went out
-never gets it. In lock-step the
-planner waits for the point of the current step, so when a new subscription matches the
-target_point publisher after the current step's point went out (discovery still running on a
-busy machine), the point is sent once more (checked every 10 ms of wall time; counted as
-`resent_on_match`). A subscriber that had it gets the same stamp twice (a repeat).
+first target step was nulled). With `wait_for_subscribers` N the schedule also waits until N
+subscriptions match target_point (the planner, a recorder: the experiments set 2), and
+target_preview too when it is on (the preview method's optimizer, a recorder), said on stderr
+after 3 s of waiting. A point is volatile: a subscription matched after it went out never gets
+it. In lock-step the planner waits for the point of the current step, so when a new
+subscription matches the target_point publisher after the current step's point went out, the
+point is sent once more (checked every 10 ms of wall time; counted as `resent_on_match`). A
+subscriber that had it gets the same stamp twice (a repeat).
 
     ros2 run hydroarm target_generator --ros-args -p use_sim_time:=true \
         -p start_time_s:=10.0 -p duration_s:=30.0
@@ -44,6 +46,7 @@ from hydroarm_control.nodes.common import (
     receive,
     ros_now_ns,
     run_node,
+    steady_now,
     steady_timer,
 )
 from hydroarm_control.nodes.parameters import ParamSpec, node_specs
@@ -53,6 +56,7 @@ from hydroarm_msgs_py.convert import TargetPoint, clock_from_msg, seconds_to_ns
 from hydroarm_msgs_py.preview import TargetPreview
 
 MATCH_CHECK_S = 0.01  # [s] wall time between checks for a subscription matched late
+HOLD_WARN_S = 3.0  # [s] the schedule held this long for its subscribers: say so
 
 
 def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
@@ -89,6 +93,9 @@ class TargetGeneratorNode(Node):
                 qos.profile(topics.TARGET_SCHEDULE))
             # published with the first tick (on_clock), not before: see the module docstring
             self._schedule_sent = False
+            self.wait_for_subscribers = int(p["wait_for_subscribers"])
+            self._held_since: float | None = None  # steady time the schedule was first held
+            self._hold_warned = False
             self._last_clock: int | None = None
             # the current step's point and the subscriptions matched when it went out
             self._sent: tuple[TargetPoint, int] | None = None
@@ -113,10 +120,31 @@ class TargetGeneratorNode(Node):
             self.counters.inc("clock_rewinds")
             self.core.rewind()
         self._last_clock = t
-        if not self._schedule_sent:
-            self._schedule_sent = True
-            self.schedule_pub.publish(self.core.schedule().to_msg())
+        self.send_schedule()
         self.emit(t)
+
+    def send_schedule(self) -> None:
+        """The schedule, once: after the first tick and once target_point has its
+        `wait_for_subscribers` (module docstring)."""
+        if self._schedule_sent or self._last_clock is None:
+            return
+        pubs = [self.pub] if self.preview_pub is None else [self.pub, self.preview_pub]
+        have = min(pub.get_subscription_count() for pub in pubs)
+        if have < self.wait_for_subscribers:
+            now = steady_now()
+            if self._held_since is None:
+                self._held_since = now
+            elif now - self._held_since > HOLD_WARN_S and not self._hold_warned:
+                self._hold_warned = True
+                counts = ", ".join(f"{p.topic_name} has {p.get_subscription_count()}"
+                                   for p in pubs)
+                self.get_logger().warning(
+                    f"target_generator: target_schedule held {HOLD_WARN_S:g} s for "
+                    f"wait_for_subscribers={self.wait_for_subscribers}; {counts} (are the "
+                    "planner and the recorder running in this namespace and ROS_DOMAIN_ID?)")
+            return
+        self._schedule_sent = True
+        self.schedule_pub.publish(self.core.schedule().to_msg())
 
     def reject(self, topic: str, err: InputRejected) -> None:
         self.counters.reject(topic, err.reason)
@@ -153,7 +181,8 @@ class TargetGeneratorNode(Node):
 
     def on_match_check(self) -> None:
         """The current step's point once more for a subscription matched after it went out
-        (module docstring)."""
+        (module docstring); a schedule held for its subscribers goes out once they are there."""
+        self.send_schedule()
         if self._sent is None:
             return
         target, matched = self._sent

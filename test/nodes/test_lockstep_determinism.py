@@ -31,7 +31,8 @@ def _run(arm: ArmModel, log_dir: Path, busy: bool) -> dict[int, JointSample]:
         with chain(log_dir) as procs, ros_session(procs.domain) as ros:
             probe = ros.probe()
             js = probe.subscribe(topics.JOINT_STATES, JointState)
-            procs.start("target_generator", {**sim, "start_time_s": 0.3, "duration_s": 1.5})
+            procs.start("target_generator", {**sim, "start_time_s": 0.3, "duration_s": 1.5,
+                                             "wait_for_subscribers": 1})  # the planner
             # the composed chain (control_chain); test_control_chain.py shows the separate
             # node processes give the same bag
             procs.start("control_chain", {

@@ -7,7 +7,9 @@ nulled it; the same run twice then differed from t = 0.31 s. Two rules close tha
 - the latched target_schedule goes out with the first /clock tick the generator hears, so a
   planner that waits for the schedule also waits for the generator to hear the plant;
 - a target_point subscription matched after the current step's point went out gets that
-  point once more (the point is volatile).
+  point once more (the point is volatile);
+- with `wait_for_subscribers` N the schedule also waits for N target_point subscriptions
+  (the experiments: the planner and the recorder), so neither misses a point.
 
 Each test fails with its rule switched off (ablation, tried once: the schedule published at
 start-up, and the match check removed).
@@ -35,10 +37,10 @@ CENTRE = (0.0, 1.4, 1.4)
 RADIUS = 0.4
 
 
-def _generator(ros: RosSession) -> TargetGeneratorNode:
+def _generator(ros: RosSession, subscribers: int = 0) -> TargetGeneratorNode:
     node = TargetGeneratorNode(**ros.kwargs(
         use_sim_time=True, start_time_s=START_NS * 1e-9, duration_s=1.0,
-        center_m=list(CENTRE), radius_m=RADIUS))
+        center_m=list(CENTRE), radius_m=RADIUS, wait_for_subscribers=subscribers))
     ros.add(node)
     return node
 
@@ -82,3 +84,17 @@ def test_a_subscription_matched_after_the_point_went_out_gets_the_point() -> Non
         np.testing.assert_allclose([p.x, p.y, p.z], [CENTRE[0], CENTRE[1] + RADIUS, CENTRE[2]],
                                    atol=1e-12)
         assert node.counters["resent_on_match"] == 1
+
+
+def test_the_schedule_waits_for_its_target_point_subscribers() -> None:
+    with ros_session() as ros:
+        probe = ros.probe()
+        schedule = probe.subscribe(topics.TARGET_SCHEDULE, DiagnosticArray)
+        _generator(ros, subscribers=1)
+        probe.wait_for_publishers(schedule, 1, 20.0)
+        _tick(probe, 0)
+        time.sleep(1.0)  # heard the tick, but nobody takes target_point yet
+        assert probe.get(schedule) == []
+        late = ros.probe("planner")
+        late.subscribe(topics.TARGET_POINT, PointStamped)
+        probe.wait_until(lambda: len(probe.get(schedule)) >= 1, 10.0, "the schedule")
