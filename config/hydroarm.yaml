@@ -167,6 +167,11 @@ optimal:
   # circle at w = 2.5 rad/s: more flow than flow_optimization, 32 % of the achievable cut).
   smoothness_turn_rate_rad_s: 1.27
   flow_reference_lpm: 25.0         # Q_ref: flow that costs 1 per second in the objective
+  # Flow cap: false = eq 23's budget sum_i Q_i <= Q_f (total Q_f + Q_l), the one the paper's
+  # methods it is compared with get; true = issue 7's stricter sum_i Q_i + Q_l <= Q_f. Not tuned:
+  # issue 13 item 6 found the stricter cap cost it 0.5 L/min against AS/ASFO under saturation
+  # (4.3: 71.8 % of the lost speed won back with it, 76.8 % with eq 23's; docs/optimal.md).
+  cap_includes_leakage: false
   joint_limit_margin_deg: 1.0      # joint position limits are kept this far inside Table 1's
   limit_deceleration_deg_s2: 90.0  # joints brake before a limit no harder than this
   time_budget_ms: 5.0              # solves using more CPU fall back to anti_saturation_flow_optimization (0: off)

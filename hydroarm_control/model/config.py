@@ -348,6 +348,9 @@ class OptimalConfig:
     # rho holds at this turning rate of the endpoint velocity and falls as 1/rate^2 above it
     # (resolution.optimal.turn_scaled_smoothness) [rad/s]; 0: rho is constant
     smoothness_turn_rate: float = 0.0
+    # the flow cap counts the leakage: sum Q_i + Q_l <= Q_f (issue 7's form); False: eq 23's
+    # sum Q_i <= Q_f, the budget of the paper's methods
+    cap_includes_leakage: bool = True
 
 
 @dataclass(frozen=True)
@@ -594,6 +597,7 @@ def _parse_optimal(sec: Section) -> OptimalConfig:
         solver=sec.string("solver", choices=tuple(OPTIMAL_SOLVERS)),
         max_iterations=sec.integer("max_iterations", lo=1),
         smoothness_turn_rate=sec.number("smoothness_turn_rate_rad_s", 0.0, lo=0.0),
+        cap_includes_leakage=sec.boolean("cap_includes_leakage", True),
     )
 
 

@@ -136,12 +136,13 @@ def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: Resol
     jac = model.task_jacobian(q) if jacobian is None else jacobian
     rho = turn_scaled_smoothness(cfg.smoothness_weight, xdot, jac, previous, params.dt,
                                  cfg.smoothness_turn_rate)
+    budget = params.q_f - params.q_leak if cfg.cap_includes_leakage else params.q_f
     return build_flow_problem(
         model, q, xdot,
         jacobian=jac,
         rates=FlowRates.at(model.cylinders, q) if rates is None else rates,
         dt=params.dt, margin=margin, deceleration=decel,
-        flow_budget=params.q_f - params.q_leak, flow_reference=cfg.flow_reference,
+        flow_budget=budget, flow_reference=cfg.flow_reference,
         scale_weight=cfg.scale_weight, smoothness_weight=rho,
         previous=previous, limit_q=limit_q, limits=limits)
 
