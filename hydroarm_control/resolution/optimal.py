@@ -90,6 +90,13 @@ def _settings(model: ArmModel, params: ResolutionParams) -> OptimalConfig:
     return params.optimal if params.optimal is not None else model.config.optimal
 
 
+def flow_budget(model: ArmModel, params: ResolutionParams) -> float:
+    """The cap on sum_i Q_i of the QP [m^3/s]: eq 23's Q_f, the budget eqs 20-23 give the
+    paper's methods (total Q_f + Q_l); Q_f - Q_l with `cap_includes_leakage` (issue 7's form)."""
+    cfg = _settings(model, params)
+    return params.q_f - params.q_leak if cfg.cap_includes_leakage else params.q_f
+
+
 TURN_SCALE_FLOOR = 0.01  # rho is never scaled below 1 % (turn_scaled_smoothness)
 
 
@@ -136,13 +143,12 @@ def step_problem(model: ArmModel, q: FloatArray, xdot: FloatArray, params: Resol
     jac = model.task_jacobian(q) if jacobian is None else jacobian
     rho = turn_scaled_smoothness(cfg.smoothness_weight, xdot, jac, previous, params.dt,
                                  cfg.smoothness_turn_rate)
-    budget = params.q_f - params.q_leak if cfg.cap_includes_leakage else params.q_f
     return build_flow_problem(
         model, q, xdot,
         jacobian=jac,
         rates=FlowRates.at(model.cylinders, q) if rates is None else rates,
         dt=params.dt, margin=margin, deceleration=decel,
-        flow_budget=budget, flow_reference=cfg.flow_reference,
+        flow_budget=flow_budget(model, params), flow_reference=cfg.flow_reference,
         scale_weight=cfg.scale_weight, smoothness_weight=rho,
         previous=previous, limit_q=limit_q, limits=limits)
 

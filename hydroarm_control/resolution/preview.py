@@ -15,7 +15,7 @@ along the path at start) and q_dot_j = u+_j - u-_j on interval j:
                q_(j+1) - q_j = q_dot_j Delta_j                 motion between knots
                f(qbar_j) + J(qbar_j) dq_j = x_ref_j + e_j      the path ahead, j >= 2 (eq 12
                                                                 linearised; e_j a soft slack)
-               sum_i G+_ij u+_ij + G-_ij u-_ij + Q_l <= Q_f   the supply, every interval (eq 23)
+               sum_i G+_ij u+_ij + G-_ij u-_ij <= Q_f        the supply, every interval (eq 23)
                0 <= u+-_ij <= v_max,i;  q_j within Table 1 less a margin;  |dq_j| <= r
 
 with G+-_ij = f_i(qbar_j) A_i1/2 and w_j = Delta_j / T (a time average over the horizon), the last
@@ -44,7 +44,11 @@ from hydroarm_control.model.config import PreviewConfig
 from hydroarm_control.resolution.base import FloatArray, Resolution, ResolutionParams
 from hydroarm_control.resolution.flow_gradient import FlowRates
 from hydroarm_control.resolution.joint_limits import near_limit
-from hydroarm_control.resolution.optimal import step_problem, turn_scaled_smoothness
+from hydroarm_control.resolution.optimal import (
+    flow_budget,
+    step_problem,
+    turn_scaled_smoothness,
+)
 from hydroarm_control.resolution.paper import task_jacobian
 from hydroarm_control.resolution.preview_qp import (
     PAIR_OUTER,
@@ -330,7 +334,7 @@ class PreviewMethod:
         b_eq = np.concatenate([(qbar[:-1] - qbar[1:]).ravel(), np.zeros(3), gaps.ravel()])
         # The supply on every interval (eq 23 with Q_f), linearised like the cost.
         g_vals = [g_plus.ravel() / q_ref, g_minus.ravel() / q_ref, slope[1:].ravel() / q_ref]
-        h_ineq = np.full(hh, (params.q_f - params.q_leak) / q_ref)
+        h_ineq = np.full(hh, flow_budget(model, params) / q_ref)  # optimal's cap
         h_lower = None
         if lay.rate_rows:
             # The plan's joint accelerations: |u_j - u_(j-1)| <= a c_j (move limits, as MPC's

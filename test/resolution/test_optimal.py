@@ -75,6 +75,11 @@ def flow_by_hand(arm, q, qdot) -> float:
     return float(gp @ np.maximum(qdot, 0) + gm @ np.maximum(-qdot, 0))
 
 
+def flow_budget_by_hand(params: ResolutionParams) -> float:
+    """sum_i Q_i <= this: eq 23's Q_f (shipped), or issue 7's Q_f - Q_l (cap_includes_leakage)."""
+    return params.q_f - params.q_leak if params.optimal.cap_includes_leakage else params.q_f
+
+
 def split_lp(problem, *, cap: bool = True, fixed_scale: float | None = None):
     """linprog on the split LP: variables [u+, u-, s]; max s first (weight W), then flow."""
     n = problem.n
@@ -109,7 +114,7 @@ def test_problem_uses_eq_19_directional_rates_and_the_flow_budget(arm, params) -
         np.testing.assert_allclose(p.g_plus, gp, rtol=1e-12)
         np.testing.assert_allclose(p.g_minus, gm, rtol=1e-12)
         np.testing.assert_allclose(p.jacobian, arm.position_jacobian(q), atol=1e-12)
-        assert p.flow_budget == pytest.approx(params.q_f - params.q_leak, rel=1e-15)
+        assert p.flow_budget == pytest.approx(flow_budget_by_hand(params), rel=1e-15)
         qd = np.random.default_rng(2).normal(size=arm.n)
         assert p.flow(qd) == pytest.approx(flow_by_hand(arm, q, qd), rel=1e-12)
 
@@ -237,7 +242,7 @@ def test_constraints_hold_task_cap_and_boxes(arm, params, q_f_lpm) -> None:
         else:  # direction kept (eq 24 analogue)
             assert np.max(np.abs(jac @ res.qdot - res.scale * xdot)) <= 1e-8
         flow = flow_by_hand(arm, q, res.qdot)
-        assert flow + p.q_leak <= p.q_f * (1 + 1e-9)
+        assert flow <= flow_budget_by_hand(p) * (1 + 1e-9)
         assert res.demand_flow_after == pytest.approx(flow + p.q_leak, rel=1e-12)
         problem = step_problem(arm, q, xdot, p, prev)
         assert np.all(res.qdot >= problem.lower) and np.all(res.qdot <= problem.upper)
@@ -424,7 +429,7 @@ def test_circle_keeps_joint_limits_and_cuts_flow_20_percent_below_pinv(arm, para
     margin = params.optimal.joint_limit_margin
     assert opt.worst_limit_margin >= margin - 1e-9
     assert opt.average_demand_flow <= 0.8 * pinv.average_demand_flow
-    assert np.all(opt.demand_flow <= params.q_f * (1 + 1e-9))
+    assert np.all(opt.demand_flow <= (flow_budget_by_hand(params) + params.q_leak) * (1 + 1e-9))
 
 
 # ---- config ------------------------------------------------------------------------------------
