@@ -17,6 +17,13 @@ the optimal run with linear programs solved independently by HiGHS at the run's 
         (same budget) within its own boxes, without the acceleration box, and within the
         physical boxes only; which joints sit on a box, which are within 5 deg of a limit.
 
+    python scripts/optimal_diagnosis.py circle [key=value ...]
+        the optimal method's Section 4.2/4.3 goals from in-process runs of both protocols'
+        settings (their runs of pseudo_inverse, flow_optimization, anti_saturation, ASFO,
+        optimal and the unlimited pseudo-inverse; `experiments.inprocess`, the node graph's
+        cores): share of the cut on own states, speed won back, mean position errors. The
+        overrides apply to the optimal runs only.
+
 Nothing here is tuned or asserted; it prints the evidence docs/optimal.md quotes.
 """
 
@@ -29,7 +36,7 @@ import sys
 import numpy as np
 from scipy.optimize import linprog
 
-from hydroarm_control.experiments.inprocess import InProcessRun, InProcessResult, run_inprocess
+from hydroarm_control.experiments.inprocess import InProcessResult, InProcessRun, run_inprocess
 from hydroarm_control.experiments.protocol import load_protocol
 from hydroarm_control.experiments.suite import _run, saturated_supply
 from hydroarm_control.experiments.tasks import load_suite
@@ -92,7 +99,8 @@ def boxes(model: ArmModel, params: ResolutionParams, q: np.ndarray, lq: np.ndarr
         return lim.bounds(lq, prev, within=within)
 
     return {"physical": phys, "+ braking 90 deg/s^2, 1 deg": common(False, False, True),
-            "+ valve flow": common(True, False, False), "+ acceleration": common(False, True, False),
+            "+ valve flow": common(True, False, False),
+            "+ acceleration": common(False, True, False),
             "all (the method's own)": common(True, True, True)}
 
 
@@ -191,7 +199,56 @@ def saturated(task: str, cfg: HydroarmConfig) -> None:
           f"the acceleration box {m[2]:.3f}, physical boxes {m[3]:.3f}")
 
 
+def circle(cfg: HydroarmConfig) -> None:
+    from hydroarm_control.experiments.analysis import run_metrics
+    from hydroarm_control.experiments.checks import own_states_share, speed_won_back
+    from hydroarm_control.experiments.pool import PoolRun, result_data, run_many
+
+    wanted = {"section_4_2": ("pseudo_inverse", "optimal"),
+              "section_4_3": ("anti_saturation", "anti_saturation_flow_optimization", "optimal",
+                              "pseudo_inverse_unlimited")}
+    items, protocols = [], {}
+    for pn, names in wanted.items():
+        p = protocols[pn] = load_protocol(pn)
+        for rn in names:
+            r = p.run(rn)
+            run = InProcessRun(
+                duration_s=p.sim_end, method=r.method, q_max_lpm=p.run_q_max(r) / LPM,
+                q_f_lpm=p.q_f / LPM, supply_pressure_mpa=p.supply_pressure / MPA,
+                start_joints=p.start_joints, target_start_s=p.algorithm_start,
+                target_duration_s=p.algorithm_duration,
+                chain_config=cfg if r.method == "optimal" else None)
+            items.append(PoolRun((pn, rn), run, r.method, {"q_max": p.run_q_max(r)}))
+    results = run_many(items, jobs=2, label="circle runs", progress=False)
+    data = {it.key: result_data(results[it.key], "/".join(it.key), it.method,
+                                q_max=it.info["q_max"], q_f=protocols[it.key[0]].q_f,
+                                supply_pressure=protocols[it.key[0]].supply_pressure)
+            for it in items}
+    model = ArmModel.from_config()
+    ref = data[("section_4_2", "pseudo_inverse")]
+    m = {k: run_metrics(d, ref, protocols[k[0]], protocols[k[0]].run(k[1]), model,
+                        bound=k == ("section_4_2", "optimal"))[0] for k, d in data.items()}
+    o2, pi2 = m[("section_4_2", "optimal")], m[("section_4_2", "pseudo_inverse")]
+    o3, as3, asfo3, unl = (m[("section_4_3", n)] for n in (
+        "optimal", "anti_saturation", "anti_saturation_flow_optimization",
+        "pseudo_inverse_unlimited"))
+    print(f"4.2: optimal {o2.mean_demand_flow / LPM:.3f} vs pseudo_inverse "
+          f"{pi2.mean_demand_flow / LPM:.3f} L/min; share of the cut on own states "
+          f"{100 * own_states_share(o2):.1f} % (goal 80 %); speed "
+          f"{o2.mean_endpoint_speed * 1e3:.1f} vs {pi2.mean_endpoint_speed * 1e3:.1f} mm/s")
+    print(f"4.3: speeds optimal {o3.mean_endpoint_speed * 1e3:.1f}, ASFO "
+          f"{asfo3.mean_endpoint_speed * 1e3:.1f}, AS {as3.mean_endpoint_speed * 1e3:.1f}, "
+          f"unsaturated {unl.mean_endpoint_speed * 1e3:.1f} mm/s; won back "
+          f"{100 * speed_won_back(o3, as3, unl):.1f} % (goal 75 %; ASFO "
+          f"{100 * speed_won_back(asfo3, as3, unl):.1f} %)")
+    print(f"4.3: mean position error optimal {o3.mean_position_error * 1e3:.2f} mm, ASFO "
+          f"{asfo3.mean_position_error * 1e3:.2f} mm")
+
+
 def main(argv: list[str]) -> int:
+    if argv[:1] == ["circle"]:
+        circle(config(argv[1:]))
+        return 0
     if len(argv) < 2 or argv[0] not in ("own", "saturated"):
         print(__doc__)
         return 2

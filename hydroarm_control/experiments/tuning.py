@@ -53,6 +53,13 @@ TUNING_RECORD: tuple[TunedValue, ...] = (
                "just held (docs/optimal.md)",
                "the optimal method's circle goals sit on their thresholds by construction; the "
                "held-out suite shows them elsewhere"),
+    TunedValue("hydroarm.yaml", "optimal.cap_includes_leakage", "optimal's flow budget",
+               "the paper circle, Section 4.3 (in-process, per-step diagnosis)",
+               "not a tuned number but a choice made after seeing 4.3: eq 23's sum Q_i <= Q_f "
+               "(the budget AS/ASFO get) instead of issue 7's Q_l stricter one; speed won back "
+               "71.8 -> 76.8 % there (docs/optimal.md, issue 13 item 6)",
+               "the 4.3 optimal goals were looked at when it was chosen; the held-out suite "
+               "was run once with it, nothing there chose it"),
     TunedValue("sim.yaml", "valves.rated_flow_lpm", "servo valve sizes",
                "the paper circle in the simulator",
                "PID authority at the circle's peak joint speeds, and the 12.6 Hz joint 2 limit "
