@@ -92,9 +92,9 @@ def test_pattern_is_scipy_assembly() -> None:
 
 @pytest.mark.parametrize("rates", [False, True])
 def test_stage_structure_is_block_banded(rates: bool) -> None:
-    """Every row of A and G and every entry of P couples at most two consecutive stages
-    (interval j's variables) and the scale s: the block-tridiagonal-with-arrow shape that
-    PIQP's multistage KKT solver factorises."""
+    """The variables lie by stage in index order (interval j's, then j+1's, the scale s last),
+    and every row of A and G and every entry of P couples at most two consecutive stages and
+    s: the block-tridiagonal-with-arrow shape that PIQP's multistage KKT solver factorises."""
     lay = HorizonLayout.build(7, 20, rate_rows=19 if rates else 0, step_rows=rates)
     assert lay.ineq.shape[0] == 20 + (19 * 7 + 2 * 7 if rates else 0)
     stage = np.full(lay.nv, -1)
@@ -104,6 +104,8 @@ def test_stage_structure_is_block_banded(rates: bool) -> None:
             stage[lay.e[j - 1]] = j
     stage[lay.sig] = 0
     assert np.count_nonzero(stage < 0) == 1 and stage[lay.s] == -1  # s alone is outside
+    # by stage in index order, s last: the blocks the multistage solver finds
+    assert lay.s == lay.nv - 1 and np.all(np.diff(stage[:-1]) >= 0)
     for pat in (lay.eq, lay.ineq, lay.hess):
         m = pat.matrix(np.ones(pat.keep.shape[0])).tocsr()
         for r in range(m.shape[0]):
