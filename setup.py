@@ -51,7 +51,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"share/{PACKAGE}/config/experiments", glob("config/experiments/*.yaml")),
         (f"share/{PACKAGE}/config/experiments/suites", glob("config/experiments/suites/*.yaml")),
         (f"share/{PACKAGE}/config/urdf", glob("config/urdf/*.urdf")),

@@ -6,9 +6,11 @@ import os
 
 import pytest
 
-from test.ros_env import ros_environment
+from test.ros_env import clear_foreign_dds_variables, ros_environment
 
-# Set before anything imports rclpy: loopback only, and a domain of this process's own.
+# Set before anything imports rclpy: loopback only (the Fast DDS profile
+# config/fastdds_loopback.xml), and a domain of this process's own.
+clear_foreign_dds_variables()
 os.environ.update(ros_environment())
 
 

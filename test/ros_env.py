@@ -1,4 +1,4 @@
-"""ROS environment for tests: loopback discovery and a distinct ROS_DOMAIN_ID per process.
+"""ROS environment for tests: loopback-only DDS and a distinct ROS_DOMAIN_ID per process.
 
 `ros_environment()` gives this test process's domain; `fresh_domain_environment()` gives a new
 domain for each multi-process test, so leftovers of one test never talk to the next.
@@ -19,11 +19,24 @@ def _domain(offset: int) -> int:
 
 
 def ros_environment() -> dict[str, str]:
+    """This process's domain and the loopback DDS variables (hydroarm_control.experiments.
+    loopback: the Fast DDS profile config/fastdds_loopback.xml, every socket on 127.0.0.1)."""
+    from hydroarm_control.experiments.loopback import loopback_variables
+
+    rmw = os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     return {
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        **loopback_variables(rmw),
         "ROS_DOMAIN_ID": str(_domain(0)),
-        "RMW_IMPLEMENTATION": os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"),
+        "RMW_IMPLEMENTATION": rmw,
     }
+
+
+def clear_foreign_dds_variables() -> None:
+    """Drop variables that could take this process's DDS traffic off loopback (a developer's
+    shell may have them); `ros_environment()` then sets the loopback ones."""
+    for name in ("ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                 "FASTDDS_DEFAULT_PROFILES_FILE", "SKIP_DEFAULT_XML_FILE"):
+        os.environ.pop(name, None)
 
 
 _HELD = 4  # domains a test process keeps reserved: its newest fresh ones

@@ -3,6 +3,7 @@
     protocol.py    config/experiments/*.yaml -> Protocol (SI, validated)
     graph.py       Protocol + run -> the node processes and their parameters
     launch.py      start them on a fresh loopback-only ROS domain, wait for the plant, stop
+    loopback.py    the DDS variables of every process: config/fastdds_loopback.xml (127.0.0.1)
     job.py         every run of a job, one bag each, a progress line per run
     analysis.py    bag -> RunMetrics (the bag analysis plus experiment-level figures)
     checks.py      the paper's expected directions and issue 7's goals as PASS/FAIL

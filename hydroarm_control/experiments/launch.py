@@ -3,7 +3,8 @@
 One run = bag_recorder, target_generator, the chain (control_chain, or planner, flow_optimizer and
 valve_controller) and sim_plant, each the installed executable next to the current interpreter
 (`sys.executable`'s bin dir), with `--ros-args -p use_sim_time:=true -p ...`, all on a
-ROS_DOMAIN_ID of the run's own and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (loopback only). The
+ROS_DOMAIN_ID of the run's own and loopback only (`run_environment`: the Fast DDS profile
+config/fastdds_loopback.xml, every socket on 127.0.0.1). The
 recorder starts first and the plant last; the plant waits for its subscribers
 (`wait_for_subscribers`) so no step is lost, runs in lock-step on sim time for `duration_s` and
 exits; then every other node gets SIGINT (the recorder last, so it closes the bag after the final
@@ -30,6 +31,7 @@ from pathlib import Path
 
 import yaml
 
+from hydroarm_control.experiments.loopback import loopback_environment
 from hydroarm_control.model.errors import HydroarmError
 
 ParamValue = bool | int | float | str | Sequence[float] | Sequence[int] | Sequence[str]
@@ -190,13 +192,10 @@ def domain_in_use(domain: int, participants: int = 10) -> bool:
 
 
 def run_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The environment of a run's processes: loopback-only discovery on its own domain."""
-    env = dict(os.environ if base is None else base)
+    """The environment of a run's processes: loopback-only DDS on its own domain
+    (`loopback.loopback_environment`: config/fastdds_loopback.xml with rmw_fastrtps_cpp)."""
+    env = loopback_environment(base)  # the Fast DDS loopback profile, no static peers
     env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_STATIC_PEERS", None)  # never reach another host
-    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated on Jazzy; the range above says it
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
     return env
 

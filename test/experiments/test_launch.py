@@ -21,11 +21,13 @@ from hydroarm_control.experiments.launch import (
     launch,
     run_environment,
 )
+from hydroarm_control.experiments.loopback import profile_path
 
 PLANT_OK = """
 import os, sys, time
 open(os.path.join(os.environ["FAKE_DIR"], "plant.env"), "w").write(
-    os.environ["ROS_DOMAIN_ID"] + " " + os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"])
+    os.environ["ROS_DOMAIN_ID"] + " " + os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] + " "
+    + os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "-"))
 open(os.path.join(os.environ["FAKE_DIR"], "plant.argv"), "w").write(" ".join(sys.argv[1:]))
 time.sleep(0.3)
 """
@@ -88,7 +90,8 @@ def test_a_clean_run_stops_every_node_with_sigint_and_the_recorder_last(tmp_path
     assert result.return_codes == {"recorder": 0, "chain": 0, "plant": 0}
     assert float((tmp_path / "chain.closed").read_text()) <= float(
         (tmp_path / "recorder.closed").read_text())
-    assert (tmp_path / "plant.env").read_text() == "42 LOCALHOST"
+    # the shipped Fast DDS loopback profile (hydroarm_control.experiments.loopback)
+    assert (tmp_path / "plant.env").read_text() == f"42 SYSTEM_DEFAULT {profile_path()}"
     assert (tmp_path / "plant.argv").read_text() == "--ros-args -p use_sim_time:=true -p x:=1.5"
 
 
@@ -171,9 +174,12 @@ def test_a_domain_held_by_another_job_is_skipped_until_released(tmp_path: Path) 
 
 
 def test_run_environment_is_loopback_only() -> None:
-    env = run_environment(7, {"ROS_STATIC_PEERS": "192.0.2.1", "PATH": "/bin"})
+    env = run_environment(7, {"ROS_STATIC_PEERS": "192.0.2.1", "PATH": "/bin",
+                              "FASTRTPS_DEFAULT_PROFILES_FILE": "/somewhere/else.xml"})
     assert env["ROS_DOMAIN_ID"] == "7"
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(profile_path())
+    assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
     assert "ROS_STATIC_PEERS" not in env
 
 

@@ -1,0 +1,75 @@
+"""The DDS environment of hydroarm's processes: loopback only, with the shipped Fast DDS profile.
+
+`loopback_variables()` is what a process of a test, an experiment run or a benchmark gets:
+
+- with rmw_fastrtps_cpp and config/fastdds_loopback.xml present and well-formed:
+  `FASTRTPS_DEFAULT_PROFILES_FILE` (Fast DDS 2.x; `FASTDDS_DEFAULT_PROFILES_FILE` for 3.x) =
+  that file and `ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT`. The profile puts every socket
+  on 127.0.0.1 (UDPv4 whitelist, shared memory, unicast discovery to 127.0.0.1) and announces
+  fast enough that processes started together match within ~0.1 s instead of 3 s (the file
+  says why). SYSTEM_DEFAULT because with LOCALHOST rmw_fastrtps adds its own UDPv4 transport
+  without a whitelist on top of the profile's (sockets on 0.0.0.0 and on every interface).
+- otherwise (another RMW, the file missing or not parseable): `ROS_AUTOMATIC_DISCOVERY_RANGE=
+  LOCALHOST`, the RMW's own loopback discovery; never SYSTEM_DEFAULT without the profile, which
+  would be Fast DDS's multicast on every interface.
+
+`ROS_STATIC_PEERS` and the deprecated `ROS_LOCALHOST_ONLY` are removed either way (docs/
+DEVELOPING.md, "DDS on loopback").
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, MutableMapping
+from pathlib import Path
+
+from hydroarm_control.model.config import config_dir
+
+PROFILE_FILE = "fastdds_loopback.xml"
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+_FASTRTPS = "rmw_fastrtps_cpp"
+_NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
+
+
+def profile_path() -> Path | None:
+    """The shipped profile if it is there and is a Fast DDS profile with a default participant
+    (a file Fast DDS could not load would leave its defaults in force), else None."""
+    try:
+        path = config_dir() / PROFILE_FILE
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError, ValueError):
+        return None
+    defaults = [p for p in root.iter(f"{_NS}participant")
+                if p.get("is_default_profile") == "true"]
+    return path.resolve() if root.tag == f"{_NS}dds" and len(defaults) == 1 else None
+
+
+def loopback_variables(rmw: str | None = None) -> dict[str, str]:
+    """The variables to set (see the module docstring); `rmw` defaults to RMW_IMPLEMENTATION,
+    itself defaulting to rmw_fastrtps_cpp (Jazzy's default)."""
+    rmw = rmw or os.environ.get("RMW_IMPLEMENTATION") or _FASTRTPS
+    profile = profile_path() if rmw == _FASTRTPS else None
+    if profile is None:
+        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
+            **{name: str(profile) for name in PROFILE_VARIABLES},
+            # Fast DDS would also load a DEFAULT_FASTRTPS_PROFILES.xml of the working directory
+            "SKIP_DEFAULT_XML_FILE": "1"}
+
+
+def apply_loopback(env: MutableMapping[str, str]) -> MutableMapping[str, str]:
+    """Make `env` loopback-only in place (and return it)."""
+    env.setdefault("RMW_IMPLEMENTATION", _FASTRTPS)
+    for name in ("ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY", *PROFILE_VARIABLES,
+                 "SKIP_DEFAULT_XML_FILE"):
+        env.pop(name, None)
+    env.update(loopback_variables(env["RMW_IMPLEMENTATION"]))
+    return env
+
+
+def loopback_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """A copy of `base` (default: os.environ) made loopback-only."""
+    env = dict(os.environ if base is None else base)
+    apply_loopback(env)
+    return env
