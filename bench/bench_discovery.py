@@ -53,6 +53,16 @@ def _domain() -> int:
     return DomainAllocator().allocate()
 
 
+def _output(proc: subprocess.Popen[str], deadline: float) -> str:
+    """The process's stdout once it has exited; killed at `deadline` (a peer stuck on a machine
+    this loaded still reports what it printed)."""
+    try:
+        return proc.communicate(timeout=max(0.1, deadline - time.monotonic()))[0]
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate()[0]
+
+
 def run_trial(env_extra: Mapping[str, str], subs: int, spacing: float, gap: float, domain: int,
               role_env: Mapping[str, Mapping[str, str]] | None = None) -> Trial:
     env = {k: v for k, v in os.environ.items() if k not in _CLEARED}
@@ -70,9 +80,10 @@ def run_trial(env_extra: Mapping[str, str], subs: int, spacing: float, gap: floa
                 [sys.executable, "-m", "bench._discovery_peer", role, "/discovery", str(life)],
                 cwd=ROOT, env={**env, **(role_env or {}).get(role, {})},
                 stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True))
-        outs = [p.communicate(timeout=life + 20.0)[0] for p in procs[:-1]]
+        deadline = time.monotonic() + life + 10.0
+        outs = [_output(p, deadline) for p in procs[:-1]]
         procs[-1].send_signal(signal.SIGINT)
-        outs.append(procs[-1].communicate(timeout=20.0)[0])
+        outs.append(_output(procs[-1], time.monotonic() + 10.0))
     finally:
         for p in procs:
             if p.poll() is None:

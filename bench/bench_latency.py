@@ -44,11 +44,10 @@ LONG_S = float(os.environ.get("HYDROARM_BENCH_LONG_S", "120"))
 
 
 def _env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_STATIC_PEERS", None)
+    from hydroarm_control.experiments.loopback import loopback_environment
+
+    env = loopback_environment()  # the Fast DDS loopback profile, as tests and experiments
     env["ROS_DOMAIN_ID"] = str(domain)
-    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
@@ -59,7 +58,9 @@ def _quiet_domain() -> int:
     from rclpy.context import Context
     from rclpy.node import Node
 
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    from hydroarm_control.experiments.loopback import apply_loopback
+
+    apply_loopback(os.environ)
     start = os.getpid() * 11
     for k in range(20):
         domain = 1 + (start + 37 * k) % 100

@@ -14,12 +14,14 @@
   would be Fast DDS's multicast on every interface.
 
 `ROS_STATIC_PEERS` and the deprecated `ROS_LOCALHOST_ONLY` are removed either way (docs/
-DEVELOPING.md, "DDS on loopback").
+DEVELOPING.md, "DDS on loopback"). For a shell: `eval "$(python -m
+hydroarm_control.experiments.loopback)"`.
 """
 
 from __future__ import annotations
 
 import os
+import shlex
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, MutableMapping
 from pathlib import Path
@@ -73,3 +75,20 @@ def loopback_environment(base: Mapping[str, str] | None = None) -> dict[str, str
     env = dict(os.environ if base is None else base)
     apply_loopback(env)
     return env
+
+
+def main() -> int:
+    """`eval "$(python -m hydroarm_control.experiments.loopback)"`: the same variables for a
+    shell that starts nodes by hand."""
+    variables = loopback_variables()
+    for name in ("ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY", *PROFILE_VARIABLES,
+                 "SKIP_DEFAULT_XML_FILE"):
+        if name not in variables:
+            print(f"unset {name}")
+    for name, value in variables.items():
+        print(f"export {name}={shlex.quote(value)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -55,6 +55,7 @@ def test_another_rmw_gets_localhost_not_the_fast_dds_profile() -> None:
 def test_static_peers_and_a_foreign_profile_are_dropped() -> None:
     env = loopback.loopback_environment({
         "ROS_STATIC_PEERS": "192.0.2.1", "ROS_LOCALHOST_ONLY": "0", "PATH": "/bin",
-        "FASTRTPS_DEFAULT_PROFILES_FILE": "/elsewhere.xml", "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
+        "FASTRTPS_DEFAULT_PROFILES_FILE": "/elsewhere.xml",
+        "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
     assert env == {"PATH": "/bin", "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp",
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
