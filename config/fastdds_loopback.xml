@@ -22,8 +22,8 @@
   participant at once) can be lost; the new participant then learns of the older one only at
   the older one's next announcement: 3 s later with the defaults (initialAnnouncements 5 x 0.1 s,
   leaseAnnouncement 3 s). `python -m bench discovery` measured it (3 subscribers, then their
-  publisher, 0.2 s apart): median 0.01 s but p90 2.6 s, 6 of 30 over 1 s; only announcements of
-  the older participants cured it (more announcements by the publisher alone did not). Hence:
+  publisher, 0.2 s apart): median 0.009 s but p90 1.85 s, 9 of 36 over 1 s; only announcements
+  of the older participants cured it (more announcements by the publisher alone did not). So:
   - initialAnnouncements 20 x 0.1 s: a participant keeps announcing fast for its first 2 s,
     so processes started together (a test, an experiment run) find each other within ~0.1 s;
   - leaseAnnouncement 0.5 s: a participant that joins later is found within ~0.5 s.
