@@ -165,6 +165,8 @@ optimal:
   # it (resolution.optimal.turn_scaled_smoothness): the paper circle's w, the rate rho was chosen
   # at, not tuned. Without it rho = 118 lags the optimum on faster-turning paths (kinematic
   # circle at w = 2.5 rad/s: more flow than flow_optimization, 32 % of the achievable cut).
+  # The rate is the relative change |xdot - J q_dot_prev| / |xdot| per step: the turning rate
+  # at constant speed, and a speed still growing after a start from rest (issue 13 item 6).
   smoothness_turn_rate_rad_s: 1.27
   flow_reference_lpm: 25.0         # Q_ref: flow that costs 1 per second in the objective
   # Flow cap: false = eq 23's budget sum_i Q_i <= Q_f (total Q_f + Q_l), the one the paper's

@@ -110,19 +110,26 @@ def turn_scaled_smoothness(rho: float, xdot: FloatArray, jacobian: FloatArray,
     solution lag the optimum on faster paths (on a circle at w = 2.5 rad/s, twice the paper's,
     rho = 118 kept 32 % of the achievable cut against 96 % at rho = 0; docs/experiments.md).
     Scaling rho by (w_0 / w)^2 above w_0 keeps the balance of the two terms at every rate. w is
-    the angle per step between xdot and J q_dot_prev (the previous command's endpoint velocity
-    at this pose) over dt. turn_rate 0 turns the scaling off. The scale stops at
-    TURN_SCALE_FLOOR (a corner or a jump of the target would take rho to ~0 and leave the QP
+    the relative change per step of the endpoint velocity, |xdot - J q_dot_prev| / |xdot| (J
+    q_dot_prev: the previous command's endpoint velocity at this pose) over dt: on a path of
+    constant speed the turning angle per step; it also counts a change of speed. That matters
+    after a start from rest: the acceleration limits (issue 11) make the arm take several steps
+    to reach the commanded speed, J q_dot_prev stays parallel to xdot, and an angle alone saw no
+    change, so rho was back at full while the null-space velocity was still the start's, far
+    from the flow optimum (point-to-point held-out task: 21.9 % of the achievable cut; 37.0 %
+    with the speed counted; docs/optimal.md). turn_rate 0 turns the scaling off. The scale stops
+    at TURN_SCALE_FLOOR (a corner or a jump of the target would take rho to ~0 and leave the QP
     nearly singular, its solution then only as exact as the solver's tolerance).
     """
     if turn_rate <= 0.0 or previous is None or rho == 0.0:
         return rho
-    before = jacobian @ previous
-    nb, nx = float(np.linalg.norm(before)), float(np.linalg.norm(xdot))
-    if nb < 1e-9 or nx < 1e-9:
+    nx = float(np.linalg.norm(xdot))
+    if nx < 1e-9:
         return rho
-    cos = float(np.clip(before @ xdot / (nb * nx), -1.0, 1.0))
-    rate = math.acos(cos) / dt
+    # the relative change |xdot - J q_dot_prev| / |xdot| per dt: the turning angle on a path of
+    # constant speed (2 sin(w dt / 2) / dt = w to 1e-5 on the paper circle), and also the growth
+    # of the endpoint speed, as after a start from rest (issue 13 item 6)
+    rate = float(np.linalg.norm(xdot - jacobian @ previous)) / (nx * dt)
     return rho if rate <= turn_rate else rho * max((turn_rate / rate) ** 2, TURN_SCALE_FLOOR)
 
 
