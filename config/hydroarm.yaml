@@ -120,6 +120,12 @@ resolution:
   # arm, anti_saturation_flow_optimization: off-line deviation 38.0 mm at 1.0, 32.1 at 0.7, 15.6
   # at 0.5); 0.7 because the circle task uses at most 0.62 (optimal, joint 5) and must not bind.
   valve_flow_fraction: 0.7
+  # Teleop (issue 11, hydroarm_control/chain/pace.py): while the arm is driven by cmd_vel /
+  # cmd_twist, every joint velocity is scaled alike by eq 20's k_n = min(1, Q_f / Q_n) of the
+  # method's own flows, so a method that asks the pump for more than Q_max (eq 14, eq 34) keeps
+  # the commanded direction (eq 24). The target stream (the Section 4 circles) is never scaled;
+  # the experiments set it false as well. false: teleop runs each method as the paper writes it.
+  teleop_pump_pace: true
 
 # Planner (eqs 36-37), Section 4.2 settings.
 planner:

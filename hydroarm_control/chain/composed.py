@@ -44,6 +44,7 @@ from hydroarm_control.chain.optimizer_core import (
     OptimizerSettings,
 )
 from hydroarm_control.chain.planner_core import PlannerCore, PlannerOutput, PlannerSettings
+from hydroarm_control.chain.pace import TeleopSpan
 from hydroarm_control.chain.stamps import StampPolicy
 from hydroarm_control.chain.teleop import TeleopWindow
 from hydroarm_control.model import LPM, ArmModel, load_config
@@ -95,6 +96,7 @@ class ChainParameters:
     k_m: float | None = _FROM_CONFIG
     optimal_time_budget_ms: float | None = _FROM_CONFIG
     limit_handling: bool | None = _FROM_CONFIG  # issue 11: SNS after every method
+    pump_pace: bool | None = _FROM_CONFIG  # issue 11: teleop scaled to the pump (chain/pace.py)
     resync_threshold_deg: float = 10.0
     limit_margin_deg: float = 0.5
     halt_manipulability: float = 1e-4
@@ -115,7 +117,7 @@ class ChainParameters:
             "frame_id": cfg.base_frame, "method": r.method,
             "q_f_lpm": h.q_f / LPM, "q_max_lpm": h.q_max / LPM, "q_leak_lpm": h.q_leak / LPM,
             "k": r.k, "k_m": r.k_m, "optimal_time_budget_ms": cfg.optimal.time_budget * 1e3,
-            "limit_handling": r.limit_handling,
+            "limit_handling": r.limit_handling, "pump_pace": r.teleop_pump_pace,
         }
         return replace(self, **{k: v for k, v in defaults.items() if getattr(self, k) is None})
 
@@ -164,7 +166,7 @@ def optimizer_core(model: ArmModel, p: ChainParameters) -> OptimizerCore:
         halt_manipulability=p.halt_manipulability,
         joint_state_timeout_ns=seconds_to_ns(p.joint_state_timeout_s),
         command_timeout_ns=seconds_to_ns(p.command_timeout_s),
-        stamps=_stamps(p)))
+        stamps=_stamps(p), pump_pace=bool(p.pump_pace)))
 
 
 def controller_core(model: ArmModel, p: ChainParameters) -> ControllerCore:
@@ -231,6 +233,7 @@ class ComposedChain:
         # Joint states whose planner step is still waiting for its target, by stamp (one in
         # lock-step; the planner keeps only its newest waiting step, so this stays tiny).
         self._waiting: dict[int, JointSample] = {}
+        self._teleop = TeleopSpan()  # the planner's steps that are teleop (the pump pace)
 
     @classmethod
     def build(cls, params: ChainParameters | None = None, model: ArmModel | None = None
@@ -297,6 +300,7 @@ class ComposedChain:
                  ) -> tuple[OptimizerOutput | None, ControllerOutput | None]:
         """The planner's output down the chain: optimizer, then controller (both already hold
         the joint state of its stamp). For node shells that drive the planner themselves."""
+        self.optimizer.set_teleop(self._teleop.update(out.source, self.planner.ramping))
         opt = self.optimizer.on_command(out.command, now_ns)
         ctl = None if opt is None else self.controller.on_setpoint(opt.setpoint, now_ns)
         return opt, ctl

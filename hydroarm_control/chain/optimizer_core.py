@@ -21,7 +21,10 @@ publishes, stamped t:
 Below `halt_manipulability` (sqrt(det(J J^T)) [m^3]) the arm is halted (zero velocity). Paused
 (the pause service), the setpoint is a hold: the valve controller puts the valves to null; on
 resume the command ramps in from zero at planner.max_acceleration_m_s2 (issue 12 item 6).
-A joint whose valve is at full opening slows the whole task (`chain/pace.py`, issue 11).
+A joint whose valve is at full opening slows the whole task (`chain/pace.py`, issue 11). Under
+teleop (`set_teleop`) with `pump_pace`, every joint is slowed alike to the pump's flow (eqs 20-24
+after any method, `chain/pace.py`), so that a method that asks for more than Q_max keeps the
+commanded direction.
 A command that cannot be paired exactly is dropped and counted ("unpaired_command").
 """
 
@@ -37,7 +40,7 @@ import numpy as np
 from hydroarm_base.errors import InputRejected
 from hydroarm_control.chain.counters import Counters
 from hydroarm_control.chain.errors import SettingsError
-from hydroarm_control.chain.pace import ValvePace, paced_factor
+from hydroarm_control.chain.pace import ValvePace, paced_factor, pump_factor
 from hydroarm_control.chain.stamps import StampPairer, StampPolicy
 from hydroarm_control.chain.teleop import limit_acceleration
 from hydroarm_control.model.arm import ArmModel
@@ -63,6 +66,10 @@ GUARD_TOL = 1e-9  # [rad/s] round-off the last-resort limit guard tolerates
 # real-time link that lost a few states keeps its command: restarting from the lagging, jittered
 # measurement there destabilises the loop (test_end_to_end, 5 % loss and 20 ms jitter).
 GAP_RESYNC_STEPS = 4.0
+# Teleop pump pace (chain/pace.py): at most this many solves at the pump's pace per step; then
+# the rest of eq 20's factor scales q_dot uniformly. PUMP_TOL: a factor this close to 1 is 1.
+PUMP_SOLVES = 3
+PUMP_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -77,6 +84,8 @@ class OptimizerSettings:
     command_timeout_ns: int  # no command for this long: STALE_COMMAND (status only)
     stamps: StampPolicy
     valve_pace: bool = True  # issue 11: slow the task to a saturated valve (chain/pace.py)
+    # issue 11: under teleop, scale q_dot by eq 20's k_n of its own flows (chain/pace.py)
+    pump_pace: bool = False
 
 
 @dataclass(frozen=True)
@@ -106,11 +115,12 @@ class OptimizerCore:
         self.pace = ValvePace(JointPid.from_config(model.config, model)) \
             if settings.valve_pace else None
         self._pump_short = False  # the last step's method demand exceeded Q_max
+        self._teleop = False  # the commands are teleop (set_teleop): the pump pace applies
         self._resume_xdot: np.ndarray | None = None  # the ramped command after a resume [m/s]
         self._reseed = True  # the next step starts from the measured joint velocity
         self.counters = Counters("steps", "rejected", "resyncs", "unpaired_commands",
                                  "stale_joint_states", "limit_active", "limit_guard",
-                                 "preview_missing")
+                                 "preview_missing", "pump_paced_steps")
         self.events: list[str] = []
         # Commands paired with the joint state of their stamp (one waits in lock-step; a few
         # under load).
@@ -145,6 +155,19 @@ class OptimizerCore:
                                    if v is not None}
         self.params = replace(self.params, **changes)
         self.resolver.params = self.params
+
+    def set_teleop(self, active: bool) -> None:
+        """Whether the next commands come from teleop (`chain.pace.TeleopSpan` of the planner's
+        steps): with `pump_pace` their joint velocities are scaled to the pump's flow."""
+        if active != self._teleop and self.settings.pump_pace:
+            self.events.append("teleop: joint velocities scaled to the pump's flow Q_f (eq 20) "
+                               "where the method asks for more" if active else
+                               "teleop ended: the method's joint velocities unscaled")
+        self._teleop = active
+
+    @property
+    def teleop(self) -> bool:
+        return self._teleop
 
     @property
     def paused(self) -> bool:
@@ -248,12 +271,22 @@ class OptimizerCore:
         xdot = self._resumed(np.asarray(command.linear, dtype=float), t)
         result = self.resolver.step(q, xdot, q_set, preview=self._ahead(t, q))
         self._pump_short = bool(result.saturated)
+        pump = 1.0
+        if self._teleop and self.settings.pump_pace:
+            result, pump = self._pump_paced(result, q, xdot, q_set, previous)
         qdot = np.array(result.qdot, dtype=float)
-        if pace < 1.0:  # time scaling to a saturated valve (chain/pace.py): direction kept
-            qdot = qdot * paced_factor(qdot, previous, pace,
-                                       self.model.acceleration_limits * self.settings.period)
-            self.counters.inc("paced_steps")
-        if result.saturated or result.flow_scale < 1.0:
+        if min(pace, pump) < 1.0:  # time scaling (chain/pace.py): direction kept
+            k = paced_factor(qdot, previous, min(pace, pump),
+                             self.model.acceleration_limits * self.settings.period)
+            qdot = qdot * k
+            if pace < 1.0:
+                self.counters.inc("paced_steps")
+            if pump < 1.0:
+                self.counters.inc("pump_paced_steps")
+                # what the pump is asked for now (the valve pace is for a pump that is not short)
+                self._pump_short = k * float(np.sum(result.joint_flows)) + self.params.q_leak > \
+                    self.params.q_max
+        if result.saturated or result.flow_scale < 1.0 or pump < 1.0:
             codes.add(Status.FLOW_SATURATED)
         if result.near_limit:
             codes.add(Status.JOINT_NEAR_LIMIT)
@@ -289,6 +322,30 @@ class OptimizerCore:
         self.counters.inc("steps")
         return self._remember(OptimizerOutput(
             JointSetpoint(t, self.names, new_set, clipped), estimate, status, result))
+
+    def _pump_paced(self, result: Resolution, q: np.ndarray, xdot: np.ndarray,
+                    q_set: np.ndarray, previous: np.ndarray | None) -> tuple[Resolution, float]:
+        """Teleop at the pump's pace (chain/pace.py): while the method's joint flows exceed Q_f,
+        the task is solved again at k xdot, k of eq 20 (a method's flows are about linear in
+        xdot, so one solve mostly lands on Q_f), so that the resolution itself holds the
+        acceleration, braking and position limits at the slower pace. Returns the resolution
+        (its demand_flow_before and `saturated` the method's own, at xdot; its scales relative
+        to xdot) and the eq 20 factor still left for the uniform scaling of its q_dot."""
+        own = result
+        pump = pump_factor(result.joint_flows, self.params.q_f)
+        scale = 1.0
+        for _ in range(PUMP_SOLVES):
+            if pump > 1.0 - PUMP_TOL or self.resolver.uses_preview:
+                break  # (a receding-horizon method's memory is not re-run within a step)
+            scale *= pump
+            self.resolver.previous = previous
+            result = self.resolver.step(q, scale * xdot, q_set)
+            pump = pump_factor(result.joint_flows, self.params.q_f)
+        if scale < 1.0:
+            result = replace(result, demand_flow_before=own.demand_flow_before,
+                             saturated=own.saturated, flow_scale=scale * result.flow_scale,
+                             scale=scale * result.scale)
+        return result, pump
 
     def _resumed(self, xdot: np.ndarray, t: int) -> np.ndarray:
         """The commanded endpoint velocity, ramped in after a resume until caught up."""

@@ -23,6 +23,22 @@ circles of the anti-saturating methods) nothing changes. Where the pump itself i
 method's demand above Q_max in the last `pump_hold_steps`: the paper's eq 14 and eq 34 in
 Section 4.3) the pace is not applied either: that shortfall and the catch-up after it are what
 eqs 20-21 are for, and the paper's methods stay as they are there.
+
+Pump pace (teleop): under teleop near the end of the reach the pseudo-inverse (eq 14) and the
+flow optimisation (eq 34) ask for up to 3.5x the pump's Q_max (scripts/teleop_limits.py sim,
+"own Q_d max"). The pump then delivers Q_max, the plant shares it among the valves by their loads
+rather than by the joint velocities, and the endpoint leaves the commanded line (85.9 mm and
+209.1 mm measured). By design: the paper's Section 4.3 shows exactly this for eq 14, and the
+Section 4 runs keep it. An operator, though, expects the arm to go where the stick points with
+any method. So while teleop is in force (`TeleopSpan`: from the first teleop step to the end of
+the planner's ramp after it), `pump_factor` scales every joint's velocity alike by the eq 20
+coefficient of the step's own joint flows, k = min(1, Q_f / Q_n) (eq 19 flows, eq 18 sum): the
+demand is then at most Q_f + Q_l <= Q_max (eq 23) and J k q_dot = k J q_dot (eq 24), the
+direction kept, as the valve pace keeps it. For the anti-saturating methods (eqs 20-21 already
+applied, the optimal method's flow constraint) k is 1 and nothing changes. It is the eq 20-24
+correction applied after any method, only in teleop; `OptimizerSettings.pump_pace`
+(resolution.teleop_pump_pace, node parameter `pump_pace`) switches it; the experiments switch
+it off.
 """
 
 from __future__ import annotations
@@ -32,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from hydroarm_control.resolution.flow_cap import correction_coefficient
 from hydroarm_control.valve_control import JointPid
 
 FloatArray = NDArray[np.float64]
@@ -111,3 +128,23 @@ def paced_factor(qdot: FloatArray, previous: FloatArray | None, pace: float,
         elif v < 0.0:
             k = max(k, (p + m) / v)
     return min(k, 1.0)
+
+
+def pump_factor(joint_flows: FloatArray, q_f: float) -> float:
+    """Eq 20 for the step's joint flows Q_i (eq 19) [m^3/s]: k = min(1, Q_f / sum Q_i), the
+    factor on every joint velocity that keeps the demand within Q_f + Q_l (eqs 21-23)."""
+    return correction_coefficient(float(np.sum(joint_flows)), q_f)
+
+
+@dataclass
+class TeleopSpan:
+    """Whether a step belongs to teleop: from a teleop step until the planner's acceleration
+    ramp after it (the ramp to zero or the blend back to the target stream) has ended."""
+
+    active: bool = False
+
+    def update(self, source: str, ramping: bool) -> bool:
+        """`source` of the planner's step ("teleop", "target", ...), `ramping`: its
+        acceleration limit is still engaged after the step."""
+        self.active = source == "teleop" or (self.active and ramping)
+        return self.active

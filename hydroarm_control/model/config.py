@@ -277,6 +277,7 @@ class ResolutionConfig:
     limit_handling: bool = True  # saturation in the null space after every method (issue 11)
     limit_margin: float = 0.0  # position limits are kept this far inside Table 1's [rad]
     valve_flow_fraction: float = 0.0  # joint flow <= this x its valve's full-command flow
+    teleop_pump_pace: bool = False  # teleop: q_dot scaled to the pump's flow (eq 20, issue 11)
 
 
 CircleConfig = CircleTarget  # the eq 36 circle has one record (hydroarm_control.model.circle)
@@ -564,6 +565,7 @@ def _parse_resolution(sec: Section) -> ResolutionConfig:
         limit_handling=sec.boolean("limit_handling", True),
         limit_margin=math.radians(sec.number("limit_margin_deg", 0.5, lo=0.0, hi=10.0)),
         valve_flow_fraction=sec.number("valve_flow_fraction", 0.0, lo=0.0, hi=2.0),
+        teleop_pump_pace=sec.boolean("teleop_pump_pace", False),
     )
 
 
