@@ -185,6 +185,14 @@ nodes:
       description: "Hold the joint speed, valve, acceleration and position limits by saturation
         in the null space (issue 11, docs/resolution.md); false: the paper's equations only
         (pure eq 14 / eq 34), a joint may then pass its limit."
+    pump_pace:
+      default: {cfg: resolution.teleop_pump_pace}
+      range_doc: "true, false"
+      description: "Teleop pump pace (issue 11, docs/teleop): while the planner says
+        teleop_active, every joint velocity is scaled alike by eq 20's k_n of the method's own
+        flows, so a method that asks for more than the pump (eq 14, eq 34) keeps the commanded
+        direction; the target stream is never scaled. false: teleop with the paper's equations."
+      doc: "The experiments set false."
     q_f_lpm:
       default: {cfg: hydraulics.q_f_lpm}
       range: [0.01, 1000.0]

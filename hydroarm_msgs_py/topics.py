@@ -106,6 +106,12 @@ TARGET_PREVIEW = Topic(
     "target_preview", "nav_msgs/msg/Path", "reliable", "m, s (each pose's stamp)",
     "The target points of the next preview_s seconds, one pose per tick, from target_generator "
     "for flow_optimizer's preview method (issue 17, docs/preview.md).")
+# Not in ALL_TOPICS either (a state said on change, the flow optimizer's input; the recorded
+# ee_velocity_cmd and flow_estimate show its effect): the planner's own judgement of teleop.
+TELEOP_ACTIVE = Topic(
+    "teleop_active", "std_msgs/msg/Bool", "latched", "-",
+    "True from the planner's first teleop step until its acceleration ramp after teleop has "
+    "ended, from planner (sent on change): flow_optimizer's teleop pump pace (issue 11).")
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", "reliable", "s",
               "Sim time, from sim_plant (use_sim_time).")
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "reliable", "-",

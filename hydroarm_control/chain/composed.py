@@ -43,8 +43,8 @@ from hydroarm_control.chain.optimizer_core import (
     OptimizerOutput,
     OptimizerSettings,
 )
-from hydroarm_control.chain.planner_core import PlannerCore, PlannerOutput, PlannerSettings
 from hydroarm_control.chain.pace import TeleopSpan
+from hydroarm_control.chain.planner_core import PlannerCore, PlannerOutput, PlannerSettings
 from hydroarm_control.chain.stamps import StampPolicy
 from hydroarm_control.chain.teleop import TeleopWindow
 from hydroarm_control.model import LPM, ArmModel, load_config

@@ -96,8 +96,11 @@ def node_parameters(protocol: Protocol, run: RunSpec, bag_dir: Path
         # No CPU-time budget for the optimal method's QP in lock-step: sim time stands still
         # while the chain computes, and a load-dependent fallback would make the run depend on
         # how busy the machine is (the iteration cap still applies, deterministically).
+        # pump_pace off: the paper's methods as the paper writes them (the Section 4 runs have
+        # no teleop, where alone it acts; issue 11, chain/pace.py)
         "flow_optimizer": {**common, "method": run.method, "q_f_lpm": q_f_lpm,
                            "q_max_lpm": q_max_lpm, "optimal_time_budget_ms": 0.0,
+                           "pump_pace": False,
                            **{k: float(v) for k, v in run.parameters.items()}},  # ablations
         "valve_controller": {**common},
         PLANT: {

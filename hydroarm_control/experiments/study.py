@@ -188,7 +188,7 @@ def _chain(parameters: Mapping[str, float]):  # noqa: ANN202 (ChainParameters)
     from hydroarm_control.chain.composed import ChainParameters
 
     fields: dict[str, Any] = {k: float(v) for k, v in parameters.items()}
-    return ChainParameters(**fields)
+    return ChainParameters(pump_pace=False, **fields)  # the paper's methods (graph.py)
 
 
 @dataclass(frozen=True)

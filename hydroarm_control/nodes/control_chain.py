@@ -90,7 +90,8 @@ from hydroarm_msgs_py.convert import (
 _HANDOFF = {
     "planner": (),
     "hardware_bridge": (topics.VALVE_COMMAND.name,),
-    "flow_optimizer": (topics.JOINT_STATES.name, topics.EE_VELOCITY_CMD.name),
+    "flow_optimizer": (topics.JOINT_STATES.name, topics.EE_VELOCITY_CMD.name,
+                       topics.TELEOP_ACTIVE.name),
     "valve_controller": (topics.JOINT_STATES.name, topics.JOINT_SETPOINT.name),
 }
 
@@ -319,6 +320,7 @@ class ControlChainNode(_Composed, PlannerNode):
     """
 
     _handoff_name = "planner"
+    says_teleop_active = False  # ComposedChain.hand_off tells the optimizer core directly
 
     def __init__(self, *, gc_outside_step: bool = True, external_states: bool = False,
                  **node_kwargs: Any) -> None:

@@ -23,7 +23,7 @@ from nav_msgs.msg import Path
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Int8
+from std_msgs.msg import Bool, Float64MultiArray, Int8
 from std_srvs.srv import SetBool
 
 from hydroarm_control.chain.optimizer_core import (
@@ -89,7 +89,7 @@ class FlowOptimizerNode(Node):
             halt_manipulability=p["halt_manipulability"],
             joint_state_timeout_ns=seconds_to_ns(p["joint_state_timeout_s"]),
             command_timeout_ns=seconds_to_ns(p["command_timeout_s"]),
-            stamps=stamp_policy(p, sim_time_of(self))))
+            stamps=stamp_policy(p, sim_time_of(self)), pump_pace=p["pump_pace"]))
         self.setpoint_pub = self.create_publisher(
             JointState, topics.JOINT_SETPOINT.name, qos.profile(topics.JOINT_SETPOINT))
         self.estimate_pub = self.create_publisher(
@@ -111,6 +111,9 @@ class FlowOptimizerNode(Node):
         # the step whose stamp they cover.
         self.create_subscription(Path, topics.TARGET_PREVIEW.name, self.on_target_preview,
                                  qos.profile(topics.TARGET_PREVIEW))
+        # The planner's teleop state, for the teleop pump pace (issue 11, chain/pace.py).
+        self.create_subscription(Bool, topics.TELEOP_ACTIVE.name, self.on_teleop_active,
+                                 qos.profile(topics.TELEOP_ACTIVE))
         self.create_service(SetBool, topics.PAUSE_SERVICE,
                             self.on_pause)
         # `method` is checked against the registry before a set (declare_parameters' on-set
@@ -143,6 +146,10 @@ class FlowOptimizerNode(Node):
         preview = receive(self.core.reject, "target_preview", TargetPreview.from_msg, msg)
         if preview is not None:
             self.core.on_target_preview(preview)
+
+    def on_teleop_active(self, msg: Bool) -> None:
+        self.core.set_teleop(bool(msg.data))
+        log_events(self, self.core.events)
 
     def on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         response.message = self.core.pause(bool(request.data))

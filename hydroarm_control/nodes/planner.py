@@ -23,7 +23,9 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 
+from hydroarm_control.chain.pace import TeleopSpan
 from hydroarm_control.chain.planner_core import PlannerCore, PlannerOutput, PlannerSettings
 from hydroarm_control.chain.teleop import TeleopWindow
 from hydroarm_control.model import ArmModel, HydroarmConfig, load_config
@@ -64,6 +66,9 @@ def parameter_specs(cfg: HydroarmConfig | None = None) -> list[ParamSpec]:
 
 
 class PlannerNode(Node):
+    # teleop_active out (flow_optimizer's pump pace); the composed chain hands it over directly
+    says_teleop_active = True
+
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("planner", **in_default_namespace(node_kwargs))
         cfg = load_config()
@@ -93,6 +98,12 @@ class PlannerNode(Node):
         self.target_topic = topics.TARGET_POINT.name
         self.pub = self.create_publisher(TwistStamped, topics.EE_VELOCITY_CMD.name,
                                          qos.profile(topics.EE_VELOCITY_CMD))
+        self.teleop_span = TeleopSpan()
+        self.teleop_pub = self.create_publisher(
+            Bool, topics.TELEOP_ACTIVE.name, qos.profile(topics.TELEOP_ACTIVE)) \
+            if self.says_teleop_active else None
+        if self.teleop_pub is not None:
+            self.teleop_pub.publish(Bool(data=False))  # latched: defined from the start
         self.create_subscription(JointState, topics.JOINT_STATES.name,
                                  self.on_joint_state, qos.profile(topics.JOINT_STATES))
         self.create_subscription(PointStamped, self.target_topic, self.on_target,
@@ -265,6 +276,10 @@ class PlannerNode(Node):
 
     def publish(self, out: PlannerOutput) -> None:
         self.wait_timer.cancel()
+        was = self.teleop_span.active
+        if self.teleop_span.update(out.source, self.core.ramping) != was and \
+                self.teleop_pub is not None:
+            self.teleop_pub.publish(Bool(data=self.teleop_span.active))  # before its command
         self.pub.publish(out.command.to_msg())
 
     def health_level(self) -> tuple[str, str]:
