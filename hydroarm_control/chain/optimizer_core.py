@@ -66,8 +66,9 @@ GUARD_TOL = 1e-9  # [rad/s] round-off the last-resort limit guard tolerates
 # real-time link that lost a few states keeps its command: restarting from the lagging, jittered
 # measurement there destabilises the loop (test_end_to_end, 5 % loss and 20 ms jitter).
 GAP_RESYNC_STEPS = 4.0
-# Teleop pump pace (chain/pace.py): at most this many solves at the pump's pace per step; then
-# the rest of eq 20's factor scales q_dot uniformly. PUMP_TOL: a factor this close to 1 is 1.
+# Teleop pump pace (chain/pace.py): at most this many solves at the pump's pace per step (each
+# a PI/FO step, ~0.1 ms); then the rest of eq 20's factor scales q_dot uniformly (within the
+# acceleration limits). PUMP_TOL: a factor this close to 1 is 1.
 PUMP_SOLVES = 3
 PUMP_TOL = 1e-6
 
@@ -273,7 +274,9 @@ class OptimizerCore:
         self._pump_short = bool(result.saturated)
         pump = 1.0
         if self._teleop and self.settings.pump_pace:
-            result, pump = self._pump_paced(result, q, xdot, q_set, previous)
+            result, pump, slowed = self._pump_paced(result, q, xdot, q_set, previous)
+            if slowed:
+                self.counters.inc("pump_paced_steps")
         qdot = np.array(result.qdot, dtype=float)
         if min(pace, pump) < 1.0:  # time scaling (chain/pace.py): direction kept
             k = paced_factor(qdot, previous, min(pace, pump),
@@ -282,7 +285,6 @@ class OptimizerCore:
             if pace < 1.0:
                 self.counters.inc("paced_steps")
             if pump < 1.0:
-                self.counters.inc("pump_paced_steps")
                 # what the pump is asked for now (the valve pace is for a pump that is not short)
                 self._pump_short = k * float(np.sum(result.joint_flows)) + self.params.q_leak > \
                     self.params.q_max
@@ -324,13 +326,15 @@ class OptimizerCore:
             JointSetpoint(t, self.names, new_set, clipped), estimate, status, result))
 
     def _pump_paced(self, result: Resolution, q: np.ndarray, xdot: np.ndarray,
-                    q_set: np.ndarray, previous: np.ndarray | None) -> tuple[Resolution, float]:
+                    q_set: np.ndarray, previous: np.ndarray | None
+                    ) -> tuple[Resolution, float, bool]:
         """Teleop at the pump's pace (chain/pace.py): while the method's joint flows exceed Q_f,
-        the task is solved again at k xdot, k of eq 20 (a method's flows are about linear in
-        xdot, so one solve mostly lands on Q_f), so that the resolution itself holds the
-        acceleration, braking and position limits at the slower pace. Returns the resolution
-        (its demand_flow_before and `saturated` the method's own, at xdot; its scales relative
-        to xdot) and the eq 20 factor still left for the uniform scaling of its q_dot."""
+        the task is solved again at s xdot, s the product of eq 20's k_n so far (a method's
+        flows are about linear in xdot, so the first re-solve mostly lands on Q_f), so that
+        the resolution itself holds the acceleration, braking and position limits at the
+        slower pace. Returns the resolution (its demand_flow_before and `saturated` the
+        method's own, at xdot; its scales relative to xdot), the eq 20 factor still left for
+        the uniform scaling of its q_dot, and whether the task was slowed."""
         own = result
         pump = pump_factor(result.joint_flows, self.params.q_f)
         scale = 1.0
@@ -345,7 +349,7 @@ class OptimizerCore:
             result = replace(result, demand_flow_before=own.demand_flow_before,
                              saturated=own.saturated, flow_scale=scale * result.flow_scale,
                              scale=scale * result.scale)
-        return result, pump
+        return result, pump, scale < 1.0 or pump < 1.0
 
     def _resumed(self, xdot: np.ndarray, t: int) -> np.ndarray:
         """The commanded endpoint velocity, ramped in after a resume until caught up."""

@@ -1,13 +1,22 @@
-"""Valve pace (chain/pace.py, issue 11): time scaling to a valve at full opening."""
+"""Valve pace and teleop pump pace (chain/pace.py, issue 11): time scaling to a valve at full
+opening, and to the pump's flow under teleop."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from hydroarm_control.chain.pace import PaceSettings, ValvePace, paced_factor
+from hydroarm_control.chain.pace import (
+    PaceSettings,
+    TeleopSpan,
+    ValvePace,
+    paced_factor,
+    pump_factor,
+)
 from hydroarm_control.model import ArmModel
 from hydroarm_control.valve_control import JointPid
+from test.model.test_cylinders import flow_by_hand
+from test.nodes.reference import fd_jacobian
 
 
 def test_the_paced_factor_keeps_every_joint_within_its_acceleration_box() -> None:
@@ -50,3 +59,36 @@ def test_the_pace_follows_a_saturated_valve_and_recovers_without_one(arm: ArmMod
         assert pace.update(measured, pump_short=_ == 0) == 1.0
     pace.after_step(behind, qdot_set, q, qdot_set)
     assert pace.update(measured, pump_short=False) == 0.8
+
+
+def test_the_pump_factor_is_eq_20_and_keeps_the_demand_within_q_f(arm: ArmModel) -> None:
+    """Eqs 19-24 written out (Table 2 by hand, test/model/test_cylinders.py): k = min(1, Q_f /
+    Q_n); the scaled velocities ask for Q_f + Q_l exactly when k < 1 (eq 23), and the endpoint
+    velocity keeps its direction (eq 24, J from finite differences of the DH product)."""
+    h = arm.config.hydraulics
+    rng = np.random.default_rng(20)
+    scaled = 0
+    for _ in range(200):
+        q = arm.random_configuration(rng, margin=0.2)
+        qdot = rng.normal(0.0, 0.6, 7)  # up to several times the pump
+        q_n = sum(flow_by_hand(i, q[i], qdot[i]) for i in range(7))
+        k = pump_factor(arm.joint_flows(q, qdot), h.q_f)
+        assert k == pytest.approx(min(1.0, h.q_f / q_n), rel=1e-12)
+        after = sum(flow_by_hand(i, q[i], k * qdot[i]) for i in range(7)) + h.q_leak
+        assert after <= h.q_f + h.q_leak + 1e-15
+        if k < 1.0:
+            scaled += 1
+            assert after == pytest.approx(h.q_f + h.q_leak, rel=1e-12)
+            j = fd_jacobian(arm.config, q)
+            np.testing.assert_allclose(j @ (k * qdot), k * (j @ qdot), rtol=1e-12, atol=1e-15)
+    assert 50 < scaled < 200  # both cases met
+
+
+def test_the_teleop_span_lasts_until_the_ramp_after_teleop_ends() -> None:
+    span = TeleopSpan()
+    steps = [("target", False, False), ("target", True, False),  # a resume ramp: no teleop
+             ("teleop", True, True), ("teleop", True, True),
+             ("idle", True, True), ("target", True, True),  # the ramp out / blend back
+             ("target", False, False), ("target", True, False)]
+    for source, ramping, want in steps:
+        assert span.update(source, ramping) is want, (source, ramping)
