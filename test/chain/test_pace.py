@@ -92,3 +92,69 @@ def test_the_teleop_span_lasts_until_the_ramp_after_teleop_ends() -> None:
              ("target", False, False), ("target", True, False)]
     for source, ramping, want in steps:
         assert span.update(source, ramping) is want, (source, ramping)
+
+
+def _teleop_segment(arm: ArmModel, direction, *, teleop: bool, pump_pace: bool = True):
+    """300 steps of a 0.5 m/s teleop segment through the optimizer core (pseudo_inverse /
+    flow_optimization), the arm following its setpoint exactly (a kinematic loop); yields each
+    step's (joint position the step was solved at, setpoint velocity, resolution)."""
+    import math
+
+    from hydroarm_control.chain.optimizer_core import OptimizerCore, OptimizerSettings
+    from hydroarm_control.chain.stamps import StampPolicy
+    from hydroarm_control.resolution import ResolutionParams
+    from hydroarm_msgs_py.convert import EndpointVelocity, JointSample
+
+    ms, step = 1_000_000, 10_000_000
+    d = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    for method in ("pseudo_inverse", "flow_optimization"):
+        core = OptimizerCore(arm, method, ResolutionParams.from_config(arm.config),
+                             OptimizerSettings(
+            period=0.01, resync_threshold=math.radians(10.0), limit_margin=math.radians(0.5),
+            halt_manipulability=1e-4, joint_state_timeout_ns=50 * ms,
+            command_timeout_ns=200 * ms, stamps=StampPolicy(500 * ms, 1000 * ms),
+            pump_pace=pump_pace))
+        core.set_teleop(teleop)
+        q, qdot = np.array(arm.config.planner.start_joints), np.zeros(7)
+        out_list = []
+        for k in range(1, 300):
+            t = k * step
+            core.on_joint_state(JointSample(t, arm.joint_names, q, qdot), t)
+            out = core.on_command(EndpointVelocity(t, 0.5 * d * min(1.0, k / 50)), t)
+            out_list.append((q, np.array(out.setpoint.velocity), out.resolution))
+            q, qdot = np.array(out.setpoint.position), np.array(out.setpoint.velocity)
+        yield method, core, out_list
+
+
+@pytest.mark.parametrize("direction", [(0.0, 0.0, 1.0), (0.0, 1.0, 0.0)])
+def test_teleop_at_the_pump_pace_asks_no_more_than_q_f_and_keeps_the_direction(
+        arm: ArmModel, direction) -> None:
+    """+z and +y from the start pose to the end of the reach: pseudo_inverse and
+    flow_optimization ask for up to 42-44 L/min at 0.5 m/s, above Q_max (26.5). In teleop with
+    the pump pace every step's demand (eq 19 by hand, eq 17) stays within Q_f + Q_l and the
+    endpoint velocity (J by finite differences) along the command. The ablation is the same
+    core on the target stream (set_teleop(False)): there the demand exceeds Q_max, and the
+    setpoints are bit-identical to a core without the pump pace (the Section 4 runs)."""
+    h = arm.config.hydraulics
+    d = np.asarray(direction) / np.linalg.norm(direction)
+
+    def demand(q: np.ndarray, qdot: np.ndarray) -> float:
+        return sum(flow_by_hand(i, q[i], qdot[i]) for i in range(7)) + h.q_leak
+
+    paced = list(_teleop_segment(arm, direction, teleop=True))
+    for method, core, steps in paced:
+        assert core.counters["pump_paced_steps"] > 20, method
+        exact = [(q, v) for q, v, r in steps if r is not None and r.task_error == 0.0]
+        assert len(exact) > 250, method  # (the rest: braking at the end of the reach)
+        for q, v in exact:
+            assert demand(q, v) <= (h.q_f + h.q_leak) * (1 + 1e-9), method
+            xd = fd_jacobian(arm.config, q) @ v
+            if np.linalg.norm(xd) > 1e-3:
+                assert xd @ d / np.linalg.norm(xd) > 1.0 - 1e-6, method
+    for (method, core, steps), (_, _, unpaced) in zip(
+            _teleop_segment(arm, direction, teleop=False),
+            _teleop_segment(arm, direction, teleop=True, pump_pace=False), strict=True):
+        assert core.counters["pump_paced_steps"] == 0
+        assert max(demand(q, v) for q, v, _ in steps) > h.q_max, method
+        for (_, v, _), (_, w, _) in zip(steps, unpaced, strict=True):
+            assert np.array_equal(v, w), method
