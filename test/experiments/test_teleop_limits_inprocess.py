@@ -155,3 +155,20 @@ def test_the_pump_pace_is_what_keeps_eq_14_and_eq_34_on_the_line(arm, runs, unpa
         if float(np.max(run.demand_flow_before)) > arm.config.hydraulics.q_max:
             assert paced > 0, name
     assert left >= 4, left
+
+
+@pytest.mark.parametrize("method", SATURATING)
+def test_the_target_stream_is_never_paced(method) -> None:
+    """The Section 4.3 circle (Q_max 17, Q_f 15 L/min), where eq 14 and eq 34 saturate the pump
+    by design: with the pump pace switched on (the shipped default) the run is bit-identical to
+    one without it, because it acts only in teleop (the experiments switch it off as well)."""
+    def circle(pump_pace: bool):
+        return run_inprocess(InProcessRun(
+            duration_s=5.0, method=method, q_max_lpm=17.0, q_f_lpm=15.0, target_start_s=1.0,
+            chain=ChainParameters(pump_pace=pump_pace)))
+
+    on, off = circle(True), circle(False)
+    assert float(np.max(on.demand_flow_before)) > 17.0 * 1e-3 / 60.0  # saturating
+    assert on.counters["flow_optimizer"]["pump_paced_steps"] == 0
+    for name in ("q", "q_set", "valve", "pump_flow"):
+        np.testing.assert_array_equal(getattr(on, name), getattr(off, name), err_msg=name)
