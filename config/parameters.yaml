@@ -188,7 +188,7 @@ nodes:
     pump_pace:
       default: {cfg: resolution.teleop_pump_pace}
       range_doc: "true, false"
-      description: "Teleop pump pace (issue 11, docs/teleop): while the planner says
+      description: "Teleop pump pace (issue 11, docs/nodes.md Teleop): while the planner says
         teleop_active, every joint velocity is scaled alike by eq 20's k_n of the method's own
         flows, so a method that asks for more than the pump (eq 14, eq 34) keeps the commanded
         direction; the target stream is never scaled. false: teleop with the paper's equations."

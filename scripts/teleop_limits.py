@@ -3,13 +3,14 @@ figures of docs/resolution.md ("Joint limits", issue 11 item 1).
 
     .venv/bin/python scripts/teleop_limits.py kinematic    # q += q_dot dt, 10 ms (seconds)
     .venv/bin/python scripts/teleop_limits.py sim          # chain cores + simulated plant (~1 min)
+    .venv/bin/python scripts/teleop_limits.py sim --no-pump-pace   # without the teleop pump pace
     .venv/bin/python scripts/teleop_limits.py kinematic --clip   # the old per-joint clip
 
 Per segment: the largest distance of the endpoint from the commanded line, the peak endpoint
 speed over the command (sim: while commanded), the smallest distance of any joint to a limit,
 the travel along the line; kinematic: steps whose joint acceleration exceeded the limits; sim:
-the largest demand of the method's own velocity (before limit handling) and the optimizer core's
-last-resort guard count. The segments are those of
+the largest demand of the method's own velocity (before limit handling), the optimizer core's
+last-resort guard count and its teleop pump pace steps (chain/pace.py). The segments are those of
 test/experiments/test_teleop_limits_inprocess.py.
 """
 
@@ -21,6 +22,7 @@ import math
 
 import numpy as np
 
+from hydroarm_control.chain.composed import ChainParameters
 from hydroarm_control.experiments.inprocess import InProcessRun, run_inprocess
 from hydroarm_control.model import ArmModel
 from hydroarm_control.model.config import LPM
@@ -70,16 +72,17 @@ def kinematic(arm: ArmModel, clip: bool) -> None:
                   f"  {(xs_a[-1] - xs_a[0]) @ d * 1e3:9.0f}  {over:17d}")
 
 
-def sim(arm: ArmModel) -> None:
+def sim(arm: ArmModel, pump_pace: bool) -> None:
     print("method                             dir    dev mm  peak/cmd  margin deg  travel mm"
-          "  own Q_d max L/min  guard")
+          "  own Q_d max L/min  guard  pump paced")
     for m in METHODS:
         for name, (direction, length) in SEGMENTS.items():
             d = np.array(direction, float) / np.linalg.norm(direction)
             t1 = T0 + length
             run = run_inprocess(InProcessRun(
                 duration_s=t1 + 0.3, method=m, no_target=True,
-                teleop=lambda t, d=d, t1=t1: SPEED * d if T0 <= t < t1 else (0.0, 0.0, 0.0)))
+                teleop=lambda t, d=d, t1=t1: SPEED * d if T0 <= t < t1 else (0.0, 0.0, 0.0),
+                chain=ChainParameters(pump_pace=None if pump_pace else False)))
             k0, k1 = int(round(T0 / DT)), int(round(t1 / DT))
             speed = np.linalg.norm(np.diff(run.endpoint[k0:k1 + 1], axis=0), axis=1) / DT
             margin = math.degrees(np.min(np.minimum(run.q - arm.lower, arm.upper - run.q)))
@@ -87,7 +90,8 @@ def sim(arm: ArmModel) -> None:
             print(f"{m:34s} {name:5s} {_line(d, run.endpoint[k0:]) * 1e3:7.1f}  "
                   f"{np.max(speed) / SPEED:8.3f}  {margin:10.2f}  {travel * 1e3:9.0f}  "
                   f"{np.max(run.demand_flow_before[k0:k1]) / LPM:17.1f}  "
-                  f"{run.counters['flow_optimizer']['limit_guard']:5d}", flush=True)
+                  f"{run.counters['flow_optimizer']['limit_guard']:5d}  "
+                  f"{run.counters['flow_optimizer']['pump_paced_steps']:10d}", flush=True)
 
 
 def main() -> None:
@@ -95,12 +99,14 @@ def main() -> None:
     parser.add_argument("mode", choices=("kinematic", "sim"))
     parser.add_argument("--clip", action="store_true",
                         help="kinematic: the paper's velocity clipped per joint (the old core)")
+    parser.add_argument("--no-pump-pace", action="store_true",
+                        help="sim: without the teleop pump pace (flow_optimizer pump_pace false)")
     args = parser.parse_args()
     arm = ArmModel.from_config()
     if args.mode == "kinematic":
         kinematic(arm, args.clip)
     else:
-        sim(arm)
+        sim(arm, not args.no_pump_pace)
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/teleop_release.py                 # every method, every segment
     .venv/bin/python scripts/teleop_release.py --no-pace -- -z # without the valve pace
+    .venv/bin/python scripts/teleop_release.py --no-pump-pace  # without the teleop pump pace
 
 The segments of test/experiments/test_teleop_limits_inprocess.py (0.5 m/s from the start pose
 into the joint limits, a step on the stick; the planner ramps it) through the chain cores and
@@ -32,6 +33,8 @@ def main() -> int:
     parser.add_argument("segments", nargs="*", default=list(SEGMENTS))
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--no-pace", action="store_true", help="the optimizer without the pace")
+    parser.add_argument("--no-pump-pace", action="store_true",
+                        help="without the teleop pump pace (flow_optimizer pump_pace false)")
     args = parser.parse_args()
     if args.no_pace:  # the ablation: OptimizerSettings(valve_pace=False) in the chain
         settings = composed.OptimizerSettings
@@ -40,7 +43,9 @@ def main() -> int:
             return settings(**kw, valve_pace=False)  # type: ignore[arg-type]
 
         composed.OptimizerSettings = unpaced  # type: ignore[assignment,misc]
-    print("method                             seg    peak/cmd commanded  after release  paced")
+    chain = composed.ChainParameters(pump_pace=False if args.no_pump_pace else None)
+    print("method                             seg    peak/cmd commanded  after release  paced"
+          "  pump paced")
     for m in args.methods.split(","):
         for name in args.segments:
             direction, length = SEGMENTS[name]
@@ -51,12 +56,13 @@ def main() -> int:
                 return tuple(SPEED * d) if T0 <= t < t1 else (0.0, 0.0, 0.0)
 
             run = run_inprocess(InProcessRun(duration_s=t1 + 0.3, method=m, no_target=True,
-                                             teleop=teleop))
+                                             teleop=teleop, chain=chain))
             speed = np.linalg.norm(np.diff(run.endpoint, axis=0), axis=1) / 0.01
             k0, k1 = int(round(T0 / 0.01)), int(round(t1 / 0.01))
             paced = run.counters["flow_optimizer"].get("paced_steps", 0)
+            pumped = run.counters["flow_optimizer"].get("pump_paced_steps", 0)
             print(f"{m:34s} {name:5s} {speed[k0:k1].max() / SPEED:17.2f} "
-                  f"{speed[k1:].max() / SPEED:14.2f} {paced:6d}")
+                  f"{speed[k1:].max() / SPEED:14.2f} {paced:6d} {pumped:11d}")
     return 0
 
 

@@ -345,6 +345,8 @@ class OptimizerCore:
             self.resolver.previous = previous
             result = self.resolver.step(q, scale * xdot, q_set)
             pump = pump_factor(result.joint_flows, self.params.q_f)
+        if pump > 1.0 - PUMP_TOL:
+            pump = 1.0  # (eqs 20-21 already applied: Q_n is Q_f to round-off)
         if scale < 1.0:
             result = replace(result, demand_flow_before=own.demand_flow_before,
                              saturated=own.saturated, flow_scale=scale * result.flow_scale,
