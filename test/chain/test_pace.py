@@ -147,7 +147,8 @@ def test_teleop_at_the_pump_pace_asks_no_more_than_q_f_and_keeps_the_direction(
         exact = [(q, v) for q, v, r in steps if r is not None and r.task_error == 0.0]
         assert len(exact) > 250, method  # (the rest: braking at the end of the reach)
         for q, v in exact:
-            assert demand(q, v) <= (h.q_f + h.q_leak) * (1 + 1e-9), method
+            # (within the core's PUMP_TOL: a factor within 1e-6 of 1 is 1)
+            assert demand(q, v) <= h.q_f * (1 + 2e-6) + h.q_leak, method
             xd = fd_jacobian(arm.config, q) @ v
             if np.linalg.norm(xd) > 1e-3:
                 assert xd @ d / np.linalg.norm(xd) > 1.0 - 1e-6, method
