@@ -106,8 +106,8 @@ TARGET_PREVIEW = Topic(
     "target_preview", "nav_msgs/msg/Path", "reliable", "m, s (each pose's stamp)",
     "The target points of the next preview_s seconds, one pose per tick, from target_generator "
     "for flow_optimizer's preview method (issue 17, docs/preview.md).")
-# Not in ALL_TOPICS either (a state said on change, the flow optimizer's input; the recorded
-# ee_velocity_cmd and flow_estimate show its effect): the planner's own judgement of teleop.
+# Not in ALL_TOPICS either (a state said on change, so nothing in a run without teleop; the
+# flow optimizer's input; the recorded ee_velocity_cmd and flow_estimate show its effect).
 TELEOP_ACTIVE = Topic(
     "teleop_active", "std_msgs/msg/Bool", "latched", "-",
     "True from the planner's first teleop step until its acceleration ramp after teleop has "

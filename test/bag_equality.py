@@ -22,7 +22,7 @@ from hydroarm_control.bags.reader import Bag
 from hydroarm_control.bags.schemas import typestore
 
 IGNORED = ("/diagnostics",)
-UNSTAMPED = ("std_msgs/msg/Int8",)
+UNSTAMPED = ("std_msgs/msg/Int8", "std_msgs/msg/Bool")
 TIMING_KEYS = ("compute_time",)
 VALUES = "std_msgs/msg/Float64MultiArray"  # flow_values, hps_values
 

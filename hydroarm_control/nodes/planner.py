@@ -101,9 +101,7 @@ class PlannerNode(Node):
         self.teleop_span = TeleopSpan()
         self.teleop_pub = self.create_publisher(
             Bool, topics.TELEOP_ACTIVE.name, qos.profile(topics.TELEOP_ACTIVE)) \
-            if self.says_teleop_active else None
-        if self.teleop_pub is not None:
-            self.teleop_pub.publish(Bool(data=False))  # latched: defined from the start
+            if self.says_teleop_active else None  # (on change only: none without teleop)
         self.create_subscription(JointState, topics.JOINT_STATES.name,
                                  self.on_joint_state, qos.profile(topics.JOINT_STATES))
         self.create_subscription(PointStamped, self.target_topic, self.on_target,

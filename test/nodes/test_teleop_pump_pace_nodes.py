@@ -71,12 +71,12 @@ def test_the_pseudo_inverse_keeps_the_line_under_teleop_through_the_nodes(arm: A
         t1 = _sim_now(probe, clock)
         # the hold (0.2 s in a stream), the ramp to zero (0.5 s at 1 m/s^2), 0.3 s more
         probe.wait_until(lambda: _sim_now(probe, clock) >= t1 + 1000 * MS, 60.0, "the stop")
-        probe.wait_until(lambda: len(probe.get(active)) >= 3, 10.0, "teleop_active false")
+        probe.wait_until(lambda: len(probe.get(active)) >= 2, 10.0, "teleop_active false")
         said = [m.data for m in probe.get(active)]
         paced = optimizer.core.counters["pump_paced_steps"]
         states = [JointSample.from_msg(m, arm.joint_names) for m in probe.get(js)]
-    # latched false at the start, true for the teleop and its ramp, false after it
-    assert said == [False, True, False], said
+    # on change only: true for the teleop and its ramp, false after it
+    assert said == [True, False], said
     assert paced > 20, paced  # the optimizer had the teleop state and scaled
     x = np.array([dh_tool_position(arm.config, s.position) for s in states
                   if s.stamp_ns >= t0])
