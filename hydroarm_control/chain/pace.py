@@ -31,14 +31,16 @@ rather than by the joint velocities, and the endpoint leaves the commanded line 
 209.1 mm measured). By design: the paper's Section 4.3 shows exactly this for eq 14, and the
 Section 4 runs keep it. An operator, though, expects the arm to go where the stick points with
 any method. So while teleop is in force (`TeleopSpan`: from the first teleop step to the end of
-the planner's ramp after it), `pump_factor` scales every joint's velocity alike by the eq 20
-coefficient of the step's own joint flows, k = min(1, Q_f / Q_n) (eq 19 flows, eq 18 sum): the
-demand is then at most Q_f + Q_l <= Q_max (eq 23) and J k q_dot = k J q_dot (eq 24), the
-direction kept, as the valve pace keeps it. For the anti-saturating methods (eqs 20-21 already
-applied, the optimal method's flow constraint) k is 1 and nothing changes. It is the eq 20-24
-correction applied after any method, only in teleop; `OptimizerSettings.pump_pace`
-(resolution.teleop_pump_pace, node parameter `pump_pace`) switches it; the experiments switch
-it off.
+the planner's ramp after it), a step whose joint flows exceed Q_f is slowed by the eq 20
+coefficient of its own joint flows, k = `pump_factor` = min(1, Q_f / Q_n) (eq 19 flows, eq 18
+sum): the optimizer core solves the task again at k xdot (so the resolution still holds the
+acceleration and braking limits; a uniform scaling of q_dot alone was held back by a braking
+joint) and scales what is left of k uniformly. The demand is then at most Q_f + Q_l <= Q_max
+(eq 23) and J q_dot stays along xdot (eq 24), as the valve pace keeps it. For the
+anti-saturating methods (eqs 20-21 already applied, the optimal method's flow constraint) k is
+1 but where their limit handling lifts a step above Q_f. It is the eq 20-24 correction applied
+after any method, only in teleop; `OptimizerSettings.pump_pace` (resolution.teleop_pump_pace,
+node parameter `pump_pace`) switches it; the experiments switch it off.
 """
 
 from __future__ import annotations
