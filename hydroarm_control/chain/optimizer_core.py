@@ -271,6 +271,8 @@ class OptimizerCore:
         previous = self.resolver.previous
         xdot = self._resumed(np.asarray(command.linear, dtype=float), t)
         result = self.resolver.step(q, xdot, q_set, preview=self._ahead(t, q))
+        # the method's own demand above Q_max: the valve pace holds off (chain/pace.py), under
+        # the pump pace too, as for the anti-saturating methods (the same eqs 20-21 then)
         self._pump_short = bool(result.saturated)
         pump = 1.0
         if self._teleop and self.settings.pump_pace:
@@ -284,10 +286,6 @@ class OptimizerCore:
             qdot = qdot * k
             if pace < 1.0:
                 self.counters.inc("paced_steps")
-            if pump < 1.0:
-                # what the pump is asked for now (the valve pace is for a pump that is not short)
-                self._pump_short = k * float(np.sum(result.joint_flows)) + self.params.q_leak > \
-                    self.params.q_max
         if result.saturated or result.flow_scale < 1.0 or pump < 1.0:
             codes.add(Status.FLOW_SATURATED)
         if result.near_limit:
