@@ -23,6 +23,7 @@ from hydroarm_control.bags.analysis import (
     Window,
     analysis_of,
     load_run,
+    whole_task_optimum_flow,
 )
 from hydroarm_control.bags.errors import BagError
 from hydroarm_control.experiments.job import PlannedRun
@@ -41,6 +42,7 @@ from hydroarm_control.experiments.metrics import (  # noqa: F401 (the functions'
 )
 from hydroarm_control.experiments.protocol import Protocol, RunSpec
 from hydroarm_control.model.arm import ArmModel
+from hydroarm_control.model.config import LPM
 
 BOUND_SAMPLES = 600  # sampled steps per run for the lower bound (an LP each, ~1 ms)
 # Figures 11 and 14: the path errors are measured over the protocol's stable period.
@@ -94,15 +96,20 @@ def smoothed_reference(reference: RunData, span: float) -> RunData:
 
 def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, run: RunSpec,
                 model: ArmModel, *, bound: bool = True,
-                bound_samples: int = BOUND_SAMPLES) -> tuple[RunMetrics, Analysis]:
+                bound_samples: int = BOUND_SAMPLES,
+                whole_task: tuple[float | None, str] | None = None
+                ) -> tuple[RunMetrics, Analysis]:
     """All figures of one run over the protocol's analysis window (SI, NaN when unavailable),
-    and the bag analysis they come from (with the lower bound filled in when computed)."""
+    and the bag analysis they come from (with the lower bound filled in when computed).
+    `whole_task` is issue 17's optimum along the pseudo-inverse reference's path [m^3/s] (solved
+    once per protocol, `protocol_whole_task`): with it the registry's `whole_task_share`."""
     window = Window.parse(protocol.analysis_window)
     ref = None if reference is None else smoothed_reference(reference, protocol.motion_filter)
     ctx = ExperimentContext(data, window, model, ref, velocity_filter=protocol.motion_filter,
                             lower_bound=bound, bound_samples=bound_samples, cut_share=False,
                             motion_filter=protocol.motion_filter,
-                            own_states=bound and run.method in OWN_STATE_METHODS)
+                            own_states=bound and run.method in OWN_STATE_METHODS,
+                            optimum=whole_task is not None, whole_task=whole_task)
     a = analysis_of(ctx, EXPERIMENT_METRICS)
     if ref is not None:  # Figures 11 and 14: the errors over the stable period only
         path = ExperimentContext(smoothed_reference(data, protocol.motion_filter),
@@ -120,7 +127,7 @@ def run_metrics(data: RunData, reference: RunData | None, protocol: Protocol, ru
     plain = {k: _nan(v[k]) for k in (
         "cumulative_flow", "mean_endpoint_speed", "max_velocity_step", "limit_violation",
         "min_limit_margin", "ripple", "ripple_hz", "own_method_flow", "own_pinv_flow",
-        "own_bound_flow")}
+        "own_bound_flow", "whole_task_optimum_flow", "whole_task_share")}
     speeds = ctx.joints["mean_joint_speeds"]
     assert isinstance(speeds, tuple)
     metrics = RunMetrics(
@@ -146,13 +153,36 @@ class JobAnalysis:
     data: Mapping[tuple[str, str], RunData]
 
 
+def protocol_whole_task(protocol: Protocol, data: Mapping[tuple[str, str], RunData],
+                        model: ArmModel) -> tuple[float | None, str] | None:
+    """Issue 17's whole-task optimum [m^3/s] along the protocol's reference path over its
+    analysis window, when the protocol is its own reference and that run is the
+    pseudo-inverse (Section 4.2: the task every method of it is judged on); else None."""
+    ref = protocol.reference
+    run = data.get((ref.protocol, ref.run))
+    if ref.protocol != protocol.name or run is None or run.method != "pseudo_inverse":
+        return None
+    return whole_task_optimum_flow(run, model, Window.parse(protocol.analysis_window))
+
+
 def analyse_job(planned: Sequence[PlannedRun], model: ArmModel, *, bound: bool = True,
-                log: Callable[[str], None] = print) -> JobAnalysis:
+                optimum: bool = True, log: Callable[[str], None] = print) -> JobAnalysis:
     """RunMetrics and bag analyses of every run, by protocol then run name, and the loaded
-    runs by (protocol, run)."""
+    runs by (protocol, run). With `optimum`, issue 17's whole-task optimum is solved once per
+    protocol that is its own pseudo-inverse reference and every run's share of its cut given."""
     data: dict[tuple[str, str], RunData] = {}
     for pr in planned:
         data[(pr.protocol.name, pr.run.name)] = load_run(pr.bag_dir, model)
+    whole: dict[str, tuple[float | None, str] | None] = {}
+    if optimum:
+        for p in {pr.protocol.name: pr.protocol for pr in planned}.values():
+            t0 = time.monotonic()
+            whole[p.name] = protocol_whole_task(p, data, model)
+            if whole[p.name] is not None:
+                best, why = whole[p.name]  # type: ignore[misc]
+                shown = f"{best / LPM:.3f} L/min" if best is not None else why
+                log(f"  whole-task optimum along {p.reference.protocol}/{p.reference.run}: "
+                    f"{shown} in {time.monotonic() - t0:.1f} s")
     metrics: dict[str, dict[str, RunMetrics]] = {}
     analyses: dict[str, dict[str, Analysis]] = {}
     for pr in planned:
@@ -162,7 +192,7 @@ def analyse_job(planned: Sequence[PlannedRun], model: ArmModel, *, bound: bool =
             raise BagError(f"{pr.label}: reference run {'/'.join(ref_key)} has no bag")
         t0 = time.monotonic()
         m, a = run_metrics(data[(pr.protocol.name, pr.run.name)], ref, pr.protocol, pr.run,
-                           model, bound=bound)
+                           model, bound=bound, whole_task=whole.get(pr.protocol.name))
         metrics.setdefault(pr.protocol.name, {})[pr.run.name] = m
         analyses.setdefault(pr.protocol.name, {})[pr.run.name] = a
         log(f"  analysed {pr.label} in {time.monotonic() - t0:.1f} s")

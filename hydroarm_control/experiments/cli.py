@@ -6,20 +6,24 @@
     hydroarm-experiments --skip-runs      # re-analyse the bags already under bags/runs
     hydroarm-experiments --suite heldout  # only the held-out task suite (in process)
     hydroarm-experiments --suite sensitivity   # only the assumption sensitivity study
+    hydroarm-experiments --suite wholetask     # only every method against the whole-task optimum
 
 For every run of `config/experiments/*.yaml` it starts the node graph as separate processes
 (see `launch.py`), records one bag under `bags/runs/<protocol>/<run>/`, prints a progress line,
 then per protocol the `hydroarm-bag compare` table with the paper's figures beside it and the
 PASS/FAIL line of every expected direction, and writes report.md with the plot command's
-figures next to it. Then (not with --quick or --no-suites) the held-out task suite and the
-assumption sensitivity study, in process on all cores (`suite.py`, `study.py`), whose
-sections go into the same report. Exit code: 0 when every run completed and the report was
+figures next to it. Then (not with --quick or --no-suites) the held-out task suite, the
+assumption sensitivity study and every method against the whole-task optimum, in process on all
+cores (`suite.py`, `study.py`, `wholetask.py`; the last also as wholetask.json beside the
+report), whose sections go into the same report. Exit code: 0 when every run completed and
+the report was
 written (1 when a run failed, 2 on a bad protocol file, 3 with --strict when a check FAILs).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import shlex
@@ -48,7 +52,7 @@ if TYPE_CHECKING:
 Log = Callable[[str], None]
 # Runs are latency-bound (DDS round trips between six processes), so two share two cores well.
 DEFAULT_JOBS = min(2, os.cpu_count() or 1)
-SUITES = ("heldout", "sensitivity")
+SUITES = ("heldout", "sensitivity", "wholetask")
 
 
 def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -74,10 +78,14 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--no-plots", action="store_true", help="skip the figures")
     ap.add_argument("--no-bound", action="store_true",
                     help="skip issue 7's instantaneous lower bound (an LP per sampled step)")
+    ap.add_argument("--no-optimum", action="store_true",
+                    help="skip issue 17's whole-task optimum along the Section 4.2 "
+                         "pseudo-inverse's path (one trajectory optimisation, IPOPT)")
     ap.add_argument("--timeout", type=float, default=None,
                     help="wall-clock limit per run [s] (default 60 s + 4x the sim time)")
     ap.add_argument("--suite", action="append", choices=SUITES, metavar="NAME",
-                    help="run only this in-process suite (heldout, sensitivity; repeatable), "
+                    help="run only this in-process suite (heldout, sensitivity, wholetask; "
+                         "repeatable), "
                          "no node graph; the report gets only its sections")
     ap.add_argument("--no-suites", action="store_true",
                     help="the protocols only, without the held-out suite and the study")
@@ -122,9 +130,11 @@ def _cpu_children() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def run_suites(names: Sequence[str], command_text: str, jobs: int | None, log: Log
-               ) -> tuple[list[str], bool]:
-    """The named in-process suites: their report sections, and whether all their goals held."""
+def run_suites(names: Sequence[str], command_text: str, jobs: int | None, log: Log,
+               out_dir: Path | None = None) -> tuple[list[str], bool]:
+    """The named in-process suites: their report sections, and whether all their goals held.
+    `wholetask` also writes out_dir/wholetask.json and caches its optima under
+    out_dir/.optimum-cache (none without out_dir)."""
     from hydroarm_control.experiments.study import load_study, run_study, study_section
     from hydroarm_control.experiments.suite import run_suite, suite_section
     from hydroarm_control.experiments.tasks import load_suite
@@ -143,6 +153,22 @@ def run_suites(names: Sequence[str], command_text: str, jobs: int | None, log: L
             log(f"held-out suite: {len(results)} tasks, {sum(ok for _, ok, _ in goals)}/"
                 f"{len(goals)} goals and directions hold; {wall:.0f} s wall, "
                 f"{_cpu_children() - cpu0:.0f} CPU-s in the workers")
+        elif name == "wholetask":
+            from hydroarm_control.experiments import wholetask as wt
+            from hydroarm_control.experiments.pool import default_jobs
+
+            tasks = wt.study_tasks(ArmModel.from_config())
+            cache = out_dir / ".optimum-cache" if out_dir is not None else None
+            results = wt.run_study(tasks, jobs=jobs or default_jobs(), cache_dir=cache)
+            wall = time.monotonic() - t0
+            sections.append(wt.study_section(results, command_text, wall))
+            if out_dir is not None:
+                out_dir.mkdir(parents=True, exist_ok=True)
+                (out_dir / "wholetask.json").write_text(
+                    json.dumps(wt.study_json(results), indent=1), encoding="utf-8")
+            solve = sum(v for r in results for v in r.optimum_solves.values())
+            log(f"whole-task study: {len(results)} tasks x {len(results[0].rows)} methods; "
+                f"{wall:.0f} s wall ({solve:.0f} s in the optimum's solves)")
         else:
             study = load_study()
             plants = run_study(study, jobs=jobs)
@@ -163,7 +189,8 @@ def command(argv: Sequence[str] | None = None) -> int:
     command_text = "hydroarm-experiments" + ("" if not argv else " " + shlex.join(list(argv)))
     if args.suite:
         try:
-            sections, ok = run_suites(args.suite, command_text, args.suite_jobs, log)
+            sections, ok = run_suites(args.suite, command_text, args.suite_jobs, log,
+                                      args.out.parent)
         except HydroarmError as err:
             print(f"ERROR: {err}", file=sys.stderr)
             return 1
@@ -194,7 +221,8 @@ def command(argv: Sequence[str] | None = None) -> int:
         counters = {r.planned.label: r.plant for r in records}
     try:
         model = ArmModel.from_config()
-        result = analyse_job(planned, model, bound=not args.no_bound, log=log)
+        result = analyse_job(planned, model, bound=not args.no_bound,
+                             optimum=not args.no_optimum, log=log)
     except HydroarmError as err:
         print(f"ERROR: {err}", file=sys.stderr)
         return 1
@@ -218,7 +246,7 @@ def command(argv: Sequence[str] | None = None) -> int:
     if not (args.quick or args.no_suites):
         log("")
         try:
-            extra, _ = run_suites(SUITES, command_text, args.suite_jobs, log)
+            extra, _ = run_suites(SUITES, command_text, args.suite_jobs, log, out_dir)
         except HydroarmError as err:
             print(f"ERROR: {err}", file=sys.stderr)
             return 1

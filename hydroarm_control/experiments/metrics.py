@@ -266,6 +266,10 @@ EXPERIMENT_METRICS: Registry[Any] = METRICS.extend((
     M("mean_power_change", "average power change", "W", WATT, None, 1, kind="flow"),
     M("bound_share_own", "share of the achievable cut on its own states", "", PERCENT, None, 1,
       relative=False),
+    # Issue 17: (v - v_AS) / (v_opt - v_AS) in the fastest traversal of a path under Q_f, v_opt
+    # the whole-task optimum's (experiments.wholetask).
+    M("speed_up_share", "share of the achievable speed-up", "", PERCENT, None, 1,
+      relative=False),
 ))
 """The experiments' registry: the bag analysis' figures, then the experiment-level ones."""
 
@@ -313,4 +317,8 @@ class RunMetrics:
     own_method_flow: float = float("nan")
     own_pinv_flow: float = float("nan")
     own_bound_flow: float = float("nan")
+    # Issue 17: the whole-task optimum along the pseudo-inverse reference's recorded path over
+    # the window (the registry's `whole_task_optimum_flow` [m^3/s]) and the share of its cut.
+    whole_task_optimum_flow: float = float("nan")
+    whole_task_share: float = float("nan")
     bag: str = field(default="", compare=False)

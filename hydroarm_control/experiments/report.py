@@ -135,6 +135,11 @@ def _pct(new: float, old: float) -> float:
         else math.nan
 
 
+def _share(x: float) -> str:
+    """A fraction as the report shows a share: one decimal in %, "n/a" when unmeasured."""
+    return "n/a" if not math.isfinite(x) else f"{100 * x:.1f} %"
+
+
 def _p(x: float) -> str:
     return "n/a" if not math.isfinite(x) else f"{x:+.2f} %"
 
@@ -243,13 +248,23 @@ def _optimal_section(job: JobReport) -> str:
             share = flow_reduction_share(m, base) if name != "pseudo_inverse" else 0.0
             own = own_states_share(m)
             rows.append([pr.protocol.name, name, fmt(m.mean_demand_flow, "mean_demand_flow"),
+                         fmt(m.whole_task_optimum_flow, "whole_task_optimum_flow"),
+                         _share(m.whole_task_share),
                          fmt(m.lower_bound_flow, "lower_bound_flow"),
                          "n/a" if not math.isfinite(share) else f"{100 * share:.1f} %",
                          fmt(m.own_pinv_flow, "lower_bound_flow"),
                          fmt(m.own_bound_flow, "lower_bound_flow"),
                          "n/a" if not math.isfinite(own) else f"{100 * own:.1f} %"])
     out += ["### Share of the possible flow reduction captured", "",
-            "The instantaneous lower bound is, at each recorded step, the least demand flow any "
+            f"First figure, *{_metric('whole_task_share').title}*: (Q_pseudo_inverse - "
+            "Q_method) / (Q_pseudo_inverse - Q_opt), Q_opt the least mean demand flow any joint "
+            "trajectory along the pseudo-inverse run's recorded endpoint path at its timing "
+            "reaches over the window (issue 17's whole-task optimum, `hydroarm-optimum`; "
+            "solved once per protocol whose reference is its own pseudo-inverse run). Every "
+            "method of the registry on the 4.2 circle and the held-out tasks is in *Every "
+            "method against the whole-task optimum* below. Second figure, "
+            f"*{_metric('reduction_share').title}*: the instantaneous lower bound is, at each "
+            "recorded step, the least demand flow any "
             "instantaneous method could use for that step's endpoint velocity within the joint "
             "limits (the optimal method's problem without smoothing, solved to optimality "
             "offline by the bag analysis). Share = (Q_pseudo_inverse - Q_method) / "
@@ -259,8 +274,10 @@ def _optimal_section(job: JobReport) -> str:
             "method's own run, the pure eq 14 pseudo-inverse's demand and the bound for the "
             "endpoint velocity the method's command achieves at that pose, so neither a "
             "different posture nor slowing down can earn a share.", "",
-            _table(["protocol", "run", "avg demand [L/min]", "bound along PI run [L/min]",
-                    "share (PI run)", "eq 14 on own states [L/min]", "bound on own states "
+            _table(["protocol", "run", "avg demand [L/min]",
+                    "whole-task optimum along PI run [L/min]", "share (whole task)",
+                    "per-step bound along PI run [L/min]", "per-step share (PI run)",
+                    "eq 14 on own states [L/min]", "bound on own states "
                     "[L/min]", "share (own states)"], rows),
             ""]
     rows = []
