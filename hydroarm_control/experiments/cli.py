@@ -159,16 +159,17 @@ def run_suites(names: Sequence[str], command_text: str, jobs: int | None, log: L
 
             tasks = wt.study_tasks(ArmModel.from_config())
             cache = out_dir / ".optimum-cache" if out_dir is not None else None
-            results = wt.run_study(tasks, jobs=jobs or default_jobs(), cache_dir=cache)
+            found = wt.run_study(tasks, jobs=jobs or default_jobs(), cache_dir=cache)
             wall = time.monotonic() - t0
-            sections.append(wt.study_section(results, command_text, wall))
+            sections.append(wt.study_section(found, command_text, wall))
             if out_dir is not None:
                 out_dir.mkdir(parents=True, exist_ok=True)
                 (out_dir / "wholetask.json").write_text(
-                    json.dumps(wt.study_json(results), indent=1), encoding="utf-8")
-            solve = sum(v for r in results for v in r.optimum_solves.values())
-            log(f"whole-task study: {len(results)} tasks x {len(results[0].rows)} methods; "
-                f"{wall:.0f} s wall ({solve:.0f} s in the optimum's solves)")
+                    json.dumps(wt.study_json(found), indent=1), encoding="utf-8")
+            solve = sum(v for r in found for v in r.optimum_solves.values())
+            log(f"whole-task study: {len(found)} tasks x {len(found[0].rows)} methods; "
+                f"{wall:.0f} s wall, {_cpu_children() - cpu0:.0f} CPU-s in the workers "
+                f"({solve:.0f} s in the optimum's solves)")
         else:
             study = load_study()
             plants = run_study(study, jobs=jobs)
