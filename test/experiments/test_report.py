@@ -18,6 +18,10 @@ from test.experiments.test_checks import LPM, runs_4_2, runs_4_3
 def _job() -> JobReport:
     protocols = {p.name: p for p in load_protocols()}
     r42 = {k: dataclasses.replace(v, protocol="section_4_2") for k, v in runs_4_2().items()}
+    # Issue 17's whole-task optimum along the pseudo-inverse run: 8 L/min, optimal's share
+    # (13 - 9.5) / (13 - 8) = 70 % as analysis.run_metrics gives it
+    r42["optimal"] = dataclasses.replace(r42["optimal"], whole_task_optimum_flow=8.0 * LPM,
+                                         whole_task_share=0.7)
     r43 = {k: dataclasses.replace(v, protocol="section_4_3") for k, v in runs_4_3().items()}
     r43["anti_saturation"] = dataclasses.replace(r43["anti_saturation"],
                                                  mean_endpoint_speed=0.26748)
@@ -132,10 +136,12 @@ def test_yaml_comments_are_found_for_trailing_block_and_sibling_positions() -> N
 def test_the_optimal_section_reports_share_speed_won_back_limits_and_smoothness() -> None:
     text = render(_job())
     section = text.split("## Beyond the paper")[1].split("\n## ")[0]
-    # 4.2 optimal along the pseudo-inverse run: (13 - 9.5) / (13 - 10) = 116.7 %; on its own
-    # states (13 - 9.5) / (13 - 9) = 87.5 %
-    assert "| section_4_2 | optimal | 9.500 | 10.000 | 116.7 % | 13.000 | 9.000 | 87.5 % |" \
-        in section
+    # 4.2 optimal: the whole-task figure first, then along the pseudo-inverse run: (13 - 9.5) /
+    # (13 - 10) = 116.7 % of the per-step cut; on its own states (13 - 9.5) / (13 - 9) = 87.5 %
+    assert ("| section_4_2 | optimal | 9.500 | 8.000 | 70.0 % | 10.000 | 116.7 % | 13.000 | "
+            "9.000 | 87.5 % |") in section
+    assert "| section_4_2 | flow_optimization | " in section  # no optimum given: n/a, not 0
+    assert "share of the whole-task achievable cut" in section
     # 4.3 optimal: (0.300 - 0.26748) / (0.308 - 0.26748)
     won = 100 * (0.300 - 0.26748) / (0.308 - 0.26748)
     assert f"| section_4_3 | optimal | 300.00 | {won:.1f} % |" in section
