@@ -43,6 +43,7 @@ from hydroarm_control.experiments.metrics import (  # noqa: F401 (the functions'
 from hydroarm_control.experiments.protocol import Protocol, RunSpec
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import LPM
+from hydroarm_control.optimum.cache import OptimumCache
 
 BOUND_SAMPLES = 600  # sampled steps per run for the lower bound (an LP each, ~1 ms)
 # Figures 11 and 14: the path errors are measured over the protocol's stable period.
@@ -154,19 +155,37 @@ class JobAnalysis:
 
 
 def protocol_whole_task(protocol: Protocol, data: Mapping[tuple[str, str], RunData],
-                        model: ArmModel) -> tuple[float | None, str] | None:
+                        model: ArmModel, cache: OptimumCache | None = None
+                        ) -> tuple[float | None, str] | None:
     """Issue 17's whole-task optimum [m^3/s] along the protocol's reference path over its
     analysis window, when the protocol is its own reference and that run is the
-    pseudo-inverse (Section 4.2: the task every method of it is judged on); else None."""
+    pseudo-inverse (Section 4.2: the task every method of it is judged on); else None.
+    With `cache`, a solve of the same recorded joints and limits is read back, not repeated."""
     ref = protocol.reference
     run = data.get((ref.protocol, ref.run))
     if ref.protocol != protocol.name or run is None or run.method != "pseudo_inverse":
         return None
-    return whole_task_optimum_flow(run, model, Window.parse(protocol.analysis_window))
+    window = Window.parse(protocol.analysis_window)
+    if cache is None:
+        return whole_task_optimum_flow(run, model, window)
+    sel = window.mask(run.t_state)
+    cyl = model.cylinders
+    key = cache.key_of("bag_mean_flow", (run.t_state[sel], run.q[sel], run.endpoint[sel],
+                                          model.lower, model.upper, model.velocity_limits,
+                                          cyl.area_extend, cyl.area_retract, cyl.b, cyl.c,
+                                          cyl.phi),
+                       (protocol.analysis_window, model.config.hydraulics))
+    hit = cache.load(key)
+    if hit is None:
+        value, note = whole_task_optimum_flow(run, model, window)
+        hit = {"value": value, "note": note}
+        cache.store(key, hit)
+    return (None if hit["value"] is None else float(hit["value"])), str(hit["note"])
 
 
 def analyse_job(planned: Sequence[PlannedRun], model: ArmModel, *, bound: bool = True,
-                optimum: bool = True, log: Callable[[str], None] = print) -> JobAnalysis:
+                optimum: bool = True, cache: OptimumCache | None = None,
+                log: Callable[[str], None] = print) -> JobAnalysis:
     """RunMetrics and bag analyses of every run, by protocol then run name, and the loaded
     runs by (protocol, run). With `optimum`, issue 17's whole-task optimum is solved once per
     protocol that is its own pseudo-inverse reference and every run's share of its cut given."""
@@ -177,7 +196,7 @@ def analyse_job(planned: Sequence[PlannedRun], model: ArmModel, *, bound: bool =
     if optimum:
         for p in {pr.protocol.name: pr.protocol for pr in planned}.values():
             t0 = time.monotonic()
-            whole[p.name] = protocol_whole_task(p, data, model)
+            whole[p.name] = protocol_whole_task(p, data, model, cache)
             if whole[p.name] is not None:
                 best, why = whole[p.name]  # type: ignore[misc]
                 shown = f"{best / LPM:.3f} L/min" if best is not None else why

@@ -45,6 +45,7 @@ from hydroarm_control.experiments.report import JobReport, ProtocolReport, write
 from hydroarm_control.experiments.tables import compare_table_text
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.errors import HydroarmError
+from hydroarm_control.optimum.cache import OptimumCache
 
 if TYPE_CHECKING:
     from hydroarm_control.bags.analysis import RunData
@@ -223,7 +224,8 @@ def command(argv: Sequence[str] | None = None) -> int:
     try:
         model = ArmModel.from_config()
         result = analyse_job(planned, model, bound=not args.no_bound,
-                             optimum=not args.no_optimum, log=log)
+                             optimum=not args.no_optimum,
+                             cache=OptimumCache(args.out.parent / ".optimum-cache"), log=log)
     except HydroarmError as err:
         print(f"ERROR: {err}", file=sys.stderr)
         return 1

@@ -30,8 +30,6 @@ by the hash of their inputs (`OptimumCache`), so a second job on the same code r
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -50,6 +48,7 @@ from hydroarm_control.kinematic_loop import CircleRun, run_circle
 from hydroarm_control.model.arm import ArmModel
 from hydroarm_control.model.config import LPM
 from hydroarm_control.model.errors import HydroarmError
+from hydroarm_control.optimum.cache import OptimumCache
 from hydroarm_control.optimum.problem import (
     Optimum,
     OptimumSettings,
@@ -71,6 +70,15 @@ MIN_SEGMENT = 1e-4  # [m] path samples closer than this are merged (a standing e
 CAP_TOLERANCE = 1.001  # a step "passes Q_max" when its demand is above this x Q_max
 OVER_CAP_SHARE = 0.05  # a run with more of its steps above Q_max gets no saturation figure
 OPTIMUM_STARTS = ("pseudo_inverse", "optimal", "preview")  # start trajectories of the optimum
+# The table's order: the paper's four (Section 3), then every other registered method.
+ORDER = ("pseudo_inverse", "anti_saturation", "flow_optimization",
+         "anti_saturation_flow_optimization")
+
+
+def study_methods() -> list[str]:
+    """Every registered method, the paper's first."""
+    names = list(methods())
+    return [m for m in ORDER if m in names] + [m for m in names if m not in ORDER]
 
 
 @dataclass(frozen=True)
@@ -135,38 +143,7 @@ class TaskResult:
         return next(r for r in self.rows if r.method == method)
 
 
-# ---- the optimum, cached -------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class OptimumCache:
-    """Solved optima on disk under `root`, keyed by the hash of everything the solve reads."""
-
-    root: Path | None
-
-    def key(self, what: str, path: TaskPath, settings: OptimumSettings, kin: FlowKinematics,
-            extra: float = 0.0) -> str:
-        h = hashlib.sha256()
-        for a in (path.positions, path.q_guess, kin.lower, kin.upper, kin.velocity_limits,
-                  kin.area_extend, kin.area_retract):
-            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
-        h.update(repr((what, path.dt, settings, extra)).encode())
-        return h.hexdigest()[:24]
-
-    def load(self, key: str) -> dict[str, float] | None:
-        if self.root is None:
-            return None
-        f = self.root / f"{key}.json"
-        try:
-            return dict(json.loads(f.read_text(encoding="utf-8")))
-        except (OSError, ValueError):
-            return None
-
-    def store(self, key: str, value: Mapping[str, float]) -> None:
-        if self.root is None:
-            return
-        self.root.mkdir(parents=True, exist_ok=True)
-        (self.root / f"{key}.json").write_text(json.dumps(dict(value)), encoding="utf-8")
+# ---- the optimum ------------------------------------------------------------------------------
 
 
 def _best(solve: Any, kin: FlowKinematics, path: TaskPath, guesses: Sequence[FloatArray],
@@ -308,7 +285,7 @@ def evaluate_task(task: Task, suite_rule: tuple[float, float] = (17.0 / 23.5, 15
     """Every method on one task under the three protocols (see the module docstring)."""
     t_start = time.monotonic()
     arm0 = base if base is not None else ArmModel.from_config()
-    names = list(methods_) if methods_ is not None else list(methods())
+    names = list(methods_) if methods_ is not None else study_methods()
     if "pseudo_inverse" not in names or "anti_saturation" not in names:
         raise HydroarmError("the study needs pseudo_inverse and anti_saturation (its baselines)")
     free = _model(arm0, task.free_supply)

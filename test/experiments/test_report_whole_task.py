@@ -71,3 +71,21 @@ def test_the_report_gives_the_whole_task_share_beside_the_per_step_one(job) -> N
                if line.startswith(f"| {p.name} | flow_optimization |"))
     assert f"| {100 * share:.1f} % |" in row
     assert "share (whole task)" in text and "per-step share (PI run)" in text
+
+
+def test_the_protocols_optimum_is_read_back_from_the_cache(job, arm, tmp_path) -> None:
+    from hydroarm_control.optimum.cache import OptimumCache
+
+    p = job["protocol"]
+    data = {(p.name, r): d for r, d in job["data"].items()}
+    cache = OptimumCache(tmp_path)
+    first = protocol_whole_task(p, data, arm, cache)
+    assert first == job["whole"] and len(list(tmp_path.iterdir())) == 1
+    # A poisoned entry is what comes back: the solve is not repeated.
+    entry = next(tmp_path.iterdir())
+    entry.write_text('{"value": 1.0, "note": ""}', encoding="utf-8")
+    assert protocol_whole_task(p, data, arm, cache) == (1.0, "")
+    # Other recorded joints are another key.
+    other = {k: (dataclasses.replace(d, q=d.q + 1e-6) if k[1] == "pseudo_inverse" else d)
+             for k, d in data.items()}
+    assert protocol_whole_task(p, other, arm, OptimumCache(tmp_path)) != (1.0, "")
