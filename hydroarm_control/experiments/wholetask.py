@@ -63,13 +63,14 @@ from hydroarm_control.resolution.optimal import flow_lower_bound
 from hydroarm_control.resolution.preview import Preview
 
 CIRCLE_SETTLE = 5.0  # [s] the eq 37 lag settles the endpoint onto the circle (hydroarm-optimum)
-SEARCH_SEGMENTS = 400  # traverse(): the projection looks this many path segments ahead
 END_TOLERANCE = 1e-4  # [m] traverse(): the end is reached this close along the path
 TRAVERSE_TIME_LIMIT = 4.0  # traverse() gives up after this x the pseudo-inverse's time
 MIN_SEGMENT = 1e-4  # [m] path samples closer than this are merged (a standing endpoint)
 CAP_TOLERANCE = 1.001  # a step "passes Q_max" when its demand is above this x Q_max
 OVER_CAP_SHARE = 0.05  # a run with more of its steps above Q_max gets no saturation figure
-OPTIMUM_STARTS = ("pseudo_inverse", "optimal", "preview")  # start trajectories of the optimum
+# Start trajectories of the flow optimum (not convex): preview's lap as a third start changed no
+# figure of the study (8 tasks, 2026-12-15), so it is left out (a solve each).
+OPTIMUM_STARTS = ("pseudo_inverse", "optimal")
 # The table's order: the paper's four (Section 3), then every other registered method.
 ORDER = ("pseudo_inverse", "anti_saturation", "flow_optimization",
          "anti_saturation_flow_optimization")
@@ -234,7 +235,10 @@ def traverse(model: ArmModel, method: str, path: FloatArray, q0: FloatArray, *, 
     n_ahead = int(math.ceil(preview_horizon / dt - 1e-9))
     steps = int(math.ceil(time_limit / dt))
     for k in range(steps):
-        s, seg, dist = _project(path, arc, x, seg, min(seg + SEARCH_SEGMENTS, len(path) - 1))
+        # Only as far along as one step can reach: a path that passes a place twice (laps,
+        # a figure-eight's crossing) is not short-cut to its later pass.
+        reach = int(np.searchsorted(arc, s + 2.0 * speed * dt + END_TOLERANCE, side="right"))
+        s, seg, dist = _project(path, arc, x, seg, max(min(reach, len(path) - 1), seg + 1))
         worst = max(worst, dist)
         if s >= total - END_TOLERANCE:
             return Traversal(method, k * dt, total, peak, worst, over / max(k, 1))

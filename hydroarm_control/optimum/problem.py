@@ -151,6 +151,23 @@ def fastest_under_cap(model: FlowKinematics, path: TaskPath, q_cap: float,
     return _solve(model, path, settings, "fastest", q_cap)
 
 
+def _feasible_durations(model: FlowKinematics, path: TaskPath, q_cap: float,
+                        settings: OptimumSettings) -> FloatArray:
+    """Step durations that make the start trajectory keep the cap and the speed limits: each
+    step of q_guess slowed until its eq 19 flow is Q_cap and no joint passes its speed limit
+    (within the free-timing bounds). IPOPT then starts from a feasible timing instead of the
+    path's own, which may need several times the cap (a circle lap: 10x fewer iterations)."""
+    dq = np.diff(path.q_guess, axis=0)
+    budget = q_cap - settings.q_leak
+    out = np.empty(dq.shape[0])
+    vmax = np.asarray(model.velocity_limits)
+    for k in range(dq.shape[0]):
+        volume = float(np.sum(model.joint_flows(path.q_guess[k], dq[k])))  # [m^3] per step
+        out[k] = max(volume / budget, float(np.max(np.abs(dq[k]) / vmax)))
+    lo, hi = settings.min_step_fraction * path.dt, settings.max_step_fraction * path.dt
+    return np.clip(out * 1.01, lo, hi)
+
+
 def _solve(model: FlowKinematics, path: TaskPath, settings: OptimumSettings, objective: Objective,
            q_cap: float | None) -> Optimum:
     n = model.n
@@ -213,7 +230,7 @@ def _solve(model: FlowKinematics, path: TaskPath, settings: OptimumSettings, obj
         upper.append(np.full(steps, settings.max_step_fraction * path.dt))
         guess[1] = guess[1] * path.dt
         guess[2] = guess[2] * path.dt
-        guess.append(np.full(steps, path.dt))
+        guess.append(_feasible_durations(model, path, q_cap, settings))
         cost = ca.sum2(dts)
     else:
         constraints.append(ca.vec(q_next - q_start - (up - um) * path.dt))
