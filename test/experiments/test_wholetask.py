@@ -178,3 +178,18 @@ def test_the_report_section_and_json_carry_every_method(arm, tiny) -> None:
     assert rows["optimal"]["whole_task_share"] == share
     assert rows["pseudo_inverse"]["apf_won_back"] is None  # NaN -> null
     assert data["tasks"][0]["optimum_flow"] == result.optimum_flow
+
+
+def test_traverse_goes_round_every_lap_of_a_path_that_passes_a_place_twice(arm) -> None:
+    """Two laps of a small circle: the endpoint is at the same place on both laps, so the
+    projection must not take the second lap's point for the first's (the time would halve)."""
+    q0 = np.asarray(arm.config.planner.start_joints, dtype=float)
+    x0 = arm.tool_position(q0)
+    a = np.linspace(0.0, 4.0 * math.pi, 401)
+    r = 0.04
+    path = x0 + r * np.column_stack([np.zeros_like(a), np.sin(a), 1.0 - np.cos(a)])
+    tr = wt.traverse(arm, "pseudo_inverse", path, q0, speed=0.25, time_limit=10.0)
+    dt = arm.config.planner.control_period
+    assert tr.length == pytest.approx(2 * 2 * math.pi * r, rel=1e-3)
+    assert abs(tr.time - tr.length / 0.25) <= 3 * dt
+    assert tr.max_deviation < 2e-3
