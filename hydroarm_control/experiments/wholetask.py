@@ -18,7 +18,8 @@ APF protocol (the paper's Section 4.3)
     (v_m - v_AS) / (v_unsat - v_AS), the registry's `speed_won_back`.
 fastest traversal under Q_f
     the same geometric path, to be traversed as fast as the supply allows: the optimum is the
-    least time along it with Q <= Q_f at every step (`fastest_under_cap`); every method follows
+    least time along it with eq 23's budget, sum_i Q_i <= Q_f (demand Q_f + Q_l), at every step
+    (`fastest_under_cap`), the budget every capped method keeps; every method follows
     the path (`traverse`: to the path point one step at the planner's speed cap ahead),
     its own flow handling slowing it where the cap binds. **Share of the achievable speed-up**
     (v_m - v_AS) / (v_opt - v_AS), the registry's `speed_up_share`; v_m / v_opt beside it.
@@ -345,11 +346,14 @@ def evaluate_task(task: Task, suite_rule: tuple[float, float] = (17.0 / 23.5, 15
     closed = float(np.linalg.norm(geo[-1] - geo[0])) < settings.closure_tolerance
     # A traversal from start to end: never a cycle (the lap must be gone round once).
     open_settings = replace(settings, closure_tolerance=0.0) if closed else settings
-    key = cache.key("fastest", geo_path, open_settings, kin, q_f)
+    # Eq 23's budget, the one every capped method keeps: joint flows sum_i Q_i <= Q_f, so the
+    # demand Q_f + Q_l (eq 17).
+    cap = q_f + settings.q_leak
+    key = cache.key("fastest", geo_path, open_settings, kin, cap)
     hit = cache.load(key)
     if hit is None:
         t0 = time.monotonic()
-        fast = fastest_under_cap(kin, geo_path, q_f, open_settings)
+        fast = fastest_under_cap(kin, geo_path, cap, open_settings)
         hit = {"total_time": fast.total_time}
         cache.store(key, hit)
         solves["fastest_under_cap"] = time.monotonic() - t0
@@ -520,9 +524,10 @@ def study_section(results: Sequence[TaskResult], command: str, wall_time: float)
     out += [f"### {reg['speed_up_share'].title[0].upper()}{reg['speed_up_share'].title[1:]}: "
             "the fastest traversal of the path under Q_f", "",
             "The same path to be traversed as fast as the supply allows. The whole-task optimum "
-            "is the least time along it with Q <= Q_f at every step (`fastest_under_cap`, free "
-            "timing); each method follows the path, commanded each step to the path point one "
-            f"step at the planner's speed cap ({_speeds(results)} mm/s) ahead of its "
+            "is the least time along it with eq 23's budget at every step, sum_i Q_i <= Q_f "
+            "(demand Q_f + Q_l; `fastest_under_cap`, free timing), the budget every capped "
+            "method keeps; each method follows the path, commanded each step to the path "
+            f"point one step at the planner's speed cap ({_speeds(results)} mm/s) ahead of its "
             "projection, its flow handling slowing it where the cap binds. Average speed = "
             "path length / time to its end [mm/s], and "
             "(v - v_AS) / (v_opt - v_AS) with v_AS anti_saturation's traversal; peaks and "

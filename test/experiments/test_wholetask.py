@@ -143,8 +143,8 @@ def test_traverse_with_an_unlimited_pseudo_inverse_takes_length_over_speed(arm) 
 
 def test_no_method_keeping_the_cap_traverses_faster_than_the_fastest_optimum(arm) -> None:
     """fastest_under_cap bounds every trajectory along the path whose demand stays under the
-    cap: optimal keeps Q <= Q_f (its budget Q_f - Q_l), anti_saturation Q <= Q_f + Q_l (eq 20
-    caps the joint flows at Q_f)."""
+    cap: optimal and anti_saturation both keep eq 23's budget, joint flows <= Q_f, so the
+    demand Q_f + Q_l."""
     path, q0 = line(arm, 0.15, 76)
     q_f = 4.0 * LPM
     sat = ArmModel(arm.config.with_hydraulics(q_max=q_f * 1.25, q_f=q_f))
@@ -155,7 +155,7 @@ def test_no_method_keeping_the_cap_traverses_faster_than_the_fastest_optimum(arm
                       for p in path])
     task = TaskPath(positions=path, dt=dt, q_guess=guess)
     leak = sat.config.hydraulics.q_leak
-    for method, cap in (("optimal", q_f), ("anti_saturation", q_f + leak)):
+    for method, cap in (("optimal", q_f + leak), ("anti_saturation", q_f + leak)):
         tr = wt.traverse(sat, method, path, q0, speed=1.0, time_limit=20.0)
         assert math.isfinite(tr.time)
         assert tr.peak_flow <= cap * 1.001
