@@ -308,7 +308,10 @@ def evaluate_task(task: Task, suite_rule: tuple[float, float] = (17.0 / 23.5, 15
     path = TaskPath(positions=pi.position[w0:w1 + 1].copy(), dt=dt,
                     q_guess=pi.q[w0:w1 + 1].copy())
     guesses = [runs[m].q[w0:w1 + 1].copy() for m in OPTIMUM_STARTS if m in runs]
-    key = cache.key("mean_flow", path, settings, kin)
+    # The best of several starts: every start is part of the key.
+    key = cache.key_of("mean_flow", (path.positions, *guesses, kin.lower, kin.upper,
+                                     kin.velocity_limits, kin.area_extend, kin.area_retract),
+                       (path.dt, settings))
     hit = cache.load(key)
     if hit is None:
         t0 = time.monotonic()

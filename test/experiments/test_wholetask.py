@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -116,11 +117,15 @@ def test_speed_won_back_on_a_tiny_task_equals_its_definition(arm, tiny) -> None:
 def test_the_optimum_is_cached_and_reused(arm, tiny) -> None:
     result, cache = tiny
     assert result.optimum_solves["min_mean_flow"] > 0.0  # solved the first time
-    again = wt.evaluate_task(tiny_task(arm), methods_=("pseudo_inverse", "anti_saturation"),
-                             cache_dir=__import__("pathlib").Path(cache), base=arm)
+    again = wt.evaluate_task(tiny_task(arm), methods_=METHODS, cache_dir=Path(cache), base=arm)
     assert again.optimum_solves == {"min_mean_flow": 0.0, "fastest_under_cap": 0.0}
     assert again.optimum_flow == result.optimum_flow
     assert again.optimum_time == result.optimum_time
+    # Another set of start trajectories is another problem: solved anew.
+    other = wt.evaluate_task(tiny_task(arm), methods_=("pseudo_inverse", "anti_saturation"),
+                             cache_dir=Path(cache), base=arm)
+    assert other.optimum_solves["min_mean_flow"] > 0.0
+    assert other.optimum_solves["fastest_under_cap"] == 0.0  # the same path, one start
 
 
 def line(arm: ArmModel, length: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
