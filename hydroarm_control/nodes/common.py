@@ -462,6 +462,24 @@ def callback_failed(node: Node, err: BaseException) -> None:
                   file=sys.stderr)
 
 
+DDS_PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"  # read by Fast DDS 2.x (Jazzy)
+
+
+def use_dds_profile() -> str | None:
+    """Before rclpy.init: with Fast DDS, the shipped profile config/fastdds.xml (reliable
+    writers' heartbeat 50 ms: a restarted node's first samples are recovered in a few control
+    periods, not in Fast DDS's 3 s; docs/lockstep.md) unless FASTRTPS_DEFAULT_PROFILES_FILE
+    names a file already. Returns the profile in use (None: another RMW)."""
+    rmw = os.environ.get("RMW_IMPLEMENTATION") or "rmw_fastrtps_cpp"
+    if not rmw.startswith("rmw_fastrtps"):
+        return None
+    if not os.environ.get(DDS_PROFILE_ENV):
+        from hydroarm_control.model.config import config_dir
+
+        os.environ[DDS_PROFILE_ENV] = str(config_dir() / "fastdds.xml")
+    return os.environ[DDS_PROFILE_ENV]
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin it until SIGINT/SIGTERM or until it finishes; 0 on a clean exit.
 
@@ -475,6 +493,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     from rclpy.signals import SignalHandlerOptions
 
     argv, params_file = node_targeted_params(list(sys.argv if args is None else args))
+    use_dds_profile()
     with ShutdownSignals() as signals:
         try:
             rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
