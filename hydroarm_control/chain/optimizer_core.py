@@ -20,7 +20,11 @@ publishes, stamped t:
 
 Below `halt_manipulability` (sqrt(det(J J^T)) [m^3]) the arm is halted (zero velocity). Paused
 (the pause service), the setpoint is a hold: the valve controller puts the valves to null; on
-resume the command ramps in from zero at planner.max_acceleration_m_s2 (issue 12 item 6).
+resume the command ramps in from zero at planner.max_acceleration_m_s2 (issue 12 item 6), and
+after a gap in the command stream (more than `GAP_RESYNC_STEPS` missed steps: a planner
+restart) it ramps in the same way from the tool's measured velocity J(q) q_dot: a restarted
+planner's first commands can be lost to discovery while its own ramp goes on and the plant
+nulls the valves, so its command may be far from what the arm does when it first arrives.
 A joint whose valve is at full opening slows the whole task (`chain/pace.py`, issue 11). Under
 teleop (`set_teleop`) with `pump_pace`, every joint is slowed alike to the pump's flow (eqs 20-24
 after any method, `chain/pace.py`), so that a method that asks for more than Q_max keeps the
@@ -257,6 +261,7 @@ class OptimizerCore:
         gap = missed > GAP_RESYNC_STEPS
         if gap:
             self._q_set = None
+            self._resume_xdot = self._measured_xdot(sample)  # ramp in (module docstring)
         q_set = self._reference(q)
         if self._reseed or gap:  # (gap: the command stream stopped, e.g. a planner restart)
             # A (re)start, resume, hold, resync or method change: the step's "previous joint
@@ -363,6 +368,14 @@ class OptimizerCore:
         if self._resume_xdot is not None:
             self.counters.inc("resume_ramped_steps")
         return out
+
+    def _measured_xdot(self, sample: JointSample) -> np.ndarray:
+        """The tool's measured velocity J(q) q_dot (eq 13) [m/s]; zero without a usable one."""
+        qdot = np.asarray(sample.velocity, dtype=float)
+        if qdot.shape != (self.model.n,) or not np.all(np.isfinite(qdot)):
+            return np.zeros(3)
+        v = self.model.position_jacobian(sample.position) @ qdot
+        return v if np.all(np.isfinite(v)) else np.zeros(3)
 
     def on_target_preview(self, preview: TargetPreview) -> None:
         """Keep the newest target_preview (the points ahead, for the preview method)."""

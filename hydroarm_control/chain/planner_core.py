@@ -27,10 +27,12 @@ not a step), the stream resumed (target_generator restarted: a blend from the ou
 and a fresh planner (restarted) whose first step lies inside a running schedule (without a
 schedule a restart cannot be told from a start: both start from rest, under the resolution's
 joint acceleration limits). A ramp that starts without a recent output of this core (a fresh
-core, a gap of more than `target_timeout` in the joint states, a new run) starts from zero: the
-arm has been stopped by null valves then (its measured velocity is the ringing of that stop,
-not a motion to continue), and the optimizer starts its joints from their measured velocities.
-Once caught up, eq 37 is passed through unchanged (the paper's law). Not ramped: the planned
+core, a gap of more than `target_timeout` in the joint states, a new run) starts from the
+tool's measured velocity J(q) q_dot (eq 13): a planner restarted within a few lock-step steps
+finds the arm still moving (the plant waits for the step, it does not stop the arm), and a
+ramp from zero would be a step to rest; after a longer outage the null valves have stopped the
+arm and the measurement is near zero. Once caught up, eq 37 is passed through unchanged (the
+paper's law). Not ramped: the planned
 start of a schedule (the Section 4 runs start there from rest; the resolution's joint
 acceleration limits act) and its planned end.
 
@@ -246,6 +248,18 @@ class PlannerCore:
                 "target schedule: commanding zero velocity (counted on /diagnostics)")
         return self._finish(pending, np.zeros(3), "wait_timeout")
 
+    def expects_schedule(self, *, target_publishers: int, expect_targets: bool) -> bool:
+        """Lock-step: does a step wait for a target schedule that has not arrived? With
+        `expect_targets` always; else while a target publisher is known (its latched schedule
+        is on its way), unless this core has followed a target stream already and lost it: a
+        target generator restarted mid-run sends its schedule only once it hears the plant (its
+        start-up and discovery, 0.45 s measured, longer than a short plant re-send budget), and
+        holding the step for it would stall the loop while the arm ramps down. Those steps go on
+        (idle, the ramp to rest) until the schedule comes; the stream then resumes, ramped."""
+        if self.schedule is not None:
+            return False
+        return expect_targets or (target_publishers > 0 and not self._interruptions.followed)
+
     @property
     def waiting_for_schedule(self) -> bool:
         """The pending step waits for the target schedule itself (not for a target point)."""
@@ -291,6 +305,15 @@ class PlannerCore:
         current = self.model.tool_position(sample.position)
         return self.field.velocity(target.position, current)
 
+    def _measured_velocity(self, sample: JointSample) -> np.ndarray:
+        """The tool's measured velocity J(q) q_dot (eq 13) [m/s], clipped to `max_speed`; zero
+        when the joint state has no usable velocity."""
+        qdot = np.asarray(sample.velocity, dtype=float)
+        if qdot.shape != (self.model.n,) or not np.all(np.isfinite(qdot)):
+            return np.zeros(3)
+        v = self.model.position_jacobian(sample.position) @ qdot
+        return self._clip(v) if np.all(np.isfinite(v)) else np.zeros(3)
+
     def _finish(self, sample: JointSample, v: np.ndarray, source: Source,
                 target: TargetPoint | None = None) -> PlannerOutput:
         if not np.all(np.isfinite(v)):  # cannot happen with validated inputs; never publish it
@@ -321,8 +344,8 @@ class PlannerCore:
             lockstep_stream=self._schedule_given_up)
         if math.isinf(a_max) or not (self._ramping or source == "teleop" or interruption):
             return v, False
-        if fresh:  # no recent output of ours: start from rest (module docstring)
-            previous, dt = np.zeros(3), 0.0
+        if fresh:  # no recent output of ours: start from what the arm does (module docstring)
+            previous, dt = self._measured_velocity(sample), 0.0
         else:
             assert last is not None
             previous = np.array(last.command.linear)

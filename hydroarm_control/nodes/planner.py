@@ -143,8 +143,9 @@ class PlannerNode(Node):
         """The step of one accepted joint state (control_chain calls it directly)."""
         # In lock-step a target publisher's schedule decides which steps wait for a target;
         # until it has arrived (latched, right after discovery) the step waits for it.
-        expected = self.sim_time and self.core.schedule is None and (
-            self.expect_targets or self.count_publishers(self.target_topic) > 0)
+        expected = self.sim_time and self.core.schedule is None and self.core.expects_schedule(
+            target_publishers=self.count_publishers(self.target_topic),
+            expect_targets=self.expect_targets)
         out = self.core.on_joint_state(sample, now, schedule_expected=expected)
         if out is not None:
             self.publish(out)

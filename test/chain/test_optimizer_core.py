@@ -266,3 +266,41 @@ def test_several_commands_waiting_for_their_states_are_all_answered_in_order(
             for k in (1, 2, 3)]
     assert [o.setpoint.stamp_ns for o in outs] == [T, 2 * T, 3 * T]
     assert core.counters["unpaired_commands"] == 0
+
+
+def test_after_a_gap_in_the_commands_they_ramp_in_from_the_measured_tool_velocity(
+        arm: ArmModel) -> None:
+    """Issue 12 item 6/8: a restarted planner's first commands can be lost to discovery while
+    its own ramp goes on and the plant nulls the valves, so the first command after more than
+    GAP_RESYNC_STEPS missed steps may be far from what the arm does. The endpoint velocity the
+    setpoint realises (J q_dot, J from finite differences of the DH product) starts within
+    planner.max_acceleration_m_s2 x T of the measured tool velocity and grows by that per step.
+    Ablation (the ramp-in after a gap removed): the first step realises the full command."""
+    core = _core(arm, "pseudo_inverse")
+    q = np.array(arm.config.planner.start_joints)
+    for k in range(1, 5):
+        _step(core, arm, k * T, q, [0.0, 0.1, 0.0])
+    # ten steps missed (the planner down); the arm was stopped and drifts slowly
+    qdot = np.zeros(arm.n)
+    qdot[1], qdot[3] = 0.02, -0.01
+    measured = fd_jacobian(arm.config, q) @ qdot
+    xdot = np.array([0.0, 0.3, -0.2])  # the new planner's command: far ahead of the arm
+    a_max = arm.config.planner.max_acceleration
+    realised = [measured]
+    for k in range(15, 60):
+        assert core.on_joint_state(JointSample(k * T, arm.joint_names, q, qdot), k * T) is None
+        out = core.on_command(EndpointVelocity(k * T, xdot), k * T)
+        realised.append(fd_jacobian(arm.config, q) @ np.asarray(out.setpoint.velocity))
+        q = np.array(out.setpoint.position)
+    steps = [float(np.linalg.norm(b - a)) for a, b in zip(realised, realised[1:], strict=False)]
+    assert max(steps) <= a_max * PERIOD + 1e-6
+    np.testing.assert_allclose(realised[-1], xdot, atol=1e-6)  # caught up: the command itself
+    assert core.counters["resume_ramped_steps"] > 0
+    # four missed steps or fewer (a lossy real-time link) keep the command as it is
+    short = _core(arm, "pseudo_inverse")
+    q = np.array(arm.config.planner.start_joints)
+    for k in range(1, 60):  # caught up with xdot (the resolution's own limits from rest)
+        q = np.array(_step(short, arm, k * T, q, xdot).setpoint.position)
+    out = _step(short, arm, 64 * T, q, xdot)  # 4 missed; the measurement says 0: no ramp-in
+    np.testing.assert_allclose(fd_jacobian(arm.config, q) @ np.asarray(out.setpoint.velocity),
+                               xdot, atol=1e-6)

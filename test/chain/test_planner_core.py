@@ -14,7 +14,7 @@ from hydroarm_msgs_py.convert import (
     TargetPoint,
     TargetSchedule,
 )
-from test.nodes.reference import dh_tool_position, eq37
+from test.nodes.reference import dh_tool_position, eq37, fd_jacobian
 
 MS = 1_000_000
 T = 10 * MS
@@ -243,3 +243,52 @@ def test_a_planner_started_into_a_running_schedule_ramps_from_rest(arm: ArmModel
     np.testing.assert_allclose(_run(fresh, arm, range(200, 201), lambda k: far)[200], want,
                                atol=1e-12)
     assert fresh.counters["resume_ramps"] == 0
+
+
+def test_a_planner_restarted_while_the_arm_moves_ramps_from_its_measured_velocity(
+        arm: ArmModel) -> None:
+    """Issue 12 items 6/8: a planner restarted within a few lock-step steps finds the arm still
+    moving (the plant waited for the step; the valves were not nulled). Its first command is
+    the tool's measured velocity, J q_dot with J from finite differences of the DH product
+    (eq 13), and from there it ramps at a_max to eq 37. Ablation (the ramp from rest, as
+    before): the first command is zero, a step of 0.37 m/s in one period."""
+    q = np.array(arm.config.planner.start_joints)
+    qdot = np.zeros(arm.n)
+    qdot[1], qdot[3], qdot[4] = 0.3, -0.2, 0.25  # [rad/s] the arm on its way
+    moving = fd_jacobian(arm.config, q) @ qdot
+    assert float(np.linalg.norm(moving)) > 0.2
+    x_c = dh_tool_position(arm.config, q)
+    far = x_c + np.array([0.0, 0.5, -0.3])
+    want = eq37(1.5, 0.8, far, x_c)
+    restarted = _ramping_core(arm)
+    restarted.on_schedule(TargetSchedule(0, 10**10, None))  # started long ago
+    out = []
+    for k in range(200, 400):
+        t = k * T
+        restarted.on_target(TargetPoint(t, far), t)
+        step = restarted.on_joint_state(JointSample(t, arm.joint_names, q, qdot), t)
+        assert step is not None and step.source == "target"
+        out.append(np.array(step.command.linear))
+    np.testing.assert_allclose(out[0], moving, atol=1e-6)
+    for a, b in zip(out, out[1:], strict=False):
+        assert float(np.linalg.norm(b - a)) <= A_MAX * 0.01 + 1e-12
+    np.testing.assert_allclose(out[-1], want, atol=1e-12)  # caught up: eq 37 unchanged
+
+
+def test_a_restarted_target_generator_is_not_waited_for_once_its_stream_was_lost(
+        arm: ArmModel) -> None:
+    """docs/lockstep.md: a known target publisher's schedule is waited for (a start-up does
+    not race discovery), but not after this planner followed a stream and lost it: the new
+    generator sends its schedule only once it hears the plant, and holding the step that long
+    stalled the lock-step loop (the plant nulled a step, test_restart_multiprocess)."""
+    core = _ramping_core(arm)
+    assert core.expects_schedule(target_publishers=1, expect_targets=False)
+    assert not core.expects_schedule(target_publishers=0, expect_targets=False)
+    assert core.expects_schedule(target_publishers=0, expect_targets=True)
+    core.on_schedule(TargetSchedule(0, 100 * T, None))
+    assert not core.expects_schedule(target_publishers=1, expect_targets=True)  # it is here
+    x_c = dh_tool_position(arm.config, np.array(arm.config.planner.start_joints))
+    _run(core, arm, range(0, 10), lambda k: x_c + np.array([0.0, 0.2, 0.0]))  # followed
+    core.forget_schedule()  # the generator left
+    assert not core.expects_schedule(target_publishers=1, expect_targets=False)
+    assert core.expects_schedule(target_publishers=1, expect_targets=True)  # the user's choice
