@@ -1,4 +1,4 @@
-"""Ramped resume after a node restart, through the installed executables (issue 12 item 6).
+"""Ramped resume after a node restart, through the installed executables (issue 12 items 6, 8).
 
 target_generator, planner, flow_optimizer, valve_controller and sim_plant run as processes in
 lock-step at real time, the arm on the eq 36 circle. Then one node is stopped and started again:
@@ -8,22 +8,37 @@ lock-step at real time, the arm on the eq 36 circle. Then one node is stopped an
   (the issue: joint 2 at 60.5 deg/s, its limit, at once);
 - planner (killed with SIGKILL, a crash): the valves go to null (the plant's step timeout rule,
   here 0.1 s wall per step so that sim time goes on), then a new planner starts into the running
-  schedule (the issue: some joint at 77 deg/s).
+  schedule (the issue: some joint at 77 deg/s);
+- planner_fast (killed with SIGKILL and started again at once, the plant re-sending each step
+  for 12 s): the new planner answers within a few lock-step steps, so the plant has not nulled
+  the valves and the arm is still moving; the optimizer's gap rule (more than 4 missed steps)
+  does not apply, and a new planner ramping from rest would stop the arm in one step.
 
 Measured independently of the chain: joint velocities and accelerations are finite differences of
 the plant's joint_states positions over their stamps. After the restart every joint stays within
 its configured acceleration limit (arm.acceleration_limits_deg_s2) and velocity limit, while the
 arm does move back to the circle; after the target_generator stop the arm comes to rest within
-the acceleration limits too (a ramp, not a step). The planner crash itself is a null-valve stop
-(the fail-safe action, not a ramp), so its window starts after the arm has settled.
+the acceleration limits too (a ramp, not a step). The slow planner crash itself is a null-valve
+stop (the fail-safe action, not a ramp), so its window starts after the arm has settled; the fast
+one's window spans the crash. Every step of a window must have been answered by the chain: a
+step the plant nulled for lack of an answer mid-motion is itself a step in the acceleration.
+
+These failed 2 of 4 runs (and 4 of 6 here) while the chain stalled for 0.4 s or more after a
+restart: Fast DDS's reliable writers heartbeat every 3 s, and a restarted node's first samples,
+dropped because its reader matched after the writer did, held every later sample back until
+the next heartbeat (3.0-3.7 s measured: docs/lockstep.md, "When a node (re)starts"). The
+shipped profile config/fastdds.xml (heartbeat 50 ms, set by run_node) is the fix; with an
+empty profile instead (the ablation) the planner case failed 1 of 2 runs (3 steps re-sent to the
+limit after the restart). The planner's ramp from the measured velocity is what the fast case
+checks (ablation: 9.18x the acceleration limit).
 """
 
 from __future__ import annotations
 
 import math
-import os
 import signal
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -37,16 +52,7 @@ from hydroarm_msgs_py import topics
 from hydroarm_msgs_py.convert import JointSample, clock_from_msg
 from test.nodes.harness import chain, ros_session
 
-# Opt-in (HYDROARM_SOAK_TESTS=1): on the 2-core machine, quiet, 2 of 4 runs of the pair failed
-# because the plant nulled a step in the middle of the motion (a chain answer later than its
-# 0.4 s re-send budget; the null-valve stop is then a joint acceleration of up to 8x its limit,
-# or the step shows as not answered). The ramps themselves measured 0.32-0.78x in every run that
-# kept every step; the cause of the stall is open (issue 12). The ramps' logic is checked in CI
-# by test/chain/test_planner_core.py and test_optimizer_core.py.
-pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.flaky(reruns=1),
-              pytest.mark.skipif(os.environ.get("HYDROARM_SOAK_TESTS") != "1",
-                                 reason="opt-in: set HYDROARM_SOAK_TESTS=1 (flaky: a chain "
-                                        "stall nulls a step mid-motion, issue 12)")]
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 S = 1_000_000_000
 MS = 1_000_000
@@ -83,11 +89,16 @@ def _ratios(states: dict[int, np.ndarray], arm: ArmModel, t0: int, t1: int
             per_joint)
 
 
-@pytest.mark.parametrize("node", ["target_generator", "planner"])
+@pytest.mark.parametrize("case", ["target_generator", "planner", "planner_fast"])
 def test_after_a_restart_every_joint_ramps_within_its_acceleration_limit(
-        arm: ArmModel, tmp_path: Path, node: str) -> None:
+        arm: ArmModel, tmp_path: Path, case: str) -> None:
+    node = "planner" if case.startswith("planner") else case
+    fast = case == "planner_fast"
     sim = {"use_sim_time": True}
     target = {**sim, "start_time_s": 1.0}
+    # a restarted planner in a lock-step run with a target generator expects its schedule
+    # (docs/lockstep.md), so its first step is the target's whichever it discovers first
+    again = target if node == "target_generator" else {**sim, "expect_targets": True}
     with chain(tmp_path) as procs, ros_session(procs.domain) as ros:
         probe = ros.probe()
         js = probe.subscribe(topics.JOINT_STATES, JointState)
@@ -99,10 +110,14 @@ def test_after_a_restart_every_joint_ramps_within_its_acceleration_limit(
         procs.start("flow_optimizer", sim)
         procs.start("valve_controller", sim)
         # step_timeout 0.1 s, three re-sends: while a chain node is down the plant steps with
-        # null valves every 0.4 s wall, so sim time goes on and the arm comes to rest.
+        # null valves every 0.4 s wall, so sim time goes on and the arm comes to rest. The
+        # fast case: the plant re-sends a step for 12 s before it nulls it, longer than a
+        # planner takes to start here (2-4 s quiet, 6 s seen at load 10), so the new one
+        # answers the step the old one left (or one of the next few).
+        budget = {"step_timeout_s": 1.0, "max_resends": 11} if fast else \
+            {"step_timeout_s": 0.1, "max_resends": 3}
         procs.start("sim_plant", {**sim, "duration_s": END / S, "wait_for_subscribers": 4,
-                                  "real_time_factor": 1.0, "step_timeout_s": 0.1,
-                                  "max_resends": 3})
+                                  "real_time_factor": 1.0, **budget})
 
         def sim_now() -> int:
             msgs = probe.get(clock)
@@ -119,9 +134,10 @@ def test_after_a_restart_every_joint_ramps_within_its_acceleration_limit(
                 procs.procs[node].wait(timeout=10.0)
             else:
                 procs.stop(node)
-            wait_sim(stopped + DOWN, "the restart")
+            if not fast:
+                wait_sim(stopped + DOWN, "the restart")
             restarted = sim_now()
-            procs.start(node, target if node == "target_generator" else sim, name=f"{node}2")
+            procs.start(node, again, name=f"{node}2")
 
             def moving_again() -> bool:  # the restarted node's first non-zero command
                 return any(_stamp(m) > restarted and
@@ -141,21 +157,39 @@ def test_after_a_restart_every_joint_ramps_within_its_acceleration_limit(
             s = JointSample.from_msg(m, arm.joint_names)
             states[s.stamp_ns] = np.array(s.position)
         answered = {_stamp(m) for m in probe.get(vc)}
+        # the plant publishes a step once and re-sends it while no valve command comes: a step
+        # sent 1 + max_resends times was nulled (or answered in its last re-send period)
+        copies = Counter(_stamp(m) for m in probe.get(js))
+        at_limit = sorted(k for k, n in copies.items() if n >= 1 + budget["max_resends"])
         driven = [_stamp(m) for m in probe.get(vc)
                   if _stamp(m) > restarted and any(abs(u) > 1e-3 for u in m.effort)]
         planner_log = procs.log("planner2" if node == "planner" else "planner")
         logs = procs.logs()
 
-    # from the first valve opening after the restart (the arm at rest after the stop) to AFTER
-    # past the first command the probe saw from the restarted stream (the probe may discover
-    # the new publisher late)
-    window = (min(driven), first + AFTER)
-    # every step of the window was answered by the chain (a step the plant nulled for lack of
-    # an answer, e.g. under load, would be a null-valve stop in the middle of the motion)
+    if fast:
+        # from before the crash (the arm on the circle) through the new planner's first steps;
+        # the restart was fast: at most 4 steps nulled (else the optimizer's gap rule, which
+        # the planner case checks, restarts the command stream from the measurement)
+        window = (stopped - 2 * T, first + AFTER)
+        nulled = [k for k in at_limit if stopped <= k <= first]
+        assert len(nulled) <= 4, f"{len(nulled)} steps nulled: not a fast restart\n{logs}"
+        at_limit = [k for k in at_limit if k > first]
+    else:
+        # from the first valve opening after the restart (the arm at rest after the stop) to
+        # AFTER past the first command the probe saw from the restarted stream (the probe may
+        # discover the new publisher late)
+        window = (min(driven), first + AFTER)
+    # every step of the window was answered by the chain in time (a step the plant nulled for
+    # lack of an answer would be a null-valve stop in the middle of the motion; a chain stall
+    # of 0.3 s or more sends a step to the re-send limit)
     missing = [k for k in states if window[0] <= k <= window[1] and k not in answered]
-    assert not missing, f"{len(missing)} steps not answered, first at {missing[0] / S} s"
+    assert not missing, (f"{len(missing)} steps not answered, first at {missing[0] / S} s\n"
+                         f"{logs}")
+    stalled = [k for k in at_limit if window[0] <= k <= window[1]]
+    assert not stalled, (f"{len(stalled)} steps re-sent {budget['max_resends']} times, first "
+                         f"at {stalled[0] / S} s\n{logs}")
     v_ratio, a_ratio, per_joint = _ratios(states, arm, *window)
-    print(f"\n{node} restart: peak joint speed {v_ratio:.2f} x its limit, peak joint "
+    print(f"\n{case} restart: peak joint speed {v_ratio:.2f} x its limit, peak joint "
           f"acceleration {a_ratio:.2f} x its limit (per joint {np.round(per_joint, 2)})")
     assert a_ratio <= 1.0, (a_ratio, per_joint, logs)
     assert v_ratio <= 1.0, v_ratio
@@ -169,5 +203,5 @@ def test_after_a_restart_every_joint_ramps_within_its_acceleration_limit(
         print(f"target_generator stop: peak joint acceleration {stop_ratio:.2f} x its limit")
         assert stop_ratio <= 1.0, (stop_ratio, stop_joints)
         assert "target stream lost" in planner_log and "target stream resumed" in planner_log
-    else:
-        assert "planner started into a running target" in planner_log
+    elif not fast:  # (fast: the first step's ramp may be too small to be said)
+        assert "planner started into a running target schedule" in planner_log, planner_log
