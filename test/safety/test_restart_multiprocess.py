@@ -15,8 +15,9 @@ lock-step at real time, the arm on the eq 36 circle. Then one node is stopped an
   does not apply, and a new planner ramping from rest stopped the arm in one step (9.18x the
   acceleration limit).
 
-In the first two the plant is frozen (SIGSTOP) from 0.3 s of sim time after the stop until the
-new node is up, so the outage is the same however long a start takes on a busy machine.
+In the first two the plant is frozen (SIGSTOP) from 0.6 s / 0.3 s of sim time after the stop
+until the new node is up, so the outage is the same however long a start takes on a busy
+machine.
 
 Measured independently of the chain: joint velocities and accelerations are finite differences of
 the plant's joint_states positions over their stamps. After the restart every joint stays within
@@ -62,7 +63,10 @@ S = 1_000_000_000
 MS = 1_000_000
 T = 10 * MS
 STOP = 3 * S  # sim time of the first stop: the arm is on its way round the circle
-DOWN = 3 * S // 10  # a stopped node is started again this long (sim time) after its stop
+# a stopped node is started again this long (sim time) after its stop: the arm has come to
+# rest by then (the planner's ramp to rest after a lost stream takes 0.5 s from the circle's
+# speed; the null-valve stop of a crash settles in 0.1 s)
+DOWN = {"target_generator": 6 * S // 10, "planner": 3 * S // 10}
 AFTER = 2 * S  # measured this long after the restarted node's first effect
 END = 120 * S  # the plant runs until the test stops it
 SHORT = {"step_timeout_s": 0.1, "max_resends": 3}  # null after 0.4 s wall: sim time goes on
@@ -176,7 +180,7 @@ def _run(arm: ArmModel, log_dir: Path, budget: dict[str, float], restarts: list[
                     # machine (2-9 s seen): a longer outage takes the target further round the
                     # circle, and the way back then saturates the pump (the paper's Section
                     # 4.3 behaviour, docs/nodes.md), which is not what this test measures
-                    wait_sim(stopped + DOWN, f"the {node} restart")
+                    wait_sim(stopped + DOWN[node], f"the {node} restart")
                     plant = procs.procs["sim_plant"]
                     plant.send_signal(signal.SIGSTOP)
                     try:
