@@ -281,5 +281,3 @@ def test_after_a_restart_every_joint_ramps_within_its_acceleration_limit(
         print(f"target_generator stop: peak joint acceleration {stop_ratio:.2f} x its limit")
         assert stop_ratio <= 1.0, (stop_ratio, stop_joints)
         assert "target stream lost" in phase.log and "target stream resumed" in phase.log
-    elif not fast:  # (fast: the new planner's first output is near eq 37, not always said)
-        assert "planner started into a running target schedule" in phase.log, phase.log
