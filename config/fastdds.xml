@@ -1,8 +1,10 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS profile of every hydroarm process (rmw_fastrtps_cpp, the Jazzy default). run_node
-  points FASTRTPS_DEFAULT_PROFILES_FILE here unless it is set already (then that file is used
-  as it is: copy the data_writer profile below into it).
+  Fast DDS profile of a hydroarm process started on its own (rmw_fastrtps_cpp, the Jazzy
+  default): run_node points FASTRTPS_DEFAULT_PROFILES_FILE here unless it is set already (then
+  that file is used as it is: copy the data_writer profile below into it). Tests, experiments
+  and benchmarks set config/fastdds_loopback.xml (hydroarm_control.experiments.loopback), which
+  carries the same data_writer profile.
 
   Reliable writers' heartbeat period: 50 ms instead of Fast DDS's 3 s. When a node (re)starts, a
   writer often matches the new reader before that reader has matched the writer: the reader

@@ -46,6 +46,20 @@
       </transport_descriptor>
     </transport_descriptors>
 
+    <!-- Reliable writers' heartbeat 50 ms instead of 3 s, as in config/fastdds.xml (the profile
+         run_node applies when none is set): a restarted node's first samples, dropped while its
+         reader had not matched the writer, held every later one back until the next heartbeat,
+         and the lock-step chain stalled 3.0-3.7 s after a restart (docs/lockstep.md, "When a
+         node (re)starts"). -->
+    <data_writer profile_name="hydroarm_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>50000000</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
+
     <participant profile_name="hydroarm_loopback" is_default_profile="true">
       <rtps>
         <useBuiltinTransports>false</useBuiltinTransports>

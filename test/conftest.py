@@ -12,8 +12,9 @@ from test.ros_env import clear_foreign_dds_variables, ros_environment
 # config/fastdds_loopback.xml), and a domain of this process's own.
 clear_foreign_dds_variables()
 os.environ.update(ros_environment())
-# and the nodes' Fast DDS profile (config/fastdds.xml) for this process's own participants, as
-# run_node sets it for every node: Fast DDS reads it once, at the first participant
+# Without the loopback profile (another RMW aside) the nodes' own config/fastdds.xml, as run_node
+# sets it (both carry the 50 ms writer heartbeat): Fast DDS reads it once, at the first
+# participant
 from hydroarm_control.nodes.common import use_dds_profile  # noqa: E402
 
 use_dds_profile()
