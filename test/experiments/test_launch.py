@@ -91,7 +91,7 @@ def test_a_clean_run_stops_every_node_with_sigint_and_the_recorder_last(tmp_path
     assert float((tmp_path / "chain.closed").read_text()) <= float(
         (tmp_path / "recorder.closed").read_text())
     # the shipped Fast DDS loopback profile (hydroarm_control.experiments.loopback)
-    assert (tmp_path / "plant.env").read_text() == f"42 SYSTEM_DEFAULT {profile_path()}"
+    assert (tmp_path / "plant.env").read_text() == f"42 LOCALHOST {profile_path()}"
     assert (tmp_path / "plant.argv").read_text() == "--ros-args -p use_sim_time:=true -p x:=1.5"
 
 
@@ -177,7 +177,7 @@ def test_run_environment_is_loopback_only() -> None:
     env = run_environment(7, {"ROS_STATIC_PEERS": "192.0.2.1", "PATH": "/bin",
                               "FASTRTPS_DEFAULT_PROFILES_FILE": "/somewhere/else.xml"})
     assert env["ROS_DOMAIN_ID"] == "7"
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(profile_path())
     assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
     assert "ROS_STATIC_PEERS" not in env

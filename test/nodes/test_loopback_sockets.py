@@ -1,6 +1,8 @@
-"""ROS traffic stays on loopback: every socket the node processes and this process's participant
-bind is on a loopback address (127.0.0.0/8, ::1), none on a wildcard (0.0.0.0 receives from
-every interface) or on another interface's address (docs/DEVELOPING.md, "DDS on loopback").
+"""The strict loopback mode (`hydroarm_control.experiments.loopback`, strict=True: the Fast DDS
+profile with SYSTEM_DEFAULT): every socket the node processes bind is on a loopback address
+(127.0.0.0/8, ::1), none on a wildcard (0.0.0.0 receives from every interface) or on another
+interface's address (docs/DEVELOPING.md, "DDS on loopback"). The tests themselves run under
+LOCALHOST (with the profile's timing), whose rmw-added UDPv4 transport binds 0.0.0.0.
 
 The sockets are read from /proc (the process's socket inodes in /proc/<pid>/fd matched to
 /proc/<pid>/net/{udp,udp6,tcp,tcp6}), so the check needs no tool and sees every socket, DDS's
@@ -17,7 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from test.nodes.harness import chain, ros_session
+from hydroarm_control.experiments.loopback import apply_loopback
+from test.nodes.harness import Chain, quiet_domain_environment, ros_session
 
 pytestmark = [pytest.mark.ros]
 
@@ -84,9 +87,9 @@ def test_addresses_parse_as_proc_net_writes_them() -> None:
     assert _address("00000000000000000000000001000000:0050") == (ipaddress.IPv6Address("::1"), 80)
 
 
-def test_node_processes_and_the_probe_bind_loopback_addresses_only(tmp_path: Path) -> None:
-    with chain(tmp_path) as procs:
-        before = socket_inodes(os.getpid())
+def test_node_processes_in_strict_mode_bind_loopback_addresses_only(tmp_path: Path) -> None:
+    procs = Chain(tmp_path, apply_loopback(quiet_domain_environment(), strict=True))
+    try:
         with ros_session(procs.domain) as ros:
             probe = ros.probe("loopback_probe")
             procs.start("control_chain", {"use_sim_time": True})
@@ -95,11 +98,12 @@ def test_node_processes_and_the_probe_bind_loopback_addresses_only(tmp_path: Pat
                 lambda: {"planner", "target_generator"} <= set(probe.node.get_node_names()),
                 30.0, f"the nodes discovered by the probe\n{procs.logs()}")
             time.sleep(1.0)  # a few more announcements, any late sockets opened
-            own = bound_sockets(os.getpid(), socket_inodes(os.getpid()) - before)
             nodes = {key: bound_sockets(p.pid) for key, p in procs.procs.items()}
             assert all(procs.alive(k) for k in procs.procs), procs.logs()
+    finally:
+        procs.stop_all()
     low = _discovery_port(procs.domain)
-    for key, sockets in {**nodes, "this process's participant": own}.items():
+    for key, sockets in nodes.items():
         # the participant is there: its discovery port of the domain is bound
         assert any(low <= port < low + 250 for _, _, port in sockets), (key, sockets)
         assert not_loopback(sockets) == [], f"{key} binds off loopback: {not_loopback(sockets)}"
