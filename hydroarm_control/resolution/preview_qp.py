@@ -25,13 +25,14 @@ import qpsolvers
 import scipy.sparse as sp
 
 from hydroarm_control.resolution.base import FloatArray
+from hydroarm_control.resolution.errors import ResolutionError
 
 IntArray = npt.NDArray[np.int64]
 
 PERSISTENT = "piqp"  # the backend driven directly: setup once, `update` every step
 
 
-class QPFailure(Exception):
+class QPFailure(ResolutionError):
     """The preview QP gave no usable answer (the step falls back to `optimal`)."""
 
 
