@@ -387,6 +387,8 @@ def evaluate_task(task: Task, suite_rule: tuple[float, float] = (17.0 / 23.5, 15
         v = float(np.mean(s.endpoint_speed[w0:w1]))
         won = bm.speed_won_back(v, v_as, v_unsat)
         up = bm.fraction_of_reduction(-v_as_trav, -tr.speed, -v_opt)  # (v - v_AS)/(v_opt - v_AS)
+        if not math.isfinite(tr.time):
+            up = None  # never reached the end: no share
         rows.append(MethodRow(
             method=m, mean_flow=q_m,
             whole_task_share=_nan(bm.fraction_of_reduction(q_pi, q_m, q_opt)),
@@ -452,6 +454,8 @@ def _num(x: float, scale: float, d: int) -> str:
 def _cell(speed: float, share: float, peak: float, over: float) -> str:
     """`speed [mm/s]: share`, and the peak demand [L/min] with the share of steps above Q_max
     when the run passed it."""
+    if speed == 0.0:  # traverse(): the end not reached within its time limit
+        return f"did not reach the end in {TRAVERSE_TIME_LIMIT:g}x PI's time"
     text = f"{_num(speed, 1e3, 1)}: {_pct(share)}"
     if over > 0.0:
         text += f" (peak {peak / LPM:.1f}, {100 * over:.0f} % of steps > Q_max)"
