@@ -175,11 +175,11 @@ def protocol_whole_task(protocol: Protocol, data: Mapping[tuple[str, str], RunDa
                                           cyl.area_extend, cyl.area_retract, cyl.b, cyl.c,
                                           cyl.phi),
                        (protocol.analysis_window, model.config.hydraulics))
-    hit = cache.load(key)
-    if hit is None:
+    def solve() -> dict[str, object]:
         value, note = whole_task_optimum_flow(run, model, window)
-        hit = {"value": value, "note": note}
-        cache.store(key, hit)
+        return {"value": value, "note": note}
+
+    hit, _ = cache.solved(key, solve)
     return (None if hit["value"] is None else float(hit["value"])), str(hit["note"])
 
 

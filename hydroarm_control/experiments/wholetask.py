@@ -312,15 +312,8 @@ def evaluate_task(task: Task, suite_rule: tuple[float, float] = (17.0 / 23.5, 15
     key = cache.key_of("mean_flow", (path.positions, *guesses, kin.lower, kin.upper,
                                      kin.velocity_limits, kin.area_extend, kin.area_retract),
                        (path.dt, settings))
-    hit = cache.load(key)
-    if hit is None:
-        t0 = time.monotonic()
-        opt = _best(min_mean_flow, kin, path, guesses, settings)
-        hit = {"mean_flow": opt.mean_flow}
-        cache.store(key, hit)
-        solves["min_mean_flow"] = time.monotonic() - t0
-    else:
-        solves["min_mean_flow"] = 0.0
+    hit, solves["min_mean_flow"] = cache.solved(key, lambda: {
+        "mean_flow": _best(min_mean_flow, kin, path, guesses, settings).mean_flow})
     q_opt = float(hit["mean_flow"])
     q_pi = float(np.mean(pi.demand_flow[w0:w1]))
     params = ResolutionParams.from_config(free.config)
@@ -353,15 +346,8 @@ def evaluate_task(task: Task, suite_rule: tuple[float, float] = (17.0 / 23.5, 15
     # demand Q_f + Q_l (eq 17).
     cap = q_f + settings.q_leak
     key = cache.key("fastest", geo_path, open_settings, kin, cap)
-    hit = cache.load(key)
-    if hit is None:
-        t0 = time.monotonic()
-        fast = fastest_under_cap(kin, geo_path, cap, open_settings)
-        hit = {"total_time": fast.total_time}
-        cache.store(key, hit)
-        solves["fastest_under_cap"] = time.monotonic() - t0
-    else:
-        solves["fastest_under_cap"] = 0.0
+    hit, solves["fastest_under_cap"] = cache.solved(key, lambda: {
+        "total_time": fastest_under_cap(kin, geo_path, cap, open_settings).total_time})
     t_opt = float(hit["total_time"])
     pi_time = path.duration
     speed = free.config.planner.max_speed

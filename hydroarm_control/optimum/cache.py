@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Iterable, Mapping
+import time
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -56,3 +57,16 @@ class OptimumCache:
             return
         self.root.mkdir(parents=True, exist_ok=True)
         (self.root / f"{key}.json").write_text(json.dumps(dict(value)), encoding="utf-8")
+
+    def solved(self, key: str, solve: Callable[[], Mapping[str, Any]]
+               ) -> tuple[dict[str, Any], float]:
+        """The cached figures of `key`, or `solve()`'s, stored; with the wall time the solve
+        took [s] (0 for a hit)."""
+        hit = self.load(key)
+        if hit is not None:
+            return hit, 0.0
+        t0 = time.monotonic()
+        value = dict(solve())
+        seconds = time.monotonic() - t0
+        self.store(key, value)
+        return value, seconds

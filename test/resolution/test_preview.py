@@ -8,9 +8,6 @@ when the preview is taken away.
 
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import numpy as np
 import pytest
 
@@ -23,24 +20,8 @@ from hydroarm_control.planning.planner import CircleTarget, PotentialFieldPlanne
 from hydroarm_control.resolution import ResolutionParams, Resolver, get_method, resolve
 from hydroarm_control.resolution.optimal import step_problem
 from hydroarm_control.resolution.paper import task_jacobian
-from hydroarm_control.resolution.preview import Preview, PreviewSettings, path_points
-
-
-def _with_preview(arm: ArmModel, **changes: object) -> ArmModel:
-    """The arm with its config's `preview:` section changed."""
-    base = arm.config.preview
-    assert base is not None
-    return ArmModel(dataclasses.replace(arm.config, preview=dataclasses.replace(base, **changes)))
-
-
-def _ahead(arm: ArmModel, t: float, x: np.ndarray, horizon: float) -> Preview:
-    """The eq 37 endpoint path ahead on the config's circle from endpoint x at time t."""
-    dt = arm.config.planner.control_period
-    circle = CircleTarget.from_config(arm.config.planner)
-    planner = PotentialFieldPlanner.from_config(arm.config.planner)
-    times = dt * np.arange(1, int(math.ceil(horizon / dt - 1e-9)) + 1)
-    return Preview(times=times, positions=planner.predict(
-        path_points(circle, t + times - dt), x, dt))
+from hydroarm_control.resolution.preview import PreviewSettings
+from test.resolution.preview_cases import path_ahead, with_preview
 
 
 def test_config_section_is_read(arm: ArmModel) -> None:
@@ -70,13 +51,13 @@ def test_without_a_preview_it_is_optimal(arm: ArmModel) -> None:
 def test_one_knot_is_optimal(arm: ArmModel) -> None:
     """Horizon 1 (one interval, the step now): the QP is optimal's, so is the answer (without
     the move limits, which optimal does not have)."""
-    model = _with_preview(arm, knots=1, acceleration_limit=0.0, step_acceleration=0.0)
+    model = with_preview(arm, knots=1, acceleration_limit=0.0, step_acceleration=0.0)
     run = run_circle(arm, "optimal", duration=6.0)
     params = ResolutionParams.from_config(arm.config)
     method, opt = get_method("preview"), get_method("optimal")
     worst = 0.0
     for k in range(1, run.steps, 13):
-        ahead = _ahead(arm, k * 0.01, run.position[k], 0.5)
+        ahead = path_ahead(arm, k * 0.01, run.position[k], 0.5)
         a = method.solve_ahead(model, run.q[k], run.xdot_command[k],  # type: ignore[attr-defined]
                                params, run.qdot[k - 1], ahead, method.new_memory())  # type: ignore[attr-defined]
         b = opt.solve(arm, run.q[k], run.xdot_command[k], params, run.qdot[k - 1])
@@ -100,7 +81,7 @@ def test_every_step_meets_eq13_within_optimal_boxes(arm: ArmModel) -> None:
         xdot = planner.velocity(circle.point(k * dt), x)
         previous = resolver.previous
         box = step_problem(arm, q, xdot, resolver.params, previous)
-        res = resolver.step(q, xdot, preview=_ahead(arm, k * dt, x, reach))
+        res = resolver.step(q, xdot, preview=path_ahead(arm, k * dt, x, reach))
         residual = task_jacobian(arm, q) @ res.qdot - res.scale * xdot
         assert float(np.max(np.abs(residual))) < 1e-7
         assert np.all(res.qdot >= box.lower - 1e-7) and np.all(res.qdot <= box.upper + 1e-7)
@@ -116,13 +97,13 @@ def test_converged_plan_is_the_exact_horizon_optimum(arm: ArmModel) -> None:
     (IPOPT on the whole-task problem from the same state along the same path), both judged
     by the eq 19 flow of the joint path (ArmModel.joint_flows) and the path at the knots."""
     dt = arm.config.planner.control_period
-    model = _with_preview(arm, knots=100, knot_spacing=dt, sqp_iterations=12,
+    model = with_preview(arm, knots=100, knot_spacing=dt, sqp_iterations=12,
                           smoothness_weight=0.0, terminal_weight=0.0, acceleration_limit=0.0,
                           step_acceleration=0.0)
     base = run_circle(arm, "optimal", duration=6.0)
     k = base.steps
     q0, x0 = base.q[k], base.position[k]
-    ahead = _ahead(arm, k * dt, x0, 1.0)
+    ahead = path_ahead(arm, k * dt, x0, 1.0)
     xdot = PotentialFieldPlanner.from_config(arm.config.planner).velocity(
         CircleTarget.from_config(arm.config.planner).point(k * dt), x0)
     method = get_method("preview")

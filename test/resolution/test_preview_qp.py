@@ -9,7 +9,6 @@ from the commands and the plans' knots themselves.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -22,23 +21,9 @@ from hydroarm_control.kinematic_loop import run_circle
 from hydroarm_control.model import ArmModel
 from hydroarm_control.planning.planner import CircleTarget, PotentialFieldPlanner
 from hydroarm_control.resolution import ResolutionParams, Resolver, get_method
-from hydroarm_control.resolution.preview import Preview, PreviewSettings, path_points
+from hydroarm_control.resolution.preview import PreviewSettings
 from hydroarm_control.resolution.preview_qp import HorizonLayout, HorizonQP, HorizonSolver, Pattern
-
-
-def _with_preview(arm: ArmModel, **changes: object) -> ArmModel:
-    base = arm.config.preview
-    assert base is not None
-    return ArmModel(dataclasses.replace(arm.config, preview=dataclasses.replace(base, **changes)))
-
-
-def _ahead(arm: ArmModel, t: float, x: np.ndarray, horizon: float) -> Preview:
-    dt = arm.config.planner.control_period
-    circle = CircleTarget.from_config(arm.config.planner)
-    planner = PotentialFieldPlanner.from_config(arm.config.planner)
-    times = dt * np.arange(1, int(math.ceil(horizon / dt - 1e-9)) + 1)
-    return Preview(times=times, positions=planner.predict(
-        path_points(circle, t + times - dt), x, dt))
+from test.resolution.preview_cases import path_ahead, with_preview
 
 
 def _capture(arm: ArmModel, steps: int, every: int) -> list[tuple[HorizonQP, np.ndarray]]:
@@ -62,7 +47,7 @@ def _capture(arm: ArmModel, steps: int, every: int) -> list[tuple[HorizonQP, np.
     try:
         for k in range(steps):
             xdot = planner.velocity(circle.point(k * dt), x)
-            res = resolver.step(q, xdot, preview=_ahead(arm, k * dt, x, reach))
+            res = resolver.step(q, xdot, preview=path_ahead(arm, k * dt, x, reach))
             q = q + res.qdot * dt
             x = arm.tool_position(q)
     finally:
@@ -159,7 +144,7 @@ def test_move_limits_keep_preview_no_rougher_than_optimal(arm: ArmModel) -> None
     opt = roughness("optimal", arm)
     assert roughness("preview", arm) <= opt + 1e-6
     assert roughness("preview", arm) <= cfg.step_acceleration * dt + 1e-6
-    off = _with_preview(arm, acceleration_limit=0.0, step_acceleration=0.0)
+    off = with_preview(arm, acceleration_limit=0.0, step_acceleration=0.0)
     assert roughness("preview", off) > 1.2 * opt
 
 
@@ -178,7 +163,7 @@ def test_plans_keep_their_acceleration_limit(arm: ArmModel) -> None:
     worst = 0.0
     for k in range(200):
         xdot = planner.velocity(circle.point(k * dt), x)
-        res = resolver.step(q, xdot, preview=_ahead(arm, k * dt, x, reach))
+        res = resolver.step(q, xdot, preview=path_ahead(arm, k * dt, x, reach))
         mem = resolver.memory
         assert mem.knot_q is not None and mem.knot_times is not None
         tau = mem.knot_times
@@ -206,7 +191,7 @@ def test_step_limit_is_soft(arm: ArmModel) -> None:
     k = run.steps - 1
     q, xdot = run.q[k], run.xdot_command[k]
     previous = run.qdot[k - 1] + math.radians(2.5)
-    ahead = _ahead(arm, k * dt, run.position[k], PreviewSettings.from_config(cfg).horizon(dt))
+    ahead = path_ahead(arm, k * dt, run.position[k], PreviewSettings.from_config(cfg).horizon(dt))
     method = get_method("preview")
     res = method.solve_ahead(arm, q, xdot, params, previous, ahead,  # type: ignore[attr-defined]
                              method.new_memory())  # type: ignore[attr-defined]
